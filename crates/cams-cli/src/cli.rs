@@ -1,0 +1,61 @@
+//! The command-line interface, declared with clap.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+/// cams: synthesize functional hand-object manipulation (CAMS, CVPR 2023).
+#[derive(Debug, Parser)]
+#[command(name = "cams", version, about, long_about = None)]
+pub struct Cli {
+    /// Options every command takes.
+    #[command(flatten)]
+    pub global: GlobalArgs,
+    /// The command to run.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Options every command takes.
+#[derive(Debug, Args)]
+pub struct GlobalArgs {
+    /// Print nothing but errors.
+    #[arg(long, short, global = true)]
+    pub quiet: bool,
+    /// Print the result as JSON on stdout.
+    #[arg(long, global = true)]
+    pub json: bool,
+}
+
+/// The commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Write a posed hand (the open hand, or a MANO model) as a glTF mesh.
+    Hand(HandArgs),
+}
+
+/// `cams hand`.
+#[derive(Debug, Args)]
+pub struct HandArgs {
+    /// Where to write the .glb.
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// A pose as JSON: {"pose": [48 axis-angle numbers, radians], "wrist": [x, y, z]}
+    /// (metres). Default: the flat hand with its wrist at the origin.
+    #[arg(long, conflicts_with = "preset")]
+    pub pose: Option<PathBuf>,
+    /// A named finger pose instead of a pose file: flat, relaxed, fist or pinch.
+    #[arg(long, value_parser = ["flat", "relaxed", "fist", "pinch"])]
+    pub preset: Option<String>,
+    /// A MANO model as .npz with MANO's keys (v_template, shapedirs, posedirs,
+    /// J_regressor, weights, f, kintree_table). Default: cams' open hand.
+    #[arg(long)]
+    pub mano: Option<PathBuf>,
+    /// MANO shape coefficients, comma-separated (needs --mano).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true, requires = "mano")]
+    pub betas: Vec<f64>,
+    /// Also write the hand model in MANO's .npz layout (for numpy users, or to check a
+    /// MANO loader against the open hand).
+    #[arg(long)]
+    pub save_npz: Option<PathBuf>,
+}

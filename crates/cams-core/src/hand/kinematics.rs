@@ -1,0 +1,280 @@
+//! Forward kinematics, linear blend skinning and their analytic derivatives.
+
+use glam::{DMat3, DVec3};
+
+use super::anatomy::AnatomicalFrames;
+use super::model::{HandModel, HandModelError, NUM_POSE_FEATURES, pose_features};
+use super::params::HandParams;
+use super::skeleton::{KEYPOINTS, KeypointSource, NUM_JOINTS, NUM_KEYPOINTS, NUM_PARAMS, NUM_POSE, PARENTS};
+use crate::so3;
+
+/// A hand with its shape fixed: rest vertices and joints, ready to pose.
+#[derive(Clone, Debug)]
+pub struct Hand {
+    model: HandModel,
+    rest_vertices: Vec<DVec3>,
+    rest_joints: [DVec3; NUM_JOINTS],
+    frames: AnatomicalFrames,
+}
+
+/// The derivative of one point with respect to the 51 hand parameters: column `i` is
+/// `d point / d param_i` ([`HandParams::to_array`] order).
+pub type PointJacobian = [DVec3; NUM_PARAMS];
+
+impl Hand {
+    /// The open hand (no shape coefficients).
+    pub fn open() -> Self {
+        HandModel::open()
+            .shaped(&[])
+            .expect("the open hand takes no shape coefficients")
+    }
+
+    /// The model this hand was shaped from.
+    pub fn model(&self) -> &HandModel {
+        &self.model
+    }
+
+    /// Rest (flat-pose) vertices, metres, in the model frame.
+    pub fn rest_vertices(&self) -> &[DVec3] {
+        &self.rest_vertices
+    }
+
+    /// Rest joint centres, metres, in the model frame.
+    pub fn rest_joints(&self) -> &[DVec3; NUM_JOINTS] {
+        &self.rest_joints
+    }
+
+    /// The (twist, spread, bend) frames of this hand's finger joints.
+    pub fn anatomical_frames(&self) -> &AnatomicalFrames {
+        &self.frames
+    }
+
+    /// Number of vertices.
+    pub fn num_vertices(&self) -> usize {
+        self.rest_vertices.len()
+    }
+
+    /// Poses the hand: joint transforms only; vertices are skinned on request.
+    pub fn pose(&self, params: &HandParams) -> PosedHand<'_> {
+        let mut local = [DMat3::IDENTITY; NUM_JOINTS];
+        let mut world_rot = [DMat3::IDENTITY; NUM_JOINTS];
+        let mut joints = [DVec3::ZERO; NUM_JOINTS];
+        let mut omega = [DMat3::IDENTITY; NUM_JOINTS];
+        for k in 0..NUM_JOINTS {
+            let theta = params.joint(k);
+            local[k] = so3::exp(theta);
+            let (parent_rot, position) = match PARENTS[k] {
+                None => (DMat3::IDENTITY, params.wrist),
+                Some(p) => (
+                    world_rot[p],
+                    joints[p] + world_rot[p] * (self.rest_joints[k] - self.rest_joints[p]),
+                ),
+            };
+            world_rot[k] = parent_rot * local[k];
+            joints[k] = position;
+            omega[k] = parent_rot * so3::left_jacobian(theta);
+        }
+        let features = self.model.data.pose_dirs.as_ref().map(|_| pose_features(&local));
+        PosedHand {
+            hand: self,
+            params: *params,
+            local,
+            world_rot,
+            joints,
+            omega,
+            features,
+        }
+    }
+}
+
+impl HandModel {
+    /// Fixes the shape: `betas` are MANO's shape coefficients (none for the open hand;
+    /// fewer than the model has are padded with zeros).
+    pub fn shaped(&self, betas: &[f64]) -> Result<Hand, HandModelError> {
+        let (rest_vertices, rest_joints) = self.shape(betas)?;
+        let tips = self.tip_vertices().map(|v| rest_vertices[v as usize]);
+        Ok(Hand {
+            model: self.clone(),
+            frames: AnatomicalFrames::from_rest(&rest_joints, &tips),
+            rest_vertices,
+            rest_joints,
+        })
+    }
+}
+
+/// A posed hand: world joint transforms, with skinning and derivatives on demand.
+#[derive(Clone, Debug)]
+pub struct PosedHand<'a> {
+    hand: &'a Hand,
+    params: HandParams,
+    local: [DMat3; NUM_JOINTS],
+    world_rot: [DMat3; NUM_JOINTS],
+    joints: [DVec3; NUM_JOINTS],
+    /// World angular velocity of joint k's frame per unit change of its three pose numbers.
+    omega: [DMat3; NUM_JOINTS],
+    features: Option<[f64; NUM_POSE_FEATURES]>,
+}
+
+impl PosedHand<'_> {
+    /// The parameters this pose was made from.
+    pub fn params(&self) -> &HandParams {
+        &self.params
+    }
+
+    /// World positions of the 16 joints.
+    pub fn joints(&self) -> &[DVec3; NUM_JOINTS] {
+        &self.joints
+    }
+
+    /// World rotation of each joint's frame (`world_from_joint` without translation).
+    pub fn joint_rotations(&self) -> &[DMat3; NUM_JOINTS] {
+        &self.world_rot
+    }
+
+    /// Joint `k`'s rotation relative to its parent (the Rodrigues matrix of its
+    /// axis-angle vector).
+    pub fn local_rotation(&self, k: usize) -> DMat3 {
+        self.local[k]
+    }
+
+    /// Maps a rest-pose point rigidly attached to joint `k`'s bone into the world.
+    pub fn world_from_rest(&self, k: usize, rest_point: DVec3) -> DVec3 {
+        self.world_rot[k] * (rest_point - self.hand.rest_joints[k]) + self.joints[k]
+    }
+
+    /// Vertex `i` before skinning: the rest vertex plus its pose correctives.
+    fn corrected_rest_vertex(&self, i: usize) -> DVec3 {
+        let rest = self.hand.rest_vertices[i];
+        match (&self.features, &self.hand.model.data.pose_dirs) {
+            (Some(features), Some(dirs)) => {
+                let mut v = rest;
+                for axis in 0..3 {
+                    let row = &dirs[(i * 3 + axis) * NUM_POSE_FEATURES..][..NUM_POSE_FEATURES];
+                    v[axis] += row.iter().zip(features).map(|(a, b)| a * b).sum::<f64>();
+                }
+                v
+            }
+            _ => rest,
+        }
+    }
+
+    /// World position of vertex `i`.
+    pub fn vertex(&self, i: usize) -> DVec3 {
+        let x = self.corrected_rest_vertex(i);
+        self.hand
+            .model
+            .skin()
+            .vertex(i)
+            .iter()
+            .map(|(j, w)| self.world_from_rest(*j as usize, x) * *w)
+            .sum()
+    }
+
+    /// World positions of all vertices.
+    pub fn vertices(&self) -> Vec<DVec3> {
+        (0..self.hand.num_vertices()).map(|i| self.vertex(i)).collect()
+    }
+
+    /// The 21 keypoints in the paper's order (see [`KEYPOINTS`]).
+    pub fn keypoints(&self) -> [DVec3; NUM_KEYPOINTS] {
+        let tips = self.hand.model.tip_vertices();
+        KEYPOINTS.map(|source| match source {
+            KeypointSource::Joint(k) => self.joints[k],
+            KeypointSource::Tip(f) => self.vertex(tips[f.index()] as usize),
+        })
+    }
+
+    /// The derivative of vertex `i`'s world position with respect to the 51 parameters.
+    pub fn vertex_jacobian(&self, i: usize, out: &mut PointJacobian) {
+        out.fill(DVec3::ZERO);
+        let x = self.corrected_rest_vertex(i);
+        let skin = self.hand.model.skin().vertex(i);
+        // For each joint k above a weighted bone j, rotating k moves j's share of the
+        // vertex about k's centre: d v = omega_k d theta_k x sum_j w_j (v_j - p_k).
+        let mut lever = [DVec3::ZERO; NUM_JOINTS];
+        let mut weight_sum = 0.0;
+        for (j, w) in skin {
+            let j = *j as usize;
+            let posed = self.world_from_rest(j, x);
+            weight_sum += w;
+            let mut k = Some(j);
+            while let Some(kk) = k {
+                lever[kk] += (posed - self.joints[kk]) * *w;
+                k = PARENTS[kk];
+            }
+        }
+        for k in 0..NUM_JOINTS {
+            if lever[k] != DVec3::ZERO {
+                for c in 0..3 {
+                    out[3 * k + c] = self.omega[k].col(c).cross(lever[k]);
+                }
+            }
+        }
+        for c in 0..3 {
+            out[NUM_POSE + c][c] = weight_sum;
+        }
+        self.add_corrective_jacobian(i, skin, out);
+    }
+
+    /// Adds the pose blend shapes' share of the derivative: the corrective offset of a
+    /// vertex depends on each joint's rotation matrix and is then skinned.
+    fn add_corrective_jacobian(&self, i: usize, skin: &[(u8, f64)], out: &mut PointJacobian) {
+        let Some(dirs) = &self.hand.model.data.pose_dirs else {
+            return;
+        };
+        let skin_rot: DMat3 = skin
+            .iter()
+            .map(|(j, w)| self.world_rot[*j as usize] * *w)
+            .fold(DMat3::ZERO, |a, b| a + b);
+        let rows: [&[f64]; 3] =
+            std::array::from_fn(|axis| &dirs[(i * 3 + axis) * NUM_POSE_FEATURES..][..NUM_POSE_FEATURES]);
+        for k in 1..NUM_JOINTS {
+            let jl = so3::left_jacobian(self.params.joint(k));
+            for c in 0..3 {
+                // d R_k = skew(J_l e_c) R_k in the parent frame.
+                let d_rot = so3::skew(jl.col(c)) * self.local[k];
+                let mut d_rest = DVec3::ZERO;
+                for (axis, row) in rows.iter().enumerate() {
+                    let mut s = 0.0;
+                    for r in 0..3 {
+                        for cc in 0..3 {
+                            s += row[9 * (k - 1) + 3 * r + cc] * d_rot.col(cc)[r];
+                        }
+                    }
+                    d_rest[axis] = s;
+                }
+                out[3 * k + c] += skin_rot * d_rest;
+            }
+        }
+    }
+
+    /// The derivative of joint `k`'s world position with respect to the 51 parameters.
+    pub fn joint_jacobian(&self, k: usize, out: &mut PointJacobian) {
+        out.fill(DVec3::ZERO);
+        let p = self.joints[k];
+        let mut a = PARENTS[k];
+        while let Some(anc) = a {
+            let lever = p - self.joints[anc];
+            for c in 0..3 {
+                out[3 * anc + c] = self.omega[anc].col(c).cross(lever);
+            }
+            a = PARENTS[anc];
+        }
+        for c in 0..3 {
+            out[NUM_POSE + c][c] = 1.0;
+        }
+    }
+
+    /// The derivatives of the 21 keypoints with respect to the 51 parameters.
+    pub fn keypoint_jacobians(&self) -> Box<[PointJacobian; NUM_KEYPOINTS]> {
+        let mut out = Box::new([[DVec3::ZERO; NUM_PARAMS]; NUM_KEYPOINTS]);
+        let tips = self.hand.model.tip_vertices();
+        for (slot, source) in KEYPOINTS.iter().enumerate() {
+            match source {
+                KeypointSource::Joint(k) => self.joint_jacobian(*k, &mut out[slot]),
+                KeypointSource::Tip(f) => self.vertex_jacobian(tips[f.index()] as usize, &mut out[slot]),
+            }
+        }
+        out
+    }
+}

@@ -1,0 +1,20 @@
+//! `cams-core`: the data model of CAMS (category-level functional hand-object
+//! manipulation synthesis), with no IO and no dependency but `glam`, so that it embeds in
+//! a game engine or a robotics stack.
+//!
+//! - [`hand`]: the MANO-compatible hand: joint tree, parameters, anatomical coordinates
+//!   and limits, forward kinematics, skinning and analytic Jacobians, the open hand's
+//!   generated mesh, and real MANO models from their arrays.
+//! - [`mesh`]: triangle-mesh facts (topology, volume, normals).
+//! - [`so3`]: axis-angle rotations and their derivatives.
+//!
+//! Units: metres, seconds and radians throughout.
+
+pub mod hand;
+pub mod mesh;
+pub mod so3;
+
+/// The README's Rust examples, compiled and run as doctests so the README stays true.
+#[cfg(doctest)]
+#[doc = include_str!("../../../README.md")]
+struct ReadmeDoctests;

@@ -1,0 +1,63 @@
+use std::path::PathBuf;
+
+/// What went wrong reading or writing a file. Every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The operating system refused (missing file, permissions, disk full).
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The file is not valid for its format; `place` says where (line and column, key,
+    /// array, face).
+    #[error("{path}: {place}: {message}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// Where in the file, as a person would look for it.
+        place: String,
+        /// What was expected and what was found.
+        message: String,
+    },
+    /// Writing a format failed for a reason inside cams (a bug, not the user's input).
+    #[error("{path}: could not encode: {message}")]
+    Encode {
+        /// The file being written.
+        path: PathBuf,
+        /// What failed.
+        message: String,
+    },
+}
+
+impl Error {
+    /// Whether the error is the fault of the input the user gave (exit code 2), rather
+    /// than of the machine or of cams.
+    pub fn is_input_error(&self) -> bool {
+        match self {
+            Error::Invalid { .. } => true,
+            Error::Io { source, .. } => source.kind() == std::io::ErrorKind::NotFound,
+            Error::Encode { .. } => false,
+        }
+    }
+
+    pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
+        Error::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    /// An invalid-input error; messages from other libraries can span lines, and only
+    /// their first line is kept so that errors stay one line.
+    pub(crate) fn invalid(path: &std::path::Path, place: impl Into<String>, message: impl Into<String>) -> Self {
+        let message = message.into();
+        Error::Invalid {
+            path: path.to_path_buf(),
+            place: place.into(),
+            message: message.lines().next().unwrap_or_default().trim_end().to_string(),
+        }
+    }
+}

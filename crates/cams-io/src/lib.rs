@@ -1,0 +1,24 @@
+//! `cams-io`: everything that crosses a file boundary in cams.
+//!
+//! - [`read_pose_file`]: a hand pose as JSON (`pose`: 48 numbers, `wrist`: 3).
+//! - [`read_mano_npz`] / [`write_mano_npz`]: MANO models in the `.npz` layout (`v_template`,
+//!   `shapedirs`, `posedirs`, `J_regressor`, `weights`, `f`, `kintree_table`, optional
+//!   `hands_mean`, `hands_components`).
+//! - [`GlbWriter`]: plain binary glTF 2.0 meshes (the posed hand).
+//! - [`write_atomic`]: every output is written to a temporary file and renamed into place,
+//!   so a reader never sees half a file and a failed run leaves the old one intact.
+//!
+//! Errors are [`Error`]; [`Error::is_input_error`] tells a user's bad file from a failure
+//! of the machine.
+
+mod atomic;
+mod error;
+mod glb;
+mod mano_npz;
+mod pose;
+
+pub use atomic::write_atomic;
+pub use error::Error;
+pub use glb::{GlbWriter, MeshData, Rgba};
+pub use mano_npz::{read_mano_npz, write_mano_npz};
+pub use pose::read_pose_file;
