@@ -383,3 +383,36 @@ fn the_pinch_preset_brings_thumb_and_index_tips_together() {
         );
     }
 }
+
+#[test]
+fn anatomical_jacobians_match_finite_differences() {
+    let hand = Hand::open();
+    let frames = hand.anatomical_frames();
+    let mut rng = Lcg(37);
+    let params = random_anatomical(&hand, &mut rng);
+    let pose = frames.to_anatomical(&params);
+    let posed = hand.pose(&params);
+    let mut mano = [DVec3::ZERO; NUM_PARAMS];
+    let tip = hand.model().tip_vertices()[Finger::Index.index()] as usize;
+    posed.vertex_jacobian(tip, &mut mano);
+    let analytic = frames.chain_jacobian(&mano);
+    let h = 1e-6;
+    let eval = |p: &AnatomicalPose| hand.pose(&frames.to_params(p)).vertex(tip);
+    for (i, column) in analytic.iter().enumerate() {
+        let (mut a, mut b) = (pose, pose);
+        let bump = |p: &mut AnatomicalPose, d: f64| match i {
+            0..3 => p.global_orient[i] += d,
+            3..6 => p.wrist[i - 3] += d,
+            _ => p.dofs[i - 6] += d,
+        };
+        bump(&mut a, h);
+        bump(&mut b, -h);
+        let numeric = (eval(&a) - eval(&b)) / (2.0 * h);
+        let scale = numeric.length().max(1e-3);
+        assert!(
+            (numeric - analytic[i]).length() / scale < 1e-4,
+            "param {i}: {numeric} vs {}",
+            analytic[i]
+        );
+    }
+}

@@ -33,6 +33,21 @@ fn pad_to_4(bin: &mut Vec<u8>) {
 }
 
 /// Collects meshes into one binary glTF file (one buffer, one scene, a node per mesh).
+///
+/// ```
+/// use cams_io::{GlbWriter, MeshData};
+///
+/// let mut glb = GlbWriter::new();
+/// glb.add_mesh(&MeshData {
+///     name: "triangle",
+///     positions: &[[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.1, 0.0]],
+///     normals: &[[0.0, 0.0, 1.0]; 3],
+///     triangles: &[[0, 1, 2]],
+///     color: [0.8, 0.8, 0.8, 1.0],
+/// });
+/// let bytes = glb.finish().unwrap();
+/// assert_eq!(&bytes[..4], b"glTF");
+/// ```
 #[derive(Default)]
 pub struct GlbWriter {
     root: json::Root,

@@ -11,8 +11,16 @@ use std::f64::consts::PI;
 
 use glam::{DMat3, DVec3};
 
+use super::kinematics::PointJacobian;
 use super::params::HandParams;
-use super::skeleton::{Finger, NUM_JOINTS};
+use super::skeleton::{Finger, NUM_JOINTS, NUM_POSE};
+
+/// Number of anatomical parameters: global orientation (3), wrist (3), finger DOFs (20).
+pub const NUM_ANATOMICAL_PARAMS: usize = 6 + NUM_DOFS;
+
+/// The derivative of one point with respect to the anatomical parameters, in the order
+/// global orientation (3), wrist (3), then [`DOFS`].
+pub type AnatomicalJacobian = [DVec3; NUM_ANATOMICAL_PARAMS];
 
 /// One of a joint's three anatomical axes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -171,6 +179,20 @@ impl AnatomicalFrames {
     /// Joint `k`'s (twist, spread, bend) coordinates, radians.
     pub fn joint_coords(&self, params: &HandParams, joint: usize) -> DVec3 {
         self.bases[joint].transpose() * params.joint(joint)
+    }
+
+    /// A point's derivative with respect to the anatomical parameters, from its
+    /// derivative with respect to MANO's 51 (the chain rule through [`Self::to_params`],
+    /// which is linear in the degrees of freedom).
+    pub fn chain_jacobian(&self, mano: &PointJacobian) -> AnatomicalJacobian {
+        let mut out = [DVec3::ZERO; NUM_ANATOMICAL_PARAMS];
+        out[..3].copy_from_slice(&mano[..3]);
+        out[3..6].copy_from_slice(&mano[NUM_POSE..]);
+        for (dof, column) in out[6..].iter_mut().enumerate() {
+            let (joint, axis) = self.dof_axis(dof);
+            *column = mano[3 * joint] * axis.x + mano[3 * joint + 1] * axis.y + mano[3 * joint + 2] * axis.z;
+        }
+        out
     }
 
     /// MANO parameters of an anatomical pose.

@@ -23,7 +23,9 @@ mod params;
 mod presets;
 mod skeleton;
 
-pub use anatomy::{AnatomicalFrames, AnatomicalPose, Axis, DOF_LIMITS, DOFS, NUM_DOFS};
+pub use anatomy::{
+    AnatomicalFrames, AnatomicalJacobian, AnatomicalPose, Axis, DOF_LIMITS, DOFS, NUM_ANATOMICAL_PARAMS, NUM_DOFS,
+};
 pub use kinematics::{Hand, PointJacobian, PosedHand};
 pub use mesh::{OpenHandMesh, open_hand_mesh};
 pub use model::{HandKind, HandModel, HandModelError, HandPart, ManoArrays, NUM_POSE_FEATURES, PosePca, SkinWeights};
