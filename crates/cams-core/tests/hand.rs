@@ -410,9 +410,8 @@ fn anatomical_jacobians_match_finite_differences() {
         let numeric = (eval(&a) - eval(&b)) / (2.0 * h);
         let scale = numeric.length().max(1e-3);
         assert!(
-            (numeric - analytic[i]).length() / scale < 1e-4,
-            "param {i}: {numeric} vs {}",
-            analytic[i]
+            (numeric - *column).length() / scale < 1e-4,
+            "param {i}: {numeric} vs {column}"
         );
     }
 }
