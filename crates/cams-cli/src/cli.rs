@@ -32,6 +32,41 @@ pub struct GlobalArgs {
 pub enum Command {
     /// Write a posed hand (the open hand, or a MANO model) as a glTF mesh.
     Hand(HandArgs),
+    /// Validate a goals.toml and print a summary of the task.
+    Check(CheckArgs),
+    /// Write a ready-to-run goals.toml for a category's default task.
+    Example(ExampleArgs),
+}
+
+/// `cams check`.
+#[derive(Debug, Args)]
+pub struct CheckArgs {
+    /// The goals file.
+    pub goals: PathBuf,
+    /// A MANO model (.npz) to pose hand presets with; default: the open hand.
+    #[arg(long)]
+    pub mano: Option<PathBuf>,
+}
+
+/// `cams example`.
+#[derive(Debug, Args)]
+pub struct ExampleArgs {
+    /// The category: laptop, bucket, scissors, pliers or kettle.
+    #[arg(value_parser = ["laptop", "bucket", "scissors", "pliers", "kettle"])]
+    pub category: String,
+    /// The built-in instance's seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The folder to write goals.toml into (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Also write the instance's parts as OBJ meshes and reference them, as a starting
+    /// point for your own meshes.
+    #[arg(long)]
+    pub meshes: bool,
+    /// Replace an existing goals.toml (and meshes) in the folder.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `cams hand`.

@@ -5,13 +5,18 @@
 //! - [`hand`]: the MANO-compatible hand: joint tree, parameters, anatomical coordinates
 //!   and limits, forward kinematics, skinning and analytic Jacobians, the open hand's
 //!   generated mesh, and real MANO models from their arrays.
-//! - [`mesh`]: triangle-mesh facts (topology, volume, normals).
+//! - [`object`]: rigid and articulated objects (parts, joints), the five categories,
+//!   NPCS canonicalization.
+//! - [`request`]: the validated synthesis request (object, goals, initial hand, trajectory).
+//! - [`mesh`]: triangle meshes and their facts (topology, volume, normals, defects).
 //! - [`so3`]: axis-angle rotations and their derivatives.
 //!
 //! Units: metres, seconds and radians throughout.
 
 pub mod hand;
 pub mod mesh;
+pub mod object;
+pub mod request;
 pub mod so3;
 
 /// The README's Rust examples, compiled and run as doctests so the README stays true.

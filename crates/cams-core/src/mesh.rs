@@ -5,6 +5,112 @@ use std::collections::HashMap;
 
 use glam::DVec3;
 
+/// A triangle mesh, metres.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TriMesh {
+    /// Vertex positions.
+    pub vertices: Vec<DVec3>,
+    /// Triangles as vertex indices, counter-clockwise seen from outside.
+    pub triangles: Vec<[u32; 3]>,
+}
+
+/// A defect that makes a mesh unusable, with the face where it was found.
+#[derive(Clone, Debug, PartialEq)]
+pub enum MeshDefect {
+    /// No triangles at all.
+    Empty,
+    /// A vertex coordinate is NaN or infinite.
+    NonFinite {
+        /// The vertex.
+        vertex: usize,
+    },
+    /// A triangle refers past the vertex list.
+    IndexOutOfRange {
+        /// The face.
+        face: usize,
+    },
+    /// A triangle repeats a vertex or has (almost) no area.
+    Degenerate {
+        /// The face.
+        face: usize,
+    },
+}
+
+impl std::fmt::Display for MeshDefect {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MeshDefect::Empty => write!(f, "has no triangles"),
+            MeshDefect::NonFinite { vertex } => write!(f, "vertex {vertex} is not finite"),
+            MeshDefect::IndexOutOfRange { face } => write!(f, "face {face} refers to a missing vertex"),
+            MeshDefect::Degenerate { face } => write!(f, "face {face} is degenerate (zero area)"),
+        }
+    }
+}
+
+/// Triangles with less area than this (m^2, about a 0.03 mm square) count as degenerate.
+const MIN_TRIANGLE_AREA: f64 = 1e-12;
+
+impl TriMesh {
+    /// From vertices and triangles.
+    pub fn new(vertices: Vec<DVec3>, triangles: Vec<[u32; 3]>) -> Self {
+        Self { vertices, triangles }
+    }
+
+    /// The first defect found, if any.
+    pub fn defect(&self) -> Option<MeshDefect> {
+        if self.triangles.is_empty() {
+            return Some(MeshDefect::Empty);
+        }
+        if let Some(vertex) = self.vertices.iter().position(|v| !v.is_finite()) {
+            return Some(MeshDefect::NonFinite { vertex });
+        }
+        for (face, t) in self.triangles.iter().enumerate() {
+            if t.iter().any(|i| *i as usize >= self.vertices.len()) {
+                return Some(MeshDefect::IndexOutOfRange { face });
+            }
+            let [a, b, c] = t.map(|i| self.vertices[i as usize]);
+            if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] || 0.5 * (b - a).cross(c - a).length() < MIN_TRIANGLE_AREA {
+                return Some(MeshDefect::Degenerate { face });
+            }
+        }
+        None
+    }
+
+    /// Edge topology of the triangles.
+    pub fn topology(&self) -> Topology {
+        topology(&self.triangles)
+    }
+
+    /// Enclosed volume (positive for outward-facing triangles on a closed mesh), m^3.
+    pub fn signed_volume(&self) -> f64 {
+        signed_volume(&self.vertices, &self.triangles)
+    }
+
+    /// Axis-aligned bounds `(min, max)`; zeros for an empty mesh.
+    pub fn bounds(&self) -> (DVec3, DVec3) {
+        if self.vertices.is_empty() {
+            return (DVec3::ZERO, DVec3::ZERO);
+        }
+        self.vertices.iter().fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), v| (lo.min(*v), hi.max(*v)),
+        )
+    }
+
+    /// Area-weighted unit vertex normals.
+    pub fn vertex_normals(&self) -> Vec<DVec3> {
+        vertex_normals(&self.vertices, &self.triangles)
+    }
+
+    /// Appends another mesh (its indices shifted).
+    pub fn append(&mut self, other: &TriMesh) {
+        let base = self.vertices.len() as u32;
+        self.vertices.extend_from_slice(&other.vertices);
+        self.triangles
+            .extend(other.triangles.iter().map(|t| t.map(|i| i + base)));
+    }
+}
+
 /// What a triangle list's edges look like.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Topology {

@@ -22,6 +22,22 @@ pub enum Error {
         /// What was expected and what was found.
         message: String,
     },
+    /// A goals file that cannot be used, at a line, column and key.
+    #[error("{path}: line {line} column {column}: {}{message}", if key.is_empty() { String::new() } else { format!("`{key}`: ") })]
+    Goals {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// The key, as a path (`stage[1].duration_secs`); empty for syntax errors.
+        key: String,
+        /// What kind of mistake.
+        kind: crate::GoalsErrorKind,
+        /// What was expected and what was found.
+        message: String,
+    },
     /// Writing a format failed for a reason inside cams (a bug, not the user's input).
     #[error("{path}: could not encode: {message}")]
     Encode {
@@ -37,7 +53,7 @@ impl Error {
     /// than of the machine or of cams.
     pub fn is_input_error(&self) -> bool {
         match self {
-            Error::Invalid { .. } => true,
+            Error::Invalid { .. } | Error::Goals { .. } => true,
             Error::Io { source, .. } => source.kind() == std::io::ErrorKind::NotFound,
             Error::Encode { .. } => false,
         }

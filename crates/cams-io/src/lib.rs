@@ -4,6 +4,9 @@
 //! - [`read_mano_npz`] / [`write_mano_npz`]: MANO models in the `.npz` layout (`v_template`,
 //!   `shapedirs`, `posedirs`, `J_regressor`, `weights`, `f`, `kintree_table`, optional
 //!   `hands_mean`, `hands_components`).
+//! - [`read_goals`]: `goals.toml` parsed into [`GoalsFile`] and validated once into
+//!   [`cams_core::request::SynthRequest`].
+//! - [`read_mesh`] / [`write_obj`]: triangle meshes from OBJ, glTF and GLB; OBJ out.
 //! - [`GlbWriter`]: plain binary glTF 2.0 meshes (the posed hand).
 //! - [`write_atomic`]: every output is written to a temporary file and renamed into place,
 //!   so a reader never sees half a file and a failed run leaves the old one intact.
@@ -13,12 +16,21 @@
 
 mod atomic;
 mod error;
+mod example;
 mod glb;
+mod goals;
 mod mano_npz;
+mod mesh_file;
 mod pose;
 
 pub use atomic::write_atomic;
 pub use error::Error;
+pub use example::{ExampleGoals, example_goals_toml};
 pub use glb::{GlbWriter, MeshData, Rgba};
+pub use goals::{
+    DEFAULT_FPS, GenerateSpec, GoalsContext, GoalsErrorKind, GoalsFile, HandSpec, JointSpec, ObjectGenerator,
+    ObjectSpec, PartGoalSpec, PartSpec, RotationSpec, StageSpec, parse_goals, read_goals,
+};
 pub use mano_npz::{read_mano_npz, write_mano_npz};
+pub use mesh_file::{read_mesh, write_obj};
 pub use pose::read_pose_file;

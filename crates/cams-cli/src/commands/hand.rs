@@ -4,12 +4,13 @@ use std::io::Write;
 use std::process::ExitCode;
 
 use anyhow::Context;
-use cams_core::hand::{Hand, HandKind, HandModel, HandParams, Preset};
+use cams_core::hand::{Hand, HandKind, HandParams, Preset};
 use cams_core::mesh::vertex_normals;
 use cams_io::{GlbWriter, MeshData};
 
 use glam::DVec3;
 
+use super::shared::load_hand_model;
 use crate::cli::{GlobalArgs, HandArgs};
 use crate::exit::InputError;
 
@@ -17,13 +18,7 @@ use crate::exit::InputError;
 const HAND_COLOR: [f32; 4] = [0.87, 0.67, 0.55, 1.0];
 
 pub fn run(global: &GlobalArgs, args: &HandArgs) -> anyhow::Result<ExitCode> {
-    let model = match &args.mano {
-        Some(path) => {
-            let arrays = cams_io::read_mano_npz(path)?;
-            HandModel::from_mano(arrays).with_context(|| format!("{}", path.display()))?
-        }
-        None => HandModel::open(),
-    };
+    let model = load_hand_model(args.mano.as_deref())?;
     let hand: Hand = model.shaped(&args.betas).context("--betas")?;
     let params = match (&args.pose, &args.preset) {
         (Some(path), _) => cams_io::read_pose_file(path)?,

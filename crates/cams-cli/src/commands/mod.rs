@@ -1,6 +1,9 @@
 //! One module per command; each takes its parsed arguments and does the work.
 
+mod check;
+mod example;
 mod hand;
+mod shared;
 
 use std::process::ExitCode;
 
@@ -10,5 +13,7 @@ use crate::cli::{Cli, Command};
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Hand(args) => hand::run(&cli.global, &args),
+        Command::Check(args) => check::run(&cli.global, &args),
+        Command::Example(args) => example::run(&cli.global, &args),
     }
 }

@@ -1,0 +1,35 @@
+//! Pieces several commands use: loading the hand model, the built-in generator.
+
+use std::path::Path;
+
+use anyhow::Context;
+use cams_core::hand::HandModel;
+use cams_core::object::{ArticulatedObject, Category};
+
+/// The open hand, or a MANO model from an `.npz`.
+pub fn load_hand_model(mano: Option<&Path>) -> anyhow::Result<HandModel> {
+    match mano {
+        Some(path) => {
+            let arrays = cams_io::read_mano_npz(path)?;
+            Ok(HandModel::from_mano(arrays).with_context(|| format!("{}", path.display()))?)
+        }
+        None => Ok(HandModel::open()),
+    }
+}
+
+/// The built-in instances, with sizes kept to half the smallest to twice the largest of
+/// the category's range.
+pub fn generate(category: Category, seed: u64, size: Option<f64>) -> Result<ArticulatedObject, String> {
+    let [lo, hi] = cams_shapes::size_range(category);
+    if let Some(s) = size
+        && !(s >= 0.5 * lo && s <= 2.0 * hi)
+    {
+        return Err(format!(
+            "size {s} m is outside what a {} can be here ({:.3} to {:.3} m)",
+            category.name(),
+            0.5 * lo,
+            2.0 * hi
+        ));
+    }
+    Ok(cams_shapes::generate(category, seed, &cams_shapes::Overrides { size }))
+}

@@ -1,0 +1,254 @@
+//! Articulated objects: rigid parts with meshes, joined by joints into a tree.
+
+use std::fmt;
+
+use glam::DVec3;
+
+use super::category::Category;
+use super::rigid::Rigid;
+use crate::mesh::TriMesh;
+
+/// How a child part moves relative to its parent. Axes and pivots are in the parent's
+/// part frame.
+#[derive(Clone, Debug, PartialEq)]
+pub enum JointKind {
+    /// No relative motion.
+    Fixed,
+    /// Rotation about a line; the value is the angle in radians.
+    Revolute {
+        /// Unit axis (positive values rotate counter-clockwise about it).
+        axis: DVec3,
+        /// A point on the axis.
+        pivot: DVec3,
+        /// Lowest and highest angle, radians.
+        limits: [f64; 2],
+    },
+    /// Translation along an axis; the value is the distance in metres.
+    Prismatic {
+        /// Unit axis.
+        axis: DVec3,
+        /// Lowest and highest offset, metres.
+        limits: [f64; 2],
+    },
+}
+
+/// A joint from a parent part to a child part.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Joint {
+    /// Name, e.g. `hinge`.
+    pub name: String,
+    /// Index of the parent part.
+    pub parent: usize,
+    /// Index of the child part.
+    pub child: usize,
+    /// The motion it allows.
+    pub kind: JointKind,
+    /// The child's pose in the parent frame at joint value 0.
+    pub parent_from_child_rest: Rigid,
+}
+
+/// How far a relative pose may stray from a joint's motion and still count as on it.
+pub const JOINT_ANGLE_TOLERANCE: f64 = 1e-3;
+/// Translation counterpart of [`JOINT_ANGLE_TOLERANCE`], metres.
+pub const JOINT_DISTANCE_TOLERANCE: f64 = 1e-4;
+
+impl Joint {
+    /// The child's pose in the parent frame at joint value `value`.
+    pub fn parent_from_child(&self, value: f64) -> Rigid {
+        match &self.kind {
+            JointKind::Fixed => self.parent_from_child_rest,
+            JointKind::Revolute { axis, pivot, .. } => {
+                Rigid::about_axis(*axis, *pivot, value) * self.parent_from_child_rest
+            }
+            JointKind::Prismatic { axis, .. } => Rigid::from_translation(*axis * value) * self.parent_from_child_rest,
+        }
+    }
+
+    /// The value's allowed range (`[0, 0]` for a fixed joint).
+    pub fn limits(&self) -> [f64; 2] {
+        match &self.kind {
+            JointKind::Fixed => [0.0, 0.0],
+            JointKind::Revolute { limits, .. } | JointKind::Prismatic { limits, .. } => *limits,
+        }
+    }
+
+    /// The joint value that puts the child at `parent_from_child`, or how far that pose
+    /// is from any pose the joint allows (radians, metres).
+    pub fn value_of(&self, parent_from_child: &Rigid) -> Result<f64, (f64, f64)> {
+        // The motion the joint must explain, relative to the rest pose.
+        let motion = *parent_from_child * self.parent_from_child_rest.inverse();
+        let value = match &self.kind {
+            JointKind::Fixed => 0.0,
+            JointKind::Revolute { axis, .. } => {
+                let (a, angle) = motion.rotation.to_axis_angle();
+                let signed = if a.dot(*axis) >= 0.0 { angle } else { -angle };
+                // Wrap into (-pi, pi].
+                (signed + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+            }
+            JointKind::Prismatic { axis, .. } => motion.translation.dot(*axis),
+        };
+        let (angle, dist) = self.parent_from_child(value).distance(parent_from_child);
+        if angle <= JOINT_ANGLE_TOLERANCE && dist <= JOINT_DISTANCE_TOLERANCE {
+            Ok(value)
+        } else {
+            Err((angle, dist))
+        }
+    }
+}
+
+/// One rigid part: a name and a closed triangle mesh in the part's own frame, metres.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Part {
+    /// Name, e.g. `lid`.
+    pub name: String,
+    /// The surface, in the part frame.
+    pub mesh: TriMesh,
+}
+
+/// An object: parts joined into a tree by joints. Part 0 is the root; every other part
+/// is the child of exactly one joint whose parent comes earlier in the list.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArticulatedObject {
+    /// The category, when known.
+    pub category: Option<Category>,
+    /// Parts, root first.
+    pub parts: Vec<Part>,
+    /// One joint per non-root part.
+    pub joints: Vec<Joint>,
+}
+
+/// The configuration of an object: where its root is and its joint values.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ObjectState {
+    /// The root part's pose.
+    pub world_from_root: Rigid,
+    /// One value per joint, in [`ArticulatedObject::joints`] order (radians or metres).
+    pub joint_values: Vec<f64>,
+}
+
+/// An object whose structure cannot be used.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ObjectError {
+    /// The object has no parts.
+    NoParts,
+    /// A part's joint structure is wrong.
+    Joints(String),
+    /// A part's mesh is unusable.
+    Mesh {
+        /// The part.
+        part: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl fmt::Display for ObjectError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ObjectError::NoParts => write!(f, "the object has no parts"),
+            ObjectError::Joints(m) => write!(f, "joints: {m}"),
+            ObjectError::Mesh { part, message } => write!(f, "part `{part}`: {message}"),
+        }
+    }
+}
+
+impl std::error::Error for ObjectError {}
+
+impl ArticulatedObject {
+    /// Checks the structure: parts present, one joint per non-root part with an earlier
+    /// parent, unit axes, ordered limits, non-empty meshes.
+    pub fn validate(&self) -> Result<(), ObjectError> {
+        if self.parts.is_empty() {
+            return Err(ObjectError::NoParts);
+        }
+        if self.joints.len() != self.parts.len() - 1 {
+            return Err(ObjectError::Joints(format!(
+                "{} parts need {} joints, found {}",
+                self.parts.len(),
+                self.parts.len() - 1,
+                self.joints.len()
+            )));
+        }
+        let mut has_parent = vec![false; self.parts.len()];
+        for j in &self.joints {
+            if j.child == 0 || j.child >= self.parts.len() || j.parent >= j.child {
+                return Err(ObjectError::Joints(format!(
+                    "joint `{}` joins part {} to part {}: parents must come before children and part 0 is the root",
+                    j.name, j.parent, j.child
+                )));
+            }
+            if std::mem::replace(&mut has_parent[j.child], true) {
+                return Err(ObjectError::Joints(format!(
+                    "part `{}` has two joints",
+                    self.parts[j.child].name
+                )));
+            }
+            let (axis, limits) = match &j.kind {
+                JointKind::Fixed => (DVec3::X, [0.0, 0.0]),
+                JointKind::Revolute { axis, limits, .. } | JointKind::Prismatic { axis, limits } => (*axis, *limits),
+            };
+            let ordered = limits[0].partial_cmp(&limits[1]).is_some_and(|o| o.is_le());
+            if (axis.length() - 1.0).abs() > 1e-9 || !ordered {
+                return Err(ObjectError::Joints(format!(
+                    "joint `{}` needs a unit axis and limits low <= high",
+                    j.name
+                )));
+            }
+        }
+        for part in &self.parts {
+            if part.mesh.triangles.is_empty() {
+                return Err(ObjectError::Mesh {
+                    part: part.name.clone(),
+                    message: "has no triangles".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The joint whose child is `part`, if any.
+    pub fn joint_of(&self, part: usize) -> Option<(usize, &Joint)> {
+        self.joints.iter().enumerate().find(|(_, j)| j.child == part)
+    }
+
+    /// The index of a part by name.
+    pub fn part_index(&self, name: &str) -> Option<usize> {
+        self.parts.iter().position(|p| p.name == name)
+    }
+
+    /// The state with the root at `world_from_root` and every joint at 0 clamped into
+    /// its limits.
+    pub fn rest_state(&self, world_from_root: Rigid) -> ObjectState {
+        ObjectState {
+            world_from_root,
+            joint_values: self
+                .joints
+                .iter()
+                .map(|j| 0.0f64.clamp(j.limits()[0], j.limits()[1]))
+                .collect(),
+        }
+    }
+
+    /// Every part's world pose (`world_from_part`) in a state.
+    pub fn part_poses(&self, state: &ObjectState) -> Vec<Rigid> {
+        let mut poses = vec![state.world_from_root; self.parts.len()];
+        // Parents come before children, so one pass in order suffices.
+        let mut order: Vec<(usize, &Joint)> = self.joints.iter().enumerate().collect();
+        order.sort_by_key(|(_, j)| j.child);
+        for (i, j) in order {
+            poses[j.child] = poses[j.parent] * j.parent_from_child(state.joint_values[i]);
+        }
+        poses
+    }
+
+    /// Whether every joint value of a state is within its limits (with `tolerance`).
+    pub fn within_limits(&self, state: &ObjectState, tolerance: f64) -> Result<(), (usize, f64)> {
+        for (i, (j, v)) in self.joints.iter().zip(&state.joint_values).enumerate() {
+            let [lo, hi] = j.limits();
+            if *v < lo - tolerance || *v > hi + tolerance {
+                return Err((i, *v));
+            }
+        }
+        Ok(())
+    }
+}

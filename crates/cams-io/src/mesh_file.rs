@@ -1,0 +1,253 @@
+//! Triangle meshes from OBJ (tobj) and glTF / GLB (gltf) files, and OBJ output.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use cams_core::mesh::TriMesh;
+use glam::{DMat4, DVec3};
+
+use crate::{Error, write_atomic};
+
+/// Largest mesh file read, bytes (a part of a hand-held object needs far less).
+const MAX_MESH_BYTES: u64 = 512 << 20;
+
+/// Reads a triangle mesh from `.obj`, `.gltf` or `.glb`. Every object or primitive in
+/// the file is merged (glTF node transforms applied). Polygons that are not triangles,
+/// empty files and degenerate triangles are errors naming the face.
+pub fn read_mesh(path: &Path) -> Result<TriMesh, Error> {
+    let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
+    if meta.len() > MAX_MESH_BYTES {
+        return Err(Error::invalid(
+            path,
+            "file",
+            format!("is {} bytes, larger than a mesh cams reads", meta.len()),
+        ));
+    }
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .unwrap_or_default();
+    let mesh = match ext.as_str() {
+        "obj" => read_obj(path)?,
+        "gltf" | "glb" => read_gltf(path)?,
+        other => {
+            return Err(Error::invalid(
+                path,
+                "file name",
+                format!("unknown mesh format `.{other}` (expected .obj, .gltf or .glb)"),
+            ));
+        }
+    };
+    if let Some(defect) = mesh.defect() {
+        return Err(Error::invalid(path, "mesh", defect.to_string()));
+    }
+    Ok(mesh)
+}
+
+fn read_obj(path: &Path) -> Result<TriMesh, Error> {
+    let options = tobj::LoadOptions {
+        single_index: true,
+        triangulate: false,
+        ignore_points: true,
+        ignore_lines: true,
+    };
+    let (models, _materials) =
+        tobj::load_obj(path, &options).map_err(|e| Error::invalid(path, "OBJ", format!("cannot be read: {e}")))?;
+    let mut mesh = TriMesh::default();
+    let mut face_base = 0usize;
+    for model in &models {
+        let m = &model.mesh;
+        if let Some((i, n)) = m.face_arities.iter().enumerate().find(|(_, n)| **n != 3) {
+            return Err(Error::invalid(
+                path,
+                format!("face {}", face_base + i),
+                format!("has {n} vertices; cams needs triangles (triangulate the mesh on export)"),
+            ));
+        }
+        let base = mesh.vertices.len() as u32;
+        mesh.vertices
+            .extend(m.positions.chunks_exact(3).map(|p| DVec3::new(p[0], p[1], p[2])));
+        mesh.triangles.extend(
+            m.indices
+                .chunks_exact(3)
+                .map(|t| [t[0] + base, t[1] + base, t[2] + base]),
+        );
+        face_base += m.indices.len() / 3;
+    }
+    Ok(mesh)
+}
+
+fn read_gltf(path: &Path) -> Result<TriMesh, Error> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| Error::invalid(path, "glTF", e.to_string()))?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut buffers: Vec<Vec<u8>> = Vec::new();
+    for buffer in gltf.buffers() {
+        let data = match buffer.source() {
+            gltf::buffer::Source::Bin => gltf
+                .blob
+                .clone()
+                .ok_or_else(|| Error::invalid(path, "buffer 0", "the GLB has no binary chunk"))?,
+            gltf::buffer::Source::Uri(uri) if uri.starts_with("data:") => {
+                return Err(Error::invalid(
+                    path,
+                    format!("buffer {}", buffer.index()),
+                    "embedded data: URIs are not supported; export as .glb or with a separate .bin",
+                ));
+            }
+            gltf::buffer::Source::Uri(uri) => {
+                let file = dir.join(uri);
+                std::fs::read(&file).map_err(|e| Error::io(&file, e))?
+            }
+        };
+        if data.len() < buffer.length() {
+            return Err(Error::invalid(
+                path,
+                format!("buffer {}", buffer.index()),
+                format!("declares {} bytes but has {}", buffer.length(), data.len()),
+            ));
+        }
+        buffers.push(data);
+    }
+    let scene = gltf
+        .default_scene()
+        .or_else(|| gltf.scenes().next())
+        .ok_or_else(|| Error::invalid(path, "scenes", "the file has no scene"))?;
+    let mut mesh = TriMesh::default();
+    let mut stack: Vec<(gltf::Node, DMat4)> = scene.nodes().map(|n| (n, DMat4::IDENTITY)).collect();
+    let mut visited = 0usize;
+    while let Some((node, parent)) = stack.pop() {
+        visited += 1;
+        if visited > gltf.nodes().len() {
+            return Err(Error::invalid(path, "nodes", "the node hierarchy has a cycle"));
+        }
+        let local = DMat4::from_cols_array_2d(&node.transform().matrix().map(|c| c.map(f64::from)));
+        let world = parent * local;
+        if let Some(m) = node.mesh() {
+            for prim in m.primitives() {
+                let place = format!("mesh {} primitive {}", m.index(), prim.index());
+                if prim.mode() != gltf::mesh::Mode::Triangles {
+                    return Err(Error::invalid(
+                        path,
+                        place,
+                        format!("is {:?}, not triangles", prim.mode()),
+                    ));
+                }
+                let reader = prim.reader(|b| buffers.get(b.index()).map(|d| d.as_slice()));
+                let positions: Vec<DVec3> = reader
+                    .read_positions()
+                    .ok_or_else(|| Error::invalid(path, &place, "has no POSITION"))?
+                    .map(|p| world.transform_point3(DVec3::new(p[0] as f64, p[1] as f64, p[2] as f64)))
+                    .collect();
+                let indices: Vec<u32> = match reader.read_indices() {
+                    Some(ix) => ix.into_u32().collect(),
+                    None => (0..positions.len() as u32).collect(),
+                };
+                if !indices.len().is_multiple_of(3) {
+                    return Err(Error::invalid(path, place, "index count is not a multiple of 3"));
+                }
+                let base = mesh.vertices.len() as u32;
+                if let Some(bad) = indices.iter().find(|i| **i as usize >= positions.len()) {
+                    return Err(Error::invalid(
+                        path,
+                        place,
+                        format!("index {bad} is past the {} vertices", positions.len()),
+                    ));
+                }
+                // A mirroring transform flips the winding; keep triangles outward.
+                let flip = world.determinant() < 0.0;
+                mesh.vertices.extend(positions);
+                mesh.triangles.extend(indices.chunks_exact(3).map(|t| {
+                    if flip {
+                        [t[0] + base, t[2] + base, t[1] + base]
+                    } else {
+                        [t[0] + base, t[1] + base, t[2] + base]
+                    }
+                }));
+            }
+        }
+        stack.extend(node.children().map(|c| (c, world)));
+    }
+    Ok(mesh)
+}
+
+/// Writes a mesh as Wavefront OBJ (vertices and triangles, full precision), atomically.
+pub fn write_obj(path: &Path, mesh: &TriMesh, comment: &str) -> Result<(), Error> {
+    let mut text = String::with_capacity(mesh.vertices.len() * 40 + mesh.triangles.len() * 24);
+    for line in comment.lines() {
+        let _ = writeln!(text, "# {line}");
+    }
+    for v in &mesh.vertices {
+        let _ = writeln!(text, "v {} {} {}", v.x, v.y, v.z);
+    }
+    for t in &mesh.triangles {
+        let _ = writeln!(text, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1);
+    }
+    write_atomic(path, text.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tetra() -> TriMesh {
+        TriMesh::new(
+            vec![DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::Z],
+            vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+        )
+    }
+
+    #[test]
+    fn obj_round_trips() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.obj");
+        write_obj(&path, &tetra(), "a tetrahedron").unwrap();
+        // tobj renumbers vertices in order of use; the triangles' corners are the same.
+        let corners = |m: &TriMesh| -> Vec<[DVec3; 3]> {
+            m.triangles.iter().map(|t| t.map(|i| m.vertices[i as usize])).collect()
+        };
+        assert_eq!(corners(&read_mesh(&path).unwrap()), corners(&tetra()));
+    }
+
+    #[test]
+    fn bad_meshes_name_the_file_and_face() {
+        let dir = tempfile::tempdir().unwrap();
+        let quad = dir.path().join("quad.obj");
+        std::fs::write(&quad, "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 2 3 4\n").unwrap();
+        let e = read_mesh(&quad).unwrap_err().to_string();
+        assert!(e.contains("quad.obj: face 1: has 4 vertices"), "{e}");
+        let degenerate = dir.path().join("flat.obj");
+        std::fs::write(&degenerate, "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n").unwrap();
+        let e = read_mesh(&degenerate).unwrap_err().to_string();
+        assert!(e.contains("face 0 is degenerate"), "{e}");
+        let empty = dir.path().join("empty.obj");
+        std::fs::write(&empty, "# nothing\n").unwrap();
+        assert!(read_mesh(&empty).unwrap_err().to_string().contains("no triangles"));
+        let e = read_mesh(&dir.path().join("missing.obj")).unwrap_err();
+        assert!(e.is_input_error() && e.to_string().contains("missing.obj"));
+        let garbage = dir.path().join("junk.glb");
+        std::fs::write(&garbage, b"glTF\x02\x00\x00\x00junk").unwrap();
+        assert!(read_mesh(&garbage).unwrap_err().to_string().contains("junk.glb"));
+    }
+
+    #[test]
+    fn glb_meshes_read_back() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.glb");
+        let t = tetra();
+        let pos: Vec<[f32; 3]> = t.vertices.iter().map(|v| v.as_vec3().to_array()).collect();
+        let mut w = crate::GlbWriter::new();
+        w.add_mesh(&crate::MeshData {
+            name: "t",
+            positions: &pos,
+            normals: &[[0.0, 0.0, 1.0]; 4],
+            triangles: &t.triangles,
+            color: [1.0; 4],
+        });
+        std::fs::write(&path, w.finish().unwrap()).unwrap();
+        let back = read_mesh(&path).unwrap();
+        assert_eq!(back.triangles, t.triangles);
+        assert_eq!(back.vertices, t.vertices);
+    }
+}

@@ -1,0 +1,118 @@
+//! End to end: `cams example` writes goals that `cams check` accepts; the shipped
+//! examples are current; bad goals exit with code 2 and a one-line message.
+
+mod support;
+
+use std::path::Path;
+
+use support::{cams, ok, root};
+
+const CATEGORIES: [&str; 5] = ["laptop", "bucket", "scissors", "pliers", "kettle"];
+
+#[test]
+fn example_then_check_for_every_category() {
+    let dir = tempfile::tempdir().unwrap();
+    for category in CATEGORIES {
+        let out = format!("{category}-example");
+        ok(&cams(dir.path(), &["example", category, "--seed", "3", "--out", &out]));
+        let goals = format!("{out}/goals.toml");
+        let summary = ok(&cams(dir.path(), &["check", &goals]));
+        assert!(
+            summary.contains(category) && summary.trim_end().ends_with("ok"),
+            "{summary}"
+        );
+        let json = ok(&cams(dir.path(), &["check", "--json", &goals]));
+        let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
+        assert_eq!(v["category"], category);
+        assert!(v["frames"].as_u64().unwrap() > 30);
+    }
+}
+
+#[test]
+fn an_example_with_meshes_checks_and_nothing_is_overwritten() {
+    let dir = tempfile::tempdir().unwrap();
+    ok(&cams(dir.path(), &["example", "laptop", "--meshes", "--out", "tmp"]));
+    assert!(dir.path().join("tmp/lid.obj").exists());
+    let summary = ok(&cams(dir.path(), &["check", "tmp/goals.toml"]));
+    assert!(summary.contains("meshes base.obj, lid.obj"), "{summary}");
+    // A second run refuses to replace the user's files.
+    std::fs::write(dir.path().join("tmp/goals.toml"), "# mine").unwrap();
+    let out = cams(dir.path(), &["example", "laptop", "--out", "tmp"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join("tmp/goals.toml")).unwrap(),
+        "# mine"
+    );
+    ok(&cams(
+        dir.path(),
+        &["example", "laptop", "--out", "tmp", "--force", "-q"],
+    ));
+}
+
+#[test]
+fn the_shipped_examples_are_what_cams_example_writes() {
+    let dir = tempfile::tempdir().unwrap();
+    for category in CATEGORIES {
+        let shipped = root().join("assets/examples").join(category).join("goals.toml");
+        let text = std::fs::read_to_string(&shipped).unwrap_or_else(|e| panic!("{}: {e}", shipped.display()));
+        let seed = text
+            .lines()
+            .find_map(|l| l.strip_prefix("generate = { seed = "))
+            .and_then(|r| r.trim_end_matches(" }").parse::<u64>().ok())
+            .expect("a generated instance");
+        ok(&cams(
+            dir.path(),
+            &["example", category, "--seed", &seed.to_string(), "--out", category],
+        ));
+        let fresh = std::fs::read_to_string(dir.path().join(category).join("goals.toml")).unwrap();
+        assert_eq!(
+            text, fresh,
+            "assets/examples/{category}/goals.toml is stale: rerun `cams example`"
+        );
+        ok(&cams(dir.path(), &["check", "-q", shipped.to_str().unwrap()]));
+    }
+}
+
+fn write(dir: &Path, name: &str, text: &str) {
+    std::fs::write(dir.join(name), text).unwrap();
+}
+
+#[test]
+fn bad_goals_exit_2_with_the_file_line_and_key() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&cams(d, &["example", "laptop", "--out", "."]));
+    let good = std::fs::read_to_string(d.join("goals.toml")).unwrap();
+    let cases = [
+        ("syntax.toml", good.replace("fps = 30", "fps = = 30"), "line 5"),
+        ("typo.toml", good.replace("duration_secs = 1.5", "duraton_secs = 1.5"), "did you mean `duration_secs`"),
+        ("nan.toml", good.replace("fps = 30", "fps = nan"), "`fps`: must be a finite number"),
+        ("limit.toml", good.replace("angle_deg = 108.0", "angle_deg = 200"), "beyond joint `hinge`'s limits"),
+        ("negative.toml", good.replace("duration_secs = 1.0", "duration_secs = -1.0"), "must be positive"),
+        ("mesh.toml", good.replace("generate = { seed = 0 }", "[[object.part]]\nname = \"base\"\nmesh = \"missing.obj\"\n[[object.part]]\nname = \"lid\"\nmesh = \"missing.obj\""), "missing.obj"),
+        ("category.toml", good.replace("category = \"laptop\"", "category = \"bucket\""), "has no part `lid`"),
+    ];
+    for (name, text, needle) in cases {
+        assert_ne!(text, good, "{name}: the replacement must apply");
+        write(d, name, &text);
+        let out = cams(d, &["check", name]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {err}");
+        assert_eq!(err.lines().count(), 1, "{name}: {err}");
+        assert!(err.contains(name) && err.contains("line "), "{name}: {err}");
+        assert!(err.contains(needle), "{name}: `{needle}` not in {err}");
+        assert!(!err.contains("panicked"), "{name}: {err}");
+    }
+    let out = cams(d, &["check", "nothere.toml"]);
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn the_readme_shows_the_shipped_laptop_goals() {
+    let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
+    let laptop = std::fs::read_to_string(root().join("assets/examples/laptop/goals.toml")).unwrap();
+    assert!(
+        readme.contains(laptop.trim_end()),
+        "README.md's laptop goals.toml is stale"
+    );
+}
