@@ -70,9 +70,14 @@ pub fn validate_gltf(files: &[&Path]) -> Option<Vec<serde_json::Value>> {
 
 /// Runs a Python cross-check script from tools/ if numpy is available.
 pub fn python_check(script: &str, args: &[&Path]) -> Option<Output> {
+    python_check_with(script, args, &["numpy"])
+}
+
+/// Runs a Python cross-check script from tools/ if the given modules import.
+pub fn python_check_with(script: &str, args: &[&Path], modules: &[&str]) -> Option<Output> {
     let mut probe = Command::new("python3");
-    probe.args(["-c", "import numpy"]);
-    if !have("python3 with numpy", &mut probe) {
+    probe.args(["-c", &format!("import {}", modules.join(", "))]);
+    if !have(&format!("python3 with {}", modules.join(", ")), &mut probe) {
         return None;
     }
     Some(

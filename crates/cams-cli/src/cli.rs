@@ -36,6 +36,30 @@ pub enum Command {
     Check(CheckArgs),
     /// Write a ready-to-run goals.toml for a category's default task.
     Example(ExampleArgs),
+    /// Play a goals file's object trajectory with the hand riding on a part, as an
+    /// animated .glb (a sequence without synthesis, for tests and for looking).
+    Replay(ReplayArgs),
+}
+
+/// `cams replay`.
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The goals file.
+    pub goals: PathBuf,
+    /// Where to write the animated .glb.
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// The part the hand rides with (keeping its frame-0 pose relative to it); default:
+    /// the category's moving part, or the root of a rigid object.
+    #[arg(long)]
+    pub attach: Option<String>,
+    /// Also write MANO parameters as .npz or .json (hand_pose, hand_trans, obj_traj,
+    /// fps, part_names, keypoints).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    /// A MANO model (.npz); default: the open hand.
+    #[arg(long)]
+    pub mano: Option<PathBuf>,
 }
 
 /// `cams check`.

@@ -8,6 +8,7 @@
 //! - [`object`]: rigid and articulated objects (parts, joints), the five categories,
 //!   NPCS canonicalization.
 //! - [`request`]: the validated synthesis request (object, goals, initial hand, trajectory).
+//! - [`sequence`]: the result: a hand-object manipulation sequence, frame by frame.
 //! - [`mesh`]: triangle meshes and their facts (topology, volume, normals, defects).
 //! - [`so3`]: axis-angle rotations and their derivatives.
 //!
@@ -17,6 +18,7 @@ pub mod hand;
 pub mod mesh;
 pub mod object;
 pub mod request;
+pub mod sequence;
 pub mod so3;
 
 /// The README's Rust examples, compiled and run as doctests so the README stays true.

@@ -1,4 +1,5 @@
-//! Binary glTF 2.0 output of plain (unanimated) meshes.
+//! Binary glTF 2.0 output: a small builder over gltf-json (buffers, accessors, meshes,
+//! materials, nodes) that the plain-mesh writer and the animated sequence writer share.
 
 use std::borrow::Cow;
 use std::collections::BTreeMap;
@@ -25,11 +26,24 @@ pub struct MeshData<'a> {
     pub color: Rgba,
 }
 
+/// Skinning attributes for a mesh: up to four (joint, weight) pairs per vertex.
+#[derive(Clone, Debug)]
+pub(crate) struct SkinAttributes<'a> {
+    /// Joint indices into the skin's joint list.
+    pub joints: &'a [[u8; 4]],
+    /// Weights summing to one.
+    pub weights: &'a [[f32; 4]],
+}
+
 /// glTF requires buffer views to start on 4-byte boundaries.
 fn pad_to_4(bin: &mut Vec<u8>) {
     while !bin.len().is_multiple_of(4) {
         bin.push(0);
     }
+}
+
+fn le_bytes<T: Copy, const N: usize>(values: &[T], to: impl Fn(T) -> [u8; N]) -> Vec<u8> {
+    values.iter().flat_map(|v| to(*v)).collect()
 }
 
 /// Collects meshes into one binary glTF file (one buffer, one scene, a node per mesh).
@@ -50,9 +64,12 @@ fn pad_to_4(bin: &mut Vec<u8>) {
 /// ```
 #[derive(Default)]
 pub struct GlbWriter {
-    root: json::Root,
+    pub(crate) root: json::Root,
     bin: Vec<u8>,
-    nodes: Vec<json::Index<json::Node>>,
+    /// The scene's root nodes.
+    pub(crate) scene_nodes: Vec<json::Index<json::Node>>,
+    /// Raw JSON for the scene's `extras`.
+    pub(crate) scene_extras: Option<String>,
 }
 
 impl GlbWriter {
@@ -62,12 +79,15 @@ impl GlbWriter {
         root.asset.generator = Some(format!("cams {}", env!("CARGO_PKG_VERSION")));
         Self {
             root,
-            bin: Vec::new(),
-            nodes: Vec::new(),
+            ..Default::default()
         }
     }
 
-    fn view(&mut self, bytes: &[u8], target: json::buffer::Target) -> json::Index<json::buffer::View> {
+    pub(crate) fn view(
+        &mut self,
+        bytes: &[u8],
+        target: Option<json::buffer::Target>,
+    ) -> json::Index<json::buffer::View> {
         pad_to_4(&mut self.bin);
         let offset = self.bin.len();
         self.bin.extend_from_slice(bytes);
@@ -79,7 +99,7 @@ impl GlbWriter {
             extensions: None,
             extras: Default::default(),
             name: None,
-            target: Some(Valid(target)),
+            target: target.map(Valid),
         })
     }
 
@@ -111,32 +131,56 @@ impl GlbWriter {
         })
     }
 
-    /// Adds a mesh as its own node.
-    pub fn add_mesh(&mut self, mesh: &MeshData<'_>) {
-        use json::accessor::{ComponentType, Type};
-        let mut lo = [f32::INFINITY; 3];
-        let mut hi = [f32::NEG_INFINITY; 3];
-        for p in mesh.positions {
-            for a in 0..3 {
-                lo[a] = lo[a].min(p[a]);
-                hi[a] = hi[a].max(p[a]);
+    /// A float accessor of `components`-wide elements (`type_` must match), with
+    /// per-component bounds when `bounds` (positions and animation inputs need them).
+    pub(crate) fn float_accessor(
+        &mut self,
+        values: &[f32],
+        type_: json::accessor::Type,
+        components: usize,
+        target: Option<json::buffer::Target>,
+        bounds: bool,
+    ) -> json::Index<json::Accessor> {
+        let count = values.len() / components;
+        let minmax = bounds.then(|| {
+            let mut lo = vec![f32::INFINITY; components];
+            let mut hi = vec![f32::NEG_INFINITY; components];
+            for chunk in values.chunks_exact(components) {
+                for (c, v) in chunk.iter().enumerate() {
+                    lo[c] = lo[c].min(*v);
+                    hi[c] = hi[c].max(*v);
+                }
             }
-        }
-        let pos_bytes: Vec<u8> = mesh.positions.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
-        let nrm_bytes: Vec<u8> = mesh.normals.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
-        let idx_bytes: Vec<u8> = mesh.triangles.iter().flatten().flat_map(|v| v.to_le_bytes()).collect();
-        let target = json::buffer::Target::ArrayBuffer;
-        let pos_view = self.view(&pos_bytes, target);
-        let positions = self.accessor(
-            pos_view,
-            mesh.positions.len(),
-            ComponentType::F32,
-            Type::Vec3,
-            Some((lo.to_vec(), hi.to_vec())),
+            (lo, hi)
+        });
+        let view = self.view(&le_bytes(values, f32::to_le_bytes), target);
+        self.accessor(view, count, json::accessor::ComponentType::F32, type_, minmax)
+    }
+
+    /// A material with a base colour.
+    pub(crate) fn material(&mut self, name: &str, color: Rgba) -> json::Index<json::Material> {
+        self.root.push(json::Material {
+            name: Some(name.to_string()),
+            pbr_metallic_roughness: json::material::PbrMetallicRoughness {
+                base_color_factor: json::material::PbrBaseColorFactor(color),
+                metallic_factor: json::material::StrengthFactor(0.0),
+                roughness_factor: json::material::StrengthFactor(0.7),
+                ..Default::default()
+            },
+            ..Default::default()
+        })
+    }
+
+    /// A triangle mesh (with skinning attributes when given).
+    pub(crate) fn mesh(&mut self, mesh: &MeshData<'_>, skin: Option<&SkinAttributes<'_>>) -> json::Index<json::Mesh> {
+        use json::accessor::{ComponentType, Type};
+        let target = Some(json::buffer::Target::ArrayBuffer);
+        let positions = self.float_accessor(mesh.positions.as_flattened(), Type::Vec3, 3, target, true);
+        let normals = self.float_accessor(mesh.normals.as_flattened(), Type::Vec3, 3, target, false);
+        let idx_view = self.view(
+            &le_bytes(mesh.triangles.as_flattened(), u32::to_le_bytes),
+            Some(json::buffer::Target::ElementArrayBuffer),
         );
-        let nrm_view = self.view(&nrm_bytes, target);
-        let normals = self.accessor(nrm_view, mesh.normals.len(), ComponentType::F32, Type::Vec3, None);
-        let idx_view = self.view(&idx_bytes, json::buffer::Target::ElementArrayBuffer);
         let indices = self.accessor(
             idx_view,
             mesh.triangles.len() * 3,
@@ -144,21 +188,18 @@ impl GlbWriter {
             Type::Scalar,
             None,
         );
-
-        let material = self.root.push(json::Material {
-            name: Some(format!("{}-material", mesh.name)),
-            pbr_metallic_roughness: json::material::PbrMetallicRoughness {
-                base_color_factor: json::material::PbrBaseColorFactor(mesh.color),
-                metallic_factor: json::material::StrengthFactor(0.0),
-                roughness_factor: json::material::StrengthFactor(0.7),
-                ..Default::default()
-            },
-            ..Default::default()
-        });
+        let material = self.material(&format!("{}-material", mesh.name), mesh.color);
         let mut attributes = BTreeMap::new();
         attributes.insert(Valid(json::mesh::Semantic::Positions), positions);
         attributes.insert(Valid(json::mesh::Semantic::Normals), normals);
-        let mesh_index = self.root.push(json::Mesh {
+        if let Some(skin) = skin {
+            let joints_view = self.view(skin.joints.as_flattened(), target);
+            let joints = self.accessor(joints_view, skin.joints.len(), ComponentType::U8, Type::Vec4, None);
+            let weights = self.float_accessor(skin.weights.as_flattened(), Type::Vec4, 4, target, false);
+            attributes.insert(Valid(json::mesh::Semantic::Joints(0)), joints);
+            attributes.insert(Valid(json::mesh::Semantic::Weights(0)), weights);
+        }
+        self.root.push(json::Mesh {
             extensions: None,
             extras: Default::default(),
             name: Some(mesh.name.to_string()),
@@ -172,13 +213,18 @@ impl GlbWriter {
                 targets: None,
             }],
             weights: None,
-        });
+        })
+    }
+
+    /// Adds a mesh as its own root node.
+    pub fn add_mesh(&mut self, mesh: &MeshData<'_>) {
+        let mesh_index = self.mesh(mesh, None);
         let node = self.root.push(json::Node {
             mesh: Some(mesh_index),
             name: Some(mesh.name.to_string()),
             ..Default::default()
         });
-        self.nodes.push(node);
+        self.scene_nodes.push(node);
     }
 
     /// The finished `.glb` bytes.
@@ -191,11 +237,15 @@ impl GlbWriter {
             name: None,
             uri: None,
         });
+        let extras = match self.scene_extras.take() {
+            Some(text) => Some(json::extras::RawValue::from_string(text).map_err(|e| e.to_string())?),
+            None => None,
+        };
         let scene = self.root.push(json::Scene {
             extensions: None,
-            extras: Default::default(),
+            extras,
             name: Some("cams".into()),
-            nodes: self.nodes.clone(),
+            nodes: self.scene_nodes.clone(),
         });
         self.root.scene = Some(scene);
         let json = json::serialize::to_vec(&self.root).map_err(|e| e.to_string())?;

@@ -7,6 +7,9 @@
 //! - [`read_goals`]: `goals.toml` parsed into [`GoalsFile`] and validated once into
 //!   [`cams_core::request::SynthRequest`].
 //! - [`read_mesh`] / [`write_obj`]: triangle meshes from OBJ, glTF and GLB; OBJ out.
+//! - [`write_sequence_glb`] / [`read_sequence_glb`]: manipulation sequences as animated,
+//!   skinned glTF that reads back bit for bit; [`write_params`]: MANO parameters as
+//!   `.npz` / `.json`.
 //! - [`GlbWriter`]: plain binary glTF 2.0 meshes (the posed hand).
 //! - [`write_atomic`]: every output is written to a temporary file and renamed into place,
 //!   so a reader never sees half a file and a failed run leaves the old one intact.
@@ -22,6 +25,7 @@ mod goals;
 mod mano_npz;
 mod mesh_file;
 mod pose;
+mod sequence;
 
 pub use atomic::write_atomic;
 pub use error::Error;
@@ -34,3 +38,4 @@ pub use goals::{
 pub use mano_npz::{read_mano_npz, write_mano_npz};
 pub use mesh_file::{read_mesh, write_obj};
 pub use pose::read_pose_file;
+pub use sequence::{parse_sequence_glb, read_sequence_glb, sequence_glb, write_params, write_sequence_glb};

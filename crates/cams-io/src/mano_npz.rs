@@ -402,8 +402,17 @@ pub fn write_mano_npz(path: &Path, arrays: &ManoArrays) -> Result<(), Error> {
     if let Some(tips) = &arrays.tip_vertices {
         entries.push(("tip_vertices", npy_bytes(&[5], tips).map_err(enc)?));
     }
+    write_npz(path, entries)
+}
+
+/// Writes named `.npy` payloads as an `.npz` (stored, fixed timestamps so the bytes are
+/// the same every run), atomically.
+pub(crate) fn write_npz(path: &Path, entries: Vec<(&str, Vec<u8>)>) -> Result<(), Error> {
+    let enc = |e: std::io::Error| Error::Encode {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    };
     let mut zip = zip::ZipWriter::new(Cursor::new(Vec::new()));
-    // A fixed timestamp keeps the bytes identical from run to run.
     let options = zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Stored)
         .last_modified_time(zip::DateTime::default())

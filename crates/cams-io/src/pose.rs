@@ -40,7 +40,7 @@ mod tests {
             pose.join(", ")
         ));
         let p = read_pose_file(&path).unwrap();
-        assert_eq!(p.pose[47], 0.47);
+        assert_eq!(p.pose[47], 47.0 * 0.01, "numbers read back exactly");
         assert_eq!(p.wrist.z, 0.3);
     }
 

@@ -3,6 +3,7 @@
 mod check;
 mod example;
 mod hand;
+mod replay;
 mod shared;
 
 use std::process::ExitCode;
@@ -15,5 +16,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Hand(args) => hand::run(&cli.global, &args),
         Command::Check(args) => check::run(&cli.global, &args),
         Command::Example(args) => example::run(&cli.global, &args),
+        Command::Replay(args) => replay::run(&cli.global, &args),
     }
 }

@@ -1,0 +1,138 @@
+//! Sequences as .glb: every category round-trips bit for bit; other and broken files are
+//! refused with an error, never a panic.
+
+use std::path::Path;
+
+use cams_core::hand::{Hand, Preset};
+use cams_core::object::{Category, GoalSequence, ObjectTrajectory, Rigid};
+use cams_core::request::default_initial_hand;
+use cams_core::sequence::{ManipulationSequence, ride_with};
+use cams_io::{GlbWriter, MeshData, parse_sequence_glb, sequence_glb};
+
+fn sequence(category: Category, seed: u64) -> (ManipulationSequence, Hand) {
+    let hand = Hand::open();
+    let object = cams_shapes::generate(category, seed, &cams_shapes::Overrides::default());
+    let start = object.rest_state(Rigid::IDENTITY);
+    let goals = GoalSequence::category_default(category, start.clone());
+    let trajectory = ObjectTrajectory::new(&goals, 24.0).unwrap();
+    let initial = default_initial_hand(&object, &start, hand.anatomical_frames(), Preset::Pinch);
+    let part = category.info().moving_part.unwrap_or(0);
+    let inv = object.part_poses(&start)[part].inverse();
+    let params = trajectory
+        .states
+        .iter()
+        .map(|s| ride_with(&initial, &inv, &object.part_poses(s)[part]))
+        .collect();
+    let stages = goals
+        .stages
+        .iter()
+        .zip(&trajectory.stage_end_frames)
+        .map(|(s, e)| (s.name.clone(), *e))
+        .collect();
+    let mut seq = ManipulationSequence::new(
+        24.0,
+        Some(category),
+        &hand,
+        Vec::new(),
+        params,
+        object,
+        trajectory.states.clone(),
+        stages,
+    )
+    .unwrap();
+    // Exercise the optional data too.
+    let n = seq.num_frames();
+    seq.contacts[n / 2] = [true, false, true, false, false];
+    seq.frame_metrics
+        .insert("penetration_percent".into(), (0..n).map(|i| i as f64 / 7.0).collect());
+    seq.summary_metrics.insert("contact_movement".into(), 0.1 + 0.2);
+    (seq, hand)
+}
+
+#[test]
+fn every_category_round_trips_bit_for_bit() {
+    for category in Category::ALL {
+        let (seq, hand) = sequence(category, 5);
+        let bytes = sequence_glb(&seq, &hand).unwrap();
+        let back = parse_sequence_glb(&bytes, Path::new("seq.glb")).unwrap();
+        assert_eq!(back, seq, "{}", category.name());
+        // Deterministic bytes.
+        assert_eq!(sequence_glb(&seq, &hand).unwrap(), bytes);
+    }
+}
+
+#[test]
+fn the_glb_animates_named_nodes_with_one_key_per_frame() {
+    let (seq, hand) = sequence(Category::Laptop, 1);
+    let bytes = sequence_glb(&seq, &hand).unwrap();
+    let gltf = gltf::Gltf::from_slice(&bytes).unwrap();
+    let names: Vec<&str> = gltf.nodes().filter_map(|n| n.name()).collect();
+    for name in ["hand", "wrist", "index1", "thumb3", "base", "lid"] {
+        assert!(names.contains(&name), "{name} in {names:?}");
+    }
+    // The lid hangs under the base.
+    let base = gltf.nodes().find(|n| n.name() == Some("base")).unwrap();
+    assert!(base.children().any(|c| c.name() == Some("lid")));
+    let anim = gltf.animations().next().unwrap();
+    assert_eq!(gltf.animations().count(), 1);
+    for channel in anim.channels() {
+        assert_eq!(channel.sampler().input().count(), seq.num_frames());
+    }
+    // Wrist translation + 16 rotations + 2 per part.
+    assert_eq!(anim.channels().count(), 1 + 16 + 2 * 2);
+    let skin = gltf.skins().next().unwrap();
+    assert_eq!(skin.joints().count(), 16);
+}
+
+fn error_of(bytes: &[u8]) -> String {
+    let Err(err) = parse_sequence_glb(bytes, Path::new("bad.glb")) else {
+        panic!("a broken file was accepted");
+    };
+    assert!(err.is_input_error());
+    let text = err.to_string();
+    assert!(text.starts_with("bad.glb: ") && !text.contains('\n'), "{text}");
+    text
+}
+
+#[test]
+fn other_and_broken_files_are_refused() {
+    let (seq, hand) = sequence(Category::Kettle, 2);
+    let bytes = sequence_glb(&seq, &hand).unwrap();
+    // Truncated anywhere.
+    for cut in [0, 11, 40, bytes.len() / 3, bytes.len() - 5] {
+        error_of(&bytes[..cut]);
+    }
+    // A glTF that is not a cams sequence.
+    let mut plain = GlbWriter::new();
+    plain.add_mesh(&MeshData {
+        name: "tri",
+        positions: &[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]],
+        normals: &[[0.0, 0.0, 1.0]; 3],
+        triangles: &[[0, 1, 2]],
+        color: [1.0; 4],
+    });
+    assert!(error_of(&plain.finish().unwrap()).contains("not a cams sequence"));
+    // Tampered data inside the extras: counts that do not match, a hostile frame count,
+    // indices past the end. Replacements keep the length (padded with JSON spaces), so
+    // the GLB container stays valid and the cams data itself must be caught.
+    let frames = format!("\"frames\":{}", seq.num_frames());
+    for (from, to, needle) in [
+        (frames.as_str(), "\"frames\":3", "hand_params"),
+        (frames.as_str(), "\"frames\":99", "hand_params"),
+        ("\"format\":\"cams-sequence\"", "\"format\":\"cams-sequenci\"", "format"),
+        ("\"model\":\"open\"", "\"model\":\"opem\"", "unknown hand model"),
+        ("\"fps\":24.0", "\"fps\":-1.0", "fps"),
+    ] {
+        let at = bytes
+            .windows(from.len())
+            .position(|w| w == from.as_bytes())
+            .unwrap_or_else(|| panic!("{from}"));
+        let mut patched = to.as_bytes().to_vec();
+        patched.resize(from.len(), b' ');
+        let mut tampered = bytes.clone();
+        tampered[at..at + from.len()].copy_from_slice(&patched);
+        let e = error_of(&tampered);
+        assert!(e.contains(needle), "`{needle}` not in {e}");
+    }
+    error_of(b"not a glb at all");
+}
