@@ -39,6 +39,22 @@ pub enum Command {
     /// Play a goals file's object trajectory with the hand riding on a part, as an
     /// animated .glb (a sequence without synthesis, for tests and for looking).
     Replay(ReplayArgs),
+    /// Score a sequence (.glb written by cams): penetration, contact-movement and
+    /// articulation consistency.
+    Eval(EvalArgs),
+}
+
+/// `cams eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// The sequence.
+    pub sequence: PathBuf,
+    /// The MANO model (.npz) the sequence was made with, when it was not the open hand.
+    #[arg(long)]
+    pub mano: Option<PathBuf>,
+    /// Also print the per-frame table.
+    #[arg(long)]
+    pub frames: bool,
 }
 
 /// `cams replay`.

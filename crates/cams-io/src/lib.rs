@@ -38,4 +38,4 @@ pub use goals::{
 pub use mano_npz::{read_mano_npz, write_mano_npz};
 pub use mesh_file::{read_mesh, write_obj};
 pub use pose::read_pose_file;
-pub use sequence::{parse_sequence_glb, read_sequence_glb, sequence_glb, write_params, write_sequence_glb};
+pub use sequence::{HAND_COLOR, parse_sequence_glb, read_sequence_glb, sequence_glb, write_params, write_sequence_glb};

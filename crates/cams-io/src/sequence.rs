@@ -38,8 +38,8 @@ use serde::{Deserialize, Serialize};
 use crate::glb::{GlbWriter, MeshData, SkinAttributes};
 use crate::{Error, write_atomic};
 
-/// The hand's material colour (skin) and the object's (blue-grey), so they read apart.
-const HAND_COLOR: [f32; 4] = [0.87, 0.67, 0.55, 1.0];
+/// The hand's material colour (skin); the object's is blue-grey, so they read apart.
+pub const HAND_COLOR: [f32; 4] = [0.87, 0.67, 0.55, 1.0];
 const OBJECT_COLOR: [f32; 4] = [0.45, 0.55, 0.68, 1.0];
 /// The `format` tag in the extras.
 const FORMAT: &str = "cams-sequence";

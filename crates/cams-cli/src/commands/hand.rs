@@ -6,16 +6,13 @@ use std::process::ExitCode;
 use anyhow::Context;
 use cams_core::hand::{Hand, HandKind, HandParams, Preset};
 use cams_core::mesh::vertex_normals;
-use cams_io::{GlbWriter, MeshData};
+use cams_io::{GlbWriter, HAND_COLOR, MeshData};
 
 use glam::DVec3;
 
 use super::shared::load_hand_model;
 use crate::cli::{GlobalArgs, HandArgs};
 use crate::exit::InputError;
-
-/// Skin tone for the hand's material.
-const HAND_COLOR: [f32; 4] = [0.87, 0.67, 0.55, 1.0];
 
 pub fn run(global: &GlobalArgs, args: &HandArgs) -> anyhow::Result<ExitCode> {
     let model = load_hand_model(args.mano.as_deref())?;

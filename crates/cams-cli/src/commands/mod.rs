@@ -1,6 +1,7 @@
 //! One module per command; each takes its parsed arguments and does the work.
 
 mod check;
+mod eval;
 mod example;
 mod hand;
 mod replay;
@@ -17,5 +18,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Check(args) => check::run(&cli.global, &args),
         Command::Example(args) => example::run(&cli.global, &args),
         Command::Replay(args) => replay::run(&cli.global, &args),
+        Command::Eval(args) => eval::run(&cli.global, &args),
     }
 }

@@ -1,0 +1,132 @@
+//! Query throughput on a ~10k-triangle closed mesh, 100k fixed points within 2 cm of its
+//! surface, single thread: cams-geom against parry3d's `project_local_point` on the
+//! same points, and against brute force on a subset.
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use std::hint::black_box;
+
+use cams_geom::{ClosestPoint, MeshBvh, QueryScratch};
+use criterion::{Criterion, Throughput, criterion_main};
+use glam::DVec3;
+use parry3d::query::PointQuery;
+
+const POINTS: usize = 100_000;
+const BRUTE_POINTS: usize = 200;
+
+fn setup() -> (cams_core::mesh::TriMesh, Vec<DVec3>) {
+    // 9800 triangles, about 0.3 m across (a kettle's size).
+    let mesh = common::bumpy_sphere(DVec3::new(0.02, 0.15, -0.01), 0.15, 50, 100, 0.1);
+    let mut rng = common::Rng::new(7);
+    let points = (0..POINTS)
+        .map(|_| {
+            let (s, n) = common::surface_point(&mesh, &mut rng);
+            s + n * rng.range(-0.02, 0.02) + rng.direction() * rng.range(0.0, 0.002)
+        })
+        .collect();
+    (mesh, points)
+}
+
+fn queries(c: &mut Criterion) {
+    let (mesh, points) = setup();
+    let bvh = MeshBvh::new(&mesh);
+    let parry_mesh = parry3d::shape::TriMesh::with_flags(
+        mesh.vertices
+            .iter()
+            .map(|v| parry3d::math::Vector::from_array(v.as_vec3().to_array()))
+            .collect(),
+        mesh.triangles.clone(),
+        parry3d::shape::TriMeshFlags::ORIENTED,
+    )
+    .expect("parry accepts the mesh");
+    let parry_points: Vec<parry3d::math::Vector> = points
+        .iter()
+        .map(|p| parry3d::math::Vector::from_array(p.as_vec3().to_array()))
+        .collect();
+
+    let mut g = c.benchmark_group("queries_100k_near_10k_tris");
+    g.sample_size(10);
+    g.warm_up_time(std::time::Duration::from_millis(500));
+    g.measurement_time(std::time::Duration::from_secs(2));
+    g.throughput(Throughput::Elements(POINTS as u64));
+
+    g.bench_function("cams_geom/closest_point", |b| {
+        b.iter(|| {
+            for p in &points {
+                black_box(bvh.closest_point(*p));
+            }
+        })
+    });
+    let mut scratch = QueryScratch::default();
+    let mut closest: Vec<Option<ClosestPoint>> = vec![None; POINTS];
+    g.bench_function("cams_geom/closest_points_batched", |b| {
+        b.iter(|| bvh.closest_points(&points, f64::INFINITY, &mut scratch, &mut closest))
+    });
+    g.bench_function("cams_geom/closest_point_within_5mm", |b| {
+        b.iter(|| {
+            for p in &points {
+                black_box(bvh.closest_point_within(*p, 0.005));
+            }
+        })
+    });
+    g.bench_function("cams_geom/signed_distance", |b| {
+        b.iter(|| {
+            for p in &points {
+                black_box(bvh.signed_distance(*p));
+            }
+        })
+    });
+    let mut sd = vec![0.0; POINTS];
+    g.bench_function("cams_geom/signed_distances_batched", |b| {
+        b.iter(|| bvh.signed_distances(&points, &mut scratch, &mut sd))
+    });
+    g.bench_function("cams_geom/contains_point", |b| {
+        b.iter(|| {
+            for p in &points {
+                black_box(bvh.contains_point(*p));
+            }
+        })
+    });
+    g.bench_function("parry3d/project_local_point_solid_false", |b| {
+        b.iter(|| {
+            for p in &parry_points {
+                black_box(parry_mesh.project_local_point(*p, false));
+            }
+        })
+    });
+    g.bench_function("parry3d/project_local_point_solid_true", |b| {
+        b.iter(|| {
+            for p in &parry_points {
+                black_box(parry_mesh.project_local_point(*p, true));
+            }
+        })
+    });
+    g.bench_function("parry3d/contains_local_point", |b| {
+        b.iter(|| {
+            for p in &parry_points {
+                black_box(parry_mesh.contains_local_point(*p));
+            }
+        })
+    });
+    g.finish();
+
+    let mut g = c.benchmark_group("brute_force_subset");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(BRUTE_POINTS as u64));
+    g.bench_function("brute_force/closest_distance", |b| {
+        b.iter(|| {
+            for p in &points[..BRUTE_POINTS] {
+                black_box(common::brute_distance(&mesh, 0..mesh.triangles.len(), *p));
+            }
+        })
+    });
+    g.finish();
+}
+
+// criterion_group! defines an undocumented public function.
+#[allow(missing_docs)]
+mod group {
+    criterion::criterion_group!(benches, super::queries);
+}
+criterion_main!(group::benches);

@@ -1,0 +1,789 @@
+//! Building a [`MeshBvh`]: triangle screening, shells, pseudo-normals, the obvhs BVH2
+//! turned into 4-wide nodes with SIMD triangle packs.
+
+use std::collections::HashMap;
+use std::time::Duration;
+
+use cams_core::mesh::TriMesh;
+use glam::{DVec3, Vec3A, Vec4};
+use obvhs::BvhBuildParams;
+use obvhs::aabb::Aabb;
+use obvhs::bvh2::Bvh2;
+use obvhs::triangle::Triangle;
+
+use crate::{Dipole, MeshBvh, Node4, Pack, Shell, ShellKind, Slot, SlotNormals, refs};
+
+/// A triangle counts as degenerate (and is ignored) when twice its area is at most this
+/// times its longest edge squared: repeated or collinear vertices, or a needle thinner
+/// than 1e-10 of its length.
+const DEGENERATE_RATIO: f64 = 1e-10;
+
+/// Closed shells whose enclosed volume is at most this times their bounding box diagonal
+/// cubed enclose nothing (a double-sided sheet) and are treated as open.
+const FLAT_RATIO: f64 = 1e-10;
+
+/// Triangles per SIMD pack.
+const LANES: usize = 4;
+/// Triangles per leaf at most (in consecutive packs).
+const LEAF: usize = 8;
+
+#[derive(Clone, Copy, Debug)]
+struct DBox {
+    lo: DVec3,
+    hi: DVec3,
+}
+
+impl DBox {
+    const EMPTY: DBox = DBox {
+        lo: DVec3::splat(f64::INFINITY),
+        hi: DVec3::splat(f64::NEG_INFINITY),
+    };
+    fn union(self, o: DBox) -> DBox {
+        DBox {
+            lo: self.lo.min(o.lo),
+            hi: self.hi.max(o.hi),
+        }
+    }
+    fn of(v: &[DVec3; 3]) -> DBox {
+        DBox {
+            lo: v[0].min(v[1]).min(v[2]),
+            hi: v[0].max(v[1]).max(v[2]),
+        }
+    }
+}
+
+/// Turns a BVH2 leaf's primitives into a reference and its box.
+type MakeLeaf<'a> = dyn FnMut(&mut Builder, &[u32]) -> (u32, DBox) + 'a;
+
+/// Everything gathered while building, before it is frozen into a [`MeshBvh`].
+struct Builder {
+    origin: DVec3,
+    nodes: Vec<Node4>,
+    node_boxes: Vec<[DBox; 4]>,
+    packs: Vec<Pack>,
+    slots: Vec<Slot>,
+    normals: Vec<SlotNormals>,
+}
+
+/// Per valid triangle: its vertices, original index and normals.
+struct Tri {
+    v: [DVec3; 3],
+    id: u32,
+    normals: SlotNormals,
+}
+
+pub(crate) fn build(mesh: &TriMesh) -> MeshBvh {
+    let (tris, ignored) = screen(mesh);
+    let (lo, hi) = tris.iter().fold(
+        (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+        |(lo, hi), t| (lo.min(DBox::of(&t.v).lo), hi.max(DBox::of(&t.v).hi)),
+    );
+    let origin = if tris.is_empty() { DVec3::ZERO } else { 0.5 * (lo + hi) };
+    let radius = tris
+        .iter()
+        .flat_map(|t| t.v)
+        .map(|v| (v - origin).length())
+        .fold(0.0, f64::max);
+
+    let (components, kinds) = shells_of(mesh, &tris);
+    let mut b = Builder {
+        origin,
+        nodes: Vec::new(),
+        node_boxes: Vec::new(),
+        packs: Vec::new(),
+        slots: Vec::new(),
+        normals: Vec::new(),
+    };
+    let mut shells = Vec::new();
+    for (members, kind) in components.iter().zip(&kinds) {
+        let shell_index = shells.len() as u32;
+        let (root, bx) = b.shell_tree(&tris, members, shell_index);
+        shells.push(Shell {
+            kind: *kind,
+            root,
+            lo: bx.lo,
+            hi: bx.hi,
+            triangles: members.len(),
+        });
+    }
+    let first_top = b.nodes.len();
+    let root = match shells.len() {
+        0 => refs::EMPTY,
+        1 => refs::SHELL,
+        _ => b.top_tree(&shells),
+    };
+    let top_nodes = first_top..b.nodes.len();
+    let dipoles = match shells.iter().position(|s| s.kind == ShellKind::Open) {
+        Some(open) => b.dipoles(shells[open].root),
+        None => Vec::new(),
+    };
+
+    let nodes = b.frozen_nodes();
+    let shell_depth = shells.iter().map(|s| depth(&nodes, s.root)).max().unwrap_or(0);
+    let top_depth = if top_nodes.is_empty() { 0 } else { depth(&nodes, root) };
+    MeshBvh {
+        origin,
+        radius,
+        lo: if tris.is_empty() { DVec3::ZERO } else { lo },
+        hi: if tris.is_empty() { DVec3::ZERO } else { hi },
+        nodes,
+        packs: b.packs,
+        slots: b.slots,
+        normals: b.normals,
+        single_solid: shells.len() == 1 && shells[0].kind == ShellKind::Solid,
+        cavities: (0..shells.len() as u32)
+            .filter(|s| shells[*s as usize].kind == ShellKind::Cavity)
+            .collect(),
+        open: shells.iter().position(|s| s.kind == ShellKind::Open).map(|s| s as u32),
+        shells,
+        root,
+        dipoles,
+        top_stack: 3 * top_depth + 4,
+        stack: 3 * (shell_depth + top_depth) + 4,
+        triangles: tris.len(),
+        ignored,
+    }
+}
+
+/// The valid triangles with their normals, and how many were ignored.
+fn screen(mesh: &TriMesh) -> (Vec<Tri>, usize) {
+    let nv = mesh.vertices.len();
+    let finite: Vec<bool> = mesh.vertices.iter().map(|v| v.is_finite()).collect();
+    let mut kept: Vec<(usize, [DVec3; 3])> = Vec::with_capacity(mesh.triangles.len());
+    for (i, t) in mesh.triangles.iter().enumerate() {
+        if t.iter().any(|&k| k as usize >= nv || !finite[k as usize]) || t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
+            continue;
+        }
+        let v = t.map(|k| mesh.vertices[k as usize]);
+        let cross = (v[1] - v[0]).cross(v[2] - v[0]).length();
+        let longest = (v[1] - v[0])
+            .length_squared()
+            .max((v[2] - v[1]).length_squared())
+            .max((v[0] - v[2]).length_squared());
+        // (NaN areas fail the comparison and are dropped too.)
+        if cross.partial_cmp(&(DEGENERATE_RATIO * longest)) != Some(std::cmp::Ordering::Greater) || !cross.is_finite() {
+            continue;
+        }
+        kept.push((i, v));
+    }
+    let ignored = mesh.triangles.len() - kept.len();
+
+    // Pseudo-normals over welded vertices (exact duplicates merged), so that a mesh split
+    // along seams still gets shared edge and vertex normals.
+    let weld = welded_ids(mesh);
+    let mut vertex_n = vec![DVec3::ZERO; nv];
+    let mut edge_n: HashMap<(u32, u32), DVec3> = HashMap::with_capacity(kept.len() * 2);
+    let face_n: Vec<DVec3> = kept
+        .iter()
+        .map(|(_, v)| (v[1] - v[0]).cross(v[2] - v[0]).normalize())
+        .collect();
+    for ((i, v), n) in kept.iter().zip(&face_n) {
+        let t = mesh.triangles[*i].map(|k| weld[k as usize]);
+        for c in 0..3 {
+            let (e1, e2) = (v[(c + 1) % 3] - v[c], v[(c + 2) % 3] - v[c]);
+            let angle = e1.cross(e2).length().atan2(e1.dot(e2));
+            vertex_n[t[c] as usize] += angle * *n;
+            let (a, b) = (t[c], t[(c + 1) % 3]);
+            *edge_n.entry((a.min(b), a.max(b))).or_default() += *n;
+        }
+    }
+    let tris = kept
+        .iter()
+        .zip(&face_n)
+        .map(|((i, _), n)| {
+            let t = mesh.triangles[*i].map(|k| weld[k as usize]);
+            let unit_or_face = |m: DVec3| if m.length_squared() > 1e-24 { m.normalize() } else { *n };
+            SlotNormals {
+                face: *n,
+                edge: [0, 1, 2].map(|c| {
+                    let (a, b) = (t[c], t[(c + 1) % 3]);
+                    unit_or_face(edge_n[&(a.min(b), a.max(b))])
+                }),
+                vertex: t.map(|k| unit_or_face(vertex_n[k as usize])),
+            }
+        })
+        .zip(&kept)
+        .map(|(normals, (i, v))| Tri {
+            v: *v,
+            id: *i as u32,
+            normals,
+        })
+        .collect();
+    (tris, ignored)
+}
+
+/// For each vertex, the index of the first vertex at exactly the same position.
+fn welded_ids(mesh: &TriMesh) -> Vec<u32> {
+    let mut first: HashMap<[u64; 3], u32> = HashMap::with_capacity(mesh.vertices.len());
+    mesh.vertices
+        .iter()
+        .enumerate()
+        .map(|(i, v)| {
+            // + 0.0 turns -0.0 into 0.0, so both weld.
+            let key = (*v + DVec3::ZERO).to_array().map(f64::to_bits);
+            *first.entry(key).or_insert(i as u32)
+        })
+        .collect()
+}
+
+/// Connected components of the valid triangles (indices into `tris`) and their kinds; at
+/// most one `Open` group, last, that gathers every component that is not a closed,
+/// consistently oriented, manifold shell enclosing a volume.
+fn shells_of(mesh: &TriMesh, tris: &[Tri]) -> (Vec<Vec<u32>>, Vec<ShellKind>) {
+    let weld = welded_ids(mesh);
+    let wt: Vec<[u32; 3]> = tris
+        .iter()
+        .map(|t| mesh.triangles[t.id as usize].map(|k| weld[k as usize]))
+        .collect();
+
+    let mut parent: Vec<u32> = (0..mesh.vertices.len() as u32).collect();
+    fn root(p: &mut [u32], mut i: u32) -> u32 {
+        while p[i as usize] != i {
+            p[i as usize] = p[p[i as usize] as usize];
+            i = p[i as usize];
+        }
+        i
+    }
+    for t in &wt {
+        for k in 1..3 {
+            let (a, b) = (root(&mut parent, t[0]), root(&mut parent, t[k]));
+            parent[a as usize] = b;
+        }
+    }
+    let mut component_of_root: HashMap<u32, usize> = HashMap::new();
+    let mut components: Vec<Vec<u32>> = Vec::new();
+    for (i, t) in wt.iter().enumerate() {
+        let r = root(&mut parent, t[0]);
+        let c = *component_of_root.entry(r).or_insert_with(|| {
+            components.push(Vec::new());
+            components.len() - 1
+        });
+        components[c].push(i as u32);
+    }
+
+    // Edge uses: (count, uses in the low -> high direction).
+    let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::with_capacity(wt.len() * 2);
+    for t in &wt {
+        for c in 0..3 {
+            let (a, b) = (t[c], t[(c + 1) % 3]);
+            let e = edges.entry((a.min(b), a.max(b))).or_default();
+            e.0 += 1;
+            e.1 += u32::from(a < b);
+        }
+    }
+    // Corners keyed by (vertex, previous vertex) -> next vertex, to walk vertex fans.
+    let mut next_of: HashMap<(u32, u32), u32> = HashMap::with_capacity(wt.len() * 3);
+    for t in &wt {
+        for c in 0..3 {
+            next_of.insert((t[c], t[(c + 2) % 3]), t[(c + 1) % 3]);
+        }
+    }
+
+    let mut closed = Vec::new();
+    let mut open: Vec<u32> = Vec::new();
+    let mut corners_at: HashMap<u32, (u32, u32, u32)> = HashMap::new(); // vertex -> (count, prev, next) of one corner
+    for members in components {
+        let edge_ok = members.iter().all(|&i| {
+            let t = wt[i as usize];
+            (0..3).all(|c| {
+                let (a, b) = (t[c], t[(c + 1) % 3]);
+                edges[&(a.min(b), a.max(b))] == (2, 1)
+            })
+        });
+        // Every vertex's triangles must form one fan (no pinched vertices), or the
+        // pseudo-normal there is meaningless.
+        let fan_ok = edge_ok && {
+            corners_at.clear();
+            for &i in &members {
+                let t = wt[i as usize];
+                for c in 0..3 {
+                    let e = corners_at.entry(t[c]).or_insert((0, t[(c + 2) % 3], t[(c + 1) % 3]));
+                    e.0 += 1;
+                }
+            }
+            corners_at.iter().all(|(&v, &(count, _, start))| {
+                let mut next = start;
+                let mut steps = 1;
+                loop {
+                    match next_of.get(&(v, next)) {
+                        Some(&n) if n == start => break steps == count,
+                        Some(&n) if steps < count => {
+                            next = n;
+                            steps += 1;
+                        }
+                        _ => break false,
+                    }
+                }
+            })
+        };
+        if !fan_ok {
+            open.extend(&members);
+            continue;
+        }
+        let bx = members
+            .iter()
+            .fold(DBox::EMPTY, |bx, &i| bx.union(DBox::of(&tris[i as usize].v)));
+        let centre = 0.5 * (bx.lo + bx.hi);
+        let volume: f64 = members
+            .iter()
+            .map(|&i| {
+                let [a, b, c] = tris[i as usize].v.map(|v| v - centre);
+                a.dot(b.cross(c))
+            })
+            .sum::<f64>()
+            / 6.0;
+        let diag = (bx.hi - bx.lo).length();
+        if volume.abs() <= FLAT_RATIO * diag * diag * diag {
+            open.extend(&members);
+        } else {
+            let kind = if volume > 0.0 {
+                ShellKind::Solid
+            } else {
+                ShellKind::Cavity
+            };
+            closed.push((members, kind));
+        }
+    }
+    let (mut components, mut kinds): (Vec<_>, Vec<_>) = closed.into_iter().unzip();
+    if !open.is_empty() {
+        components.push(open);
+        kinds.push(ShellKind::Open);
+    }
+    (components, kinds)
+}
+
+/// Parameters for obvhs: its medium preset, one primitive per BVH2 leaf (the 4-wide
+/// conversion forms the leaves), no spatial splits (they duplicate triangles).
+fn params() -> BvhBuildParams {
+    BvhBuildParams {
+        pre_split: false,
+        max_prims_per_leaf: 1,
+        ..BvhBuildParams::very_slow_build()
+    }
+}
+
+impl Builder {
+    /// The 4-wide tree of one shell; its leaves are packs whose slots remember the shell.
+    fn shell_tree(&mut self, tris: &[Tri], members: &[u32], shell: u32) -> (u32, DBox) {
+        let origin = self.origin;
+        let bvh = if members.len() > LEAF {
+            let f32_tris: Vec<Triangle> = members
+                .iter()
+                .map(|&i| {
+                    let [v0, v1, v2] = tris[i as usize].v.map(|v| Vec3A::from((v - origin).as_vec3()));
+                    Triangle { v0, v1, v2 }
+                })
+                .collect();
+            Some(obvhs::bvh2::builder::build_bvh2_from_tris(
+                &f32_tris,
+                params(),
+                &mut Duration::default(),
+            ))
+        } else {
+            None
+        };
+        let mut make_leaf = |b: &mut Builder, prims: &[u32]| -> (u32, DBox) {
+            let first = b.packs.len() as u32;
+            let mut bx = DBox::EMPTY;
+            for chunk in prims.chunks(LANES) {
+                let mut lanes: [Option<&Tri>; 4] = [None; 4];
+                for (lane, &p) in chunk.iter().enumerate() {
+                    let t = &tris[members[p as usize] as usize];
+                    bx = bx.union(DBox::of(&t.v));
+                    lanes[lane] = Some(t);
+                    b.slots.push(Slot {
+                        v: t.v,
+                        triangle: t.id,
+                        shell,
+                    });
+                    b.normals.push(t.normals);
+                }
+                for _ in chunk.len()..LANES {
+                    b.slots.push(Slot {
+                        v: [DVec3::ZERO; 3],
+                        triangle: u32::MAX,
+                        shell,
+                    });
+                    b.normals.push(SlotNormals::default());
+                }
+                b.packs.push(pack(origin, lanes));
+            }
+            (refs::leaf(first, prims.len()), bx)
+        };
+        match bvh {
+            Some(bvh) => self.convert(&bvh, LEAF as u32, &mut make_leaf),
+            None => {
+                let prims: Vec<u32> = (0..members.len() as u32).collect();
+                make_leaf(self, &prims)
+            }
+        }
+    }
+
+    /// The 4-wide tree over the shells' boxes; its leaves are shell references.
+    fn top_tree(&mut self, shells: &[Shell]) -> u32 {
+        let aabbs: Vec<Aabb> = shells
+            .iter()
+            .map(|s| {
+                Aabb::new(
+                    (s.lo - self.origin).as_vec3().into(),
+                    (s.hi - self.origin).as_vec3().into(),
+                )
+            })
+            .collect();
+        let bvh = obvhs::bvh2::builder::build_bvh2(&aabbs, params(), &mut Duration::default());
+        let mut make_leaf = |_: &mut Builder, prims: &[u32]| -> (u32, DBox) {
+            let s = &shells[prims[0] as usize];
+            (refs::SHELL | prims[0], DBox { lo: s.lo, hi: s.hi })
+        };
+        self.convert(&bvh, 1, &mut make_leaf).0
+    }
+
+    /// Turns a BVH2 into 4-wide nodes: each node takes its two children and keeps opening
+    /// the largest one until it has four; subtrees of at most `leaf_max` primitives become
+    /// leaves through `make_leaf`. Children are always stored after their parent.
+    fn convert(&mut self, bvh: &Bvh2, leaf_max: u32, make_leaf: &mut MakeLeaf) -> (u32, DBox) {
+        let n2 = &bvh.nodes;
+        // Subtree primitive counts, children after parents in `order`.
+        let mut order = vec![0usize];
+        let mut i = 0;
+        while i < order.len() {
+            let n = &n2[order[i]];
+            if !n.is_leaf() {
+                order.push(n.first_index as usize);
+                order.push(n.first_index as usize + 1);
+            }
+            i += 1;
+        }
+        let mut count = vec![0u32; n2.len()];
+        for &k in order.iter().rev() {
+            let n = &n2[k];
+            count[k] = if n.is_leaf() {
+                n.prim_count
+            } else {
+                count[n.first_index as usize] + count[n.first_index as usize + 1]
+            };
+        }
+        let prims_under = |k: usize, out: &mut Vec<u32>| {
+            out.clear();
+            let mut todo = vec![k];
+            while let Some(k) = todo.pop() {
+                let n = &n2[k];
+                if n.is_leaf() {
+                    let first = n.first_index as usize;
+                    out.extend(&bvh.primitive_indices[first..first + n.prim_count as usize]);
+                } else {
+                    todo.push(n.first_index as usize + 1);
+                    todo.push(n.first_index as usize);
+                }
+            }
+        };
+        let mut prims = Vec::new();
+        if count[0] <= leaf_max {
+            prims_under(0, &mut prims);
+            return make_leaf(self, &prims);
+        }
+        let first_node = self.nodes.len();
+        self.push_node();
+        let mut work = vec![(0usize, first_node)];
+        while let Some((k, node)) = work.pop() {
+            let n = &n2[k];
+            let mut children = vec![n.first_index as usize, n.first_index as usize + 1];
+            while children.len() < 4 {
+                let widest = children
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, c)| count[**c] > leaf_max)
+                    .max_by(|a, b| n2[*a.1].aabb().half_area().total_cmp(&n2[*b.1].aabb().half_area()));
+                let Some((at, &c)) = widest else { break };
+                children[at] = n2[c].first_index as usize;
+                children.push(n2[c].first_index as usize + 1);
+            }
+            for (slot, &c) in children.iter().enumerate() {
+                if count[c] <= leaf_max {
+                    prims_under(c, &mut prims);
+                    let (r, bx) = make_leaf(self, &prims);
+                    self.nodes[node].child[slot] = r;
+                    self.node_boxes[node][slot] = bx;
+                } else {
+                    let child = self.nodes.len();
+                    self.push_node();
+                    self.nodes[node].child[slot] = child as u32;
+                    work.push((c, child));
+                }
+            }
+        }
+        // Boxes bottom-up: children have larger indices than their parents.
+        for node in (first_node..self.nodes.len()).rev() {
+            for slot in 0..4 {
+                let c = self.nodes[node].child[slot];
+                if c != refs::EMPTY && refs::is_node(c) {
+                    let bx = self.node_boxes[c as usize].iter().fold(DBox::EMPTY, |a, b| a.union(*b));
+                    self.node_boxes[node][slot] = bx;
+                }
+            }
+        }
+        let bx = self.node_boxes[first_node].iter().fold(DBox::EMPTY, |a, b| a.union(*b));
+        (first_node as u32, bx)
+    }
+
+    fn push_node(&mut self) {
+        self.nodes.push(Node4 {
+            lo: [Vec4::INFINITY; 3],
+            hi: [Vec4::NEG_INFINITY; 3],
+            child: [refs::EMPTY; 4],
+        });
+        self.node_boxes.push([DBox::EMPTY; 4]);
+    }
+
+    /// The nodes with their f32 boxes, rounded outward in the local frame.
+    fn frozen_nodes(&self) -> Vec<Node4> {
+        let o = self.origin;
+        let down = |x: f64, o: f64| {
+            if x.is_finite() {
+                ((x - o) as f32).next_down()
+            } else {
+                f32::INFINITY
+            }
+        };
+        let up = |x: f64, o: f64| {
+            if x.is_finite() {
+                ((x - o) as f32).next_up()
+            } else {
+                f32::NEG_INFINITY
+            }
+        };
+        self.nodes
+            .iter()
+            .zip(&self.node_boxes)
+            .map(|(n, b)| {
+                let lo = [0, 1, 2].map(|a| Vec4::from_array([0, 1, 2, 3].map(|s| down(b[s].lo[a], o[a]))));
+                let hi = [0, 1, 2].map(|a| Vec4::from_array([0, 1, 2, 3].map(|s| up(b[s].hi[a], o[a]))));
+                Node4 { lo, hi, child: n.child }
+            })
+            .collect()
+    }
+
+    /// Dipoles (vector area, centroid, radius) of every node under `root`, for the
+    /// hierarchical winding number; other nodes get a zero dipole.
+    fn dipoles(&self, root: u32) -> Vec<Dipole> {
+        let mut out = vec![Dipole::default(); self.nodes.len()];
+        if !refs::is_node(root) {
+            return out;
+        }
+        let mut under = vec![root as usize];
+        let mut i = 0;
+        while i < under.len() {
+            for c in self.nodes[under[i]].child {
+                if c != refs::EMPTY && refs::is_node(c) {
+                    under.push(c as usize);
+                }
+            }
+            i += 1;
+        }
+        for &k in under.iter().rev() {
+            let parts: Vec<Dipole> = self.nodes[k]
+                .child
+                .iter()
+                .filter(|c| **c != refs::EMPTY)
+                .map(|&c| {
+                    if refs::is_node(c) {
+                        out[c as usize]
+                    } else {
+                        let (first, count) = refs::leaf_parts(c);
+                        self.pack_dipole(&self.slots[4 * first..4 * first + count])
+                    }
+                })
+                .collect();
+            let area: f64 = parts.iter().map(|d| d.area).sum();
+            let centre = if area > 0.0 {
+                parts.iter().map(|d| d.area * d.centre).sum::<DVec3>() / area
+            } else {
+                parts[0].centre
+            };
+            out[k] = Dipole {
+                vector_area: parts.iter().map(|d| d.vector_area).sum(),
+                centre,
+                radius: parts
+                    .iter()
+                    .map(|d| (d.centre - centre).length() + d.radius)
+                    .fold(0.0, f64::max),
+                area,
+            };
+        }
+        out
+    }
+
+    fn pack_dipole(&self, slots: &[Slot]) -> Dipole {
+        let areas: Vec<(f64, DVec3, DVec3)> = slots
+            .iter()
+            .map(|s| {
+                let cross = (s.v[1] - s.v[0]).cross(s.v[2] - s.v[0]);
+                (0.5 * cross.length(), 0.5 * cross, (s.v[0] + s.v[1] + s.v[2]) / 3.0)
+            })
+            .collect();
+        let area: f64 = areas.iter().map(|a| a.0).sum();
+        let centre = areas.iter().map(|a| a.0 * a.2).sum::<DVec3>() / area;
+        Dipole {
+            vector_area: areas.iter().map(|a| a.1).sum(),
+            centre,
+            radius: slots
+                .iter()
+                .flat_map(|s| s.v)
+                .map(|v| (v - centre).length())
+                .fold(0.0, f64::max),
+            area,
+        }
+    }
+}
+
+/// The SIMD data of up to four triangles (unused lanes zero), in the local frame.
+fn pack(origin: DVec3, lanes: [Option<&Tri>; 4]) -> Pack {
+    let mut cols = [[0.0f32; 4]; 15];
+    for (lane, t) in lanes.iter().enumerate() {
+        let Some(t) = t else { continue };
+        let [v0, v1, v2] = t.v;
+        let (ab, ac, bc) = (v1 - v0, v2 - v0, v2 - v1);
+        let values = [
+            v0 - origin,
+            ab,
+            ac,
+            t.normals.face,
+            DVec3::new(
+                1.0 / ab.length_squared(),
+                1.0 / ac.length_squared(),
+                1.0 / bc.length_squared(),
+            ),
+        ];
+        for (k, v) in values.iter().enumerate() {
+            for a in 0..3 {
+                cols[3 * k + a][lane] = v[a] as f32;
+            }
+        }
+    }
+    let v = |k: usize| [0, 1, 2].map(|a| Vec4::from_array(cols[3 * k + a]));
+    let inv = v(4);
+    Pack {
+        a: v(0),
+        ab: v(1),
+        ac: v(2),
+        n: v(3),
+        inv_ab2: inv[0],
+        inv_ac2: inv[1],
+        inv_bc2: inv[2],
+    }
+}
+
+/// Levels of nodes below (and including) `r`, through shell references.
+fn depth(nodes: &[Node4], r: u32) -> usize {
+    if r == refs::EMPTY || !refs::is_node(r) {
+        return 0;
+    }
+    let mut best = 0;
+    let mut todo = vec![(r as usize, 1usize)];
+    while let Some((k, d)) = todo.pop() {
+        best = best.max(d);
+        for c in nodes[k].child {
+            if c != refs::EMPTY && refs::is_node(c) {
+                todo.push((c as usize, d + 1));
+            }
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::MeshSummary;
+
+    fn tetrahedron(offset: DVec3) -> TriMesh {
+        TriMesh::new(
+            vec![DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::Z]
+                .into_iter()
+                .map(|v| v + offset)
+                .collect(),
+            vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+        )
+    }
+
+    fn summary(mesh: &TriMesh) -> MeshSummary {
+        MeshBvh::new(mesh).summary()
+    }
+
+    #[test]
+    fn shells_are_classified() {
+        let solid = tetrahedron(DVec3::ZERO);
+        let s = summary(&solid);
+        assert_eq!(
+            (s.triangles, s.solid_shells, s.cavity_shells, s.open_triangles),
+            (4, 1, 0, 0)
+        );
+
+        let mut flipped = solid.clone();
+        flipped.triangles.iter_mut().for_each(|t| t.swap(1, 2));
+        assert_eq!(summary(&flipped).cavity_shells, 1);
+
+        let mut open = solid.clone();
+        open.triangles.pop();
+        assert_eq!(summary(&open).open_triangles, 3);
+
+        let mut misoriented = solid.clone();
+        misoriented.triangles[0].swap(1, 2);
+        assert_eq!(summary(&misoriented).open_triangles, 4);
+
+        // Two shells overlapping: two solids; apart from each other as well.
+        let mut two = solid.clone();
+        two.append(&tetrahedron(DVec3::splat(0.2)));
+        assert_eq!(summary(&two).solid_shells, 2);
+
+        // Pinched: two tetrahedra sharing one vertex form one component whose vertex
+        // fan is not a single cycle.
+        let mut pinched = solid.clone();
+        let other = tetrahedron(DVec3::ONE);
+        let base = pinched.vertices.len() as u32;
+        pinched.vertices.extend(&other.vertices[1..]);
+        pinched.triangles.extend(
+            other
+                .triangles
+                .iter()
+                .map(|t| t.map(|k| if k == 0 { 3 } else { base + k - 1 })),
+        );
+        let s = summary(&pinched);
+        assert_eq!((s.solid_shells, s.open_triangles), (0, 8), "{s:?}");
+
+        // A closed double-sided sheet encloses nothing.
+        let sheet = TriMesh::new(vec![DVec3::ZERO, DVec3::X, DVec3::Y], vec![[0, 1, 2], [0, 2, 1]]);
+        assert_eq!(summary(&sheet).open_triangles, 2);
+    }
+
+    #[test]
+    fn seams_are_welded_for_topology() {
+        // The same tetrahedron with every triangle on its own vertices.
+        let solid = tetrahedron(DVec3::ZERO);
+        let mut split = TriMesh::default();
+        for t in &solid.triangles {
+            let base = split.vertices.len() as u32;
+            split.vertices.extend(t.map(|k| solid.vertices[k as usize]));
+            split.triangles.push([base, base + 1, base + 2]);
+        }
+        let s = summary(&split);
+        assert_eq!((s.solid_shells, s.open_triangles), (1, 0), "{s:?}");
+    }
+
+    #[test]
+    fn empty_and_invalid_meshes_build() {
+        let s = summary(&TriMesh::default());
+        assert_eq!((s.triangles, s.ignored_triangles), (0, 0));
+        let bad = TriMesh::new(vec![DVec3::ZERO, DVec3::X], vec![[0, 1, 1], [0, 1, 7]]);
+        assert_eq!(summary(&bad).ignored_triangles, 2);
+        // A large tree keeps its references within the encoding.
+        let mut many = TriMesh::default();
+        for i in 0..300 {
+            many.append(&tetrahedron(DVec3::new(i as f64 * 1.5, 0.0, 0.0)));
+        }
+        let bvh = MeshBvh::new(&many);
+        assert_eq!(bvh.summary().solid_shells, 300);
+        assert!(bvh.contains_point(DVec3::new(150.0 * 1.5 + 0.1, 0.1, 0.1)));
+        assert!(!bvh.contains_point(DVec3::new(150.0 * 1.5 + 0.9, 0.9, 0.9)));
+    }
+}

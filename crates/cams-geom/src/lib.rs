@@ -1,0 +1,333 @@
+//! `cams-geom`: BVH queries on a triangle mesh in its own frame (for an object, the part
+//! frame): closest point, signed distance, inside test, winding number and ray casts,
+//! single and batched.
+//!
+//! ```
+//! use cams_core::mesh::TriMesh;
+//! use cams_geom::MeshBvh;
+//! use glam::DVec3;
+//!
+//! // A unit tetrahedron, outward-facing.
+//! let mesh = TriMesh::new(
+//!     vec![DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::Z],
+//!     vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
+//! );
+//! let bvh = MeshBvh::new(&mesh);
+//! assert!(bvh.contains_point(DVec3::splat(0.1)));
+//! assert!((bvh.signed_distance(DVec3::new(0.2, 0.2, -0.5)) - 0.5).abs() < 1e-12);
+//! let hit = bvh.cast_ray(DVec3::new(0.2, 0.2, 2.0), -DVec3::Z, 10.0).unwrap();
+//! assert_eq!(hit.triangle, 3);
+//! ```
+//!
+//! # The solid a mesh stands for
+//!
+//! A part mesh is a union of shells that may overlap (a kettle's spout enters its body).
+//! At build time the mesh is split into connected shells (vertices at exactly the same
+//! position are welded for this). A shell that is closed (every edge in two triangles,
+//! traversed in opposite directions), manifold at its vertices and encloses a volume is
+//! *solid* (positive volume) or a *cavity* (negative volume: inward-facing, e.g. the inner
+//! wall of a hollow ball). Everything else (holes, non-manifold edges, flipped
+//! triangles, sheets) is gathered into one *open group*.
+//!
+//! The winding number of a point is the sum over shells: a closed shell adds 1 (solid)
+//! or -1 (cavity) when the point is inside it, decided exactly by the angle-weighted
+//! pseudo-normal at the shell's closest point (Baerentzen and Aanaes), and only shells
+//! whose bounding box holds the point are asked; the open group adds its generalized
+//! winding number (Jacobson et al.), evaluated hierarchically (Barill et al.: exact solid
+//! angles near the point, a dipole per far BVH node, `|p - centre| > 3 radius`). A point
+//! is inside when the winding number is at least 1/2, so overlapping solids form their
+//! union, a torus-like shell is right in its hole, and a mesh with a few triangles
+//! missing still classifies points away from the holes. The open group's cost is one
+//! hierarchical traversal per query (roughly its triangles near the point plus a
+//! logarithmic number of far nodes); meshes without an open group never pay it.
+//!
+//! [`MeshBvh::signed_distance`] is the distance to the nearest surface point outside,
+//! and minus the *depth* inside: the largest distance from the point to the surface of
+//! any one solid shell (or the open group) that contains it, capped by the distance to
+//! any cavity. That is the depth below the union's boundary wherever the deepest shell's
+//! nearest surface point is not itself covered by another shell; where it is (near a
+//! junction such as spout and body) the true depth is larger, so the value never
+//! overstates penetration.
+//!
+//! # Precision
+//!
+//! Traversal and per-triangle distance estimates run in f32 SIMD in a frame centred on
+//! the mesh, with a conservative bound on their rounding error (the margin); every
+//! candidate within the margin of the best
+//! is then evaluated exactly in f64. The margin is about 2e-6 times the mesh radius
+//! plus the point's distance from the mesh centre (1e-6 m for a 0.3 m part); only
+//! near-ties (shared edges and vertices) fall within it, except from kilometres away,
+//! where everything does (still exact, but slow). Distances, closest points and
+//! barycentric coordinates are therefore those of an f64 brute force; among exact ties
+//! the lowest triangle index wins, so single and batched queries agree bit for bit.
+//!
+//! Triangles that refer to missing vertices, have non-finite vertices, repeat a vertex or
+//! are (nearly) collinear are ignored; an empty mesh gives no closest point, an infinite
+//! signed distance and no hits.
+
+mod batch;
+mod build;
+mod exact;
+mod query;
+
+use cams_core::mesh::TriMesh;
+use glam::{DVec3, Vec4};
+
+pub use batch::QueryScratch;
+
+/// A mesh with its BVH, built once per part mesh and shared between threads for queries.
+#[derive(Clone, Debug)]
+pub struct MeshBvh {
+    /// Centre of the f32 frame (the mesh's bounding box centre).
+    origin: DVec3,
+    /// Largest distance of a vertex from `origin`.
+    radius: f64,
+    /// Bounding box of the valid triangles.
+    lo: DVec3,
+    hi: DVec3,
+    nodes: Vec<Node4>,
+    packs: Vec<Pack>,
+    /// Four per pack (unused lanes have `triangle == u32::MAX`).
+    slots: Vec<Slot>,
+    normals: Vec<SlotNormals>,
+    shells: Vec<Shell>,
+    /// Reference to the top of the tree (a node over shells, a shell, or `EMPTY`).
+    root: u32,
+    single_solid: bool,
+    cavities: Vec<u32>,
+    open: Option<u32>,
+    /// Per node: the dipole of its subtree (only for the open group's nodes).
+    dipoles: Vec<Dipole>,
+    /// Stack entries for the traversal over shell boxes, and for a full nearest search.
+    top_stack: usize,
+    stack: usize,
+    triangles: usize,
+    ignored: usize,
+}
+
+/// The nearest surface point to a query point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClosestPoint {
+    /// The point on the surface, in the mesh's frame.
+    pub point: DVec3,
+    /// Its distance from the query point, metres.
+    pub distance: f64,
+    /// The index of its triangle in the mesh.
+    pub triangle: u32,
+    /// Its barycentric coordinates in that triangle, in the triangle's vertex order.
+    pub barycentric: [f64; 3],
+    /// The outward unit normal there: the face normal inside a face, the angle-weighted
+    /// pseudo-normal on an edge or at a vertex (over exactly coincident vertices).
+    pub normal: DVec3,
+}
+
+/// Where a ray first meets the surface.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RayHit {
+    /// The ray parameter: the hit is at `origin + t * dir`.
+    pub t: f64,
+    /// The hit point.
+    pub point: DVec3,
+    /// The index of the triangle hit.
+    pub triangle: u32,
+    /// That triangle's outward unit face normal (whichever side the ray came from).
+    pub normal: DVec3,
+}
+
+/// What a mesh turned out to be made of, for reports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MeshSummary {
+    /// Triangles used.
+    pub triangles: usize,
+    /// Triangles ignored as degenerate or invalid.
+    pub ignored_triangles: usize,
+    /// Closed, outward-facing shells.
+    pub solid_shells: usize,
+    /// Closed, inward-facing shells (cavities).
+    pub cavity_shells: usize,
+    /// Triangles in the open group (0 for a mesh of closed shells: no winding-number
+    /// fallback).
+    pub open_triangles: usize,
+}
+
+impl MeshBvh {
+    /// Builds the BVH (never panics; degenerate and invalid triangles are ignored).
+    /// About 3.5 us per triangle (35 ms for 10k triangles on one core): build once per
+    /// part mesh and keep it.
+    pub fn new(mesh: &TriMesh) -> Self {
+        build::build(mesh)
+    }
+
+    /// What the mesh is made of.
+    pub fn summary(&self) -> MeshSummary {
+        let count = |k: ShellKind| self.shells.iter().filter(|s| s.kind == k).count();
+        MeshSummary {
+            triangles: self.triangles,
+            ignored_triangles: self.ignored,
+            solid_shells: count(ShellKind::Solid),
+            cavity_shells: count(ShellKind::Cavity),
+            open_triangles: self.open.map_or(0, |o| self.shells[o as usize].triangles),
+        }
+    }
+
+    /// Bounding box `(min, max)` of the triangles used (zeros for an empty mesh).
+    pub fn bounds(&self) -> (DVec3, DVec3) {
+        (self.lo, self.hi)
+    }
+
+    /// The nearest surface point; `None` only for an empty mesh or a non-finite point.
+    pub fn closest_point(&self, p: DVec3) -> Option<ClosestPoint> {
+        self.closest_point_within(p, f64::INFINITY)
+    }
+
+    /// The nearest surface point if it is at most `max_distance` away (the search stops
+    /// early beyond that radius, so a small radius makes misses cheap).
+    pub fn closest_point_within(&self, p: DVec3, max_distance: f64) -> Option<ClosestPoint> {
+        self.with_stack(|s| self.closest_impl(p, max_distance, s))
+    }
+
+    /// Signed distance: positive outside, negative inside (see the crate docs for what
+    /// the depth inside is); `+inf` for an empty mesh, NaN for a non-finite point.
+    pub fn signed_distance(&self, p: DVec3) -> f64 {
+        self.with_stack(|s| self.signed_impl(p, f64::INFINITY, s).0)
+    }
+
+    /// Whether the point is inside the solid (winding number at least 1/2).
+    pub fn contains_point(&self, p: DVec3) -> bool {
+        self.with_stack(|s| self.contains_impl(p, s))
+    }
+
+    /// The winding number: per closed shell holding the point 1 (solid) or -1 (cavity),
+    /// plus the open group's generalized winding number (see the crate docs).
+    pub fn winding_number(&self, p: DVec3) -> f64 {
+        self.with_stack(|s| self.winding_impl(p, s))
+    }
+
+    /// The first hit of the ray `origin + t * dir` with `0 <= t <= max_t`, from either
+    /// side; `None` for a zero or non-finite ray or a miss.
+    pub fn cast_ray(&self, origin: DVec3, dir: DVec3, max_t: f64) -> Option<RayHit> {
+        self.with_stack(|s| self.ray_impl(origin, dir, max_t, s))
+    }
+
+    /// [`signed_distance`](Self::signed_distance) of every point into `out`. Points are
+    /// visited in Morton order (coherent memory access, and each search starts bounded
+    /// by the previous answer); nothing is allocated once `scratch` has grown.
+    ///
+    /// # Panics
+    /// If `out` and `points` differ in length.
+    pub fn signed_distances(&self, points: &[DVec3], scratch: &mut QueryScratch, out: &mut [f64]) {
+        assert_eq!(points.len(), out.len(), "one output per point");
+        self.batch_signed(points, scratch, out);
+    }
+
+    /// [`closest_point_within`](Self::closest_point_within) of every point into `out`
+    /// (`f64::INFINITY` for no limit), visited like
+    /// [`signed_distances`](Self::signed_distances).
+    ///
+    /// # Panics
+    /// If `out` and `points` differ in length.
+    pub fn closest_points(
+        &self,
+        points: &[DVec3],
+        max_distance: f64,
+        scratch: &mut QueryScratch,
+        out: &mut [Option<ClosestPoint>],
+    ) {
+        assert_eq!(points.len(), out.len(), "one output per point");
+        self.batch_closest(points, max_distance, scratch, out);
+    }
+}
+
+/// Reference encoding in node children: a node index, a pack (leaf) or a shell.
+pub(crate) mod refs {
+    /// An unused child slot.
+    pub const EMPTY: u32 = u32::MAX;
+    /// A leaf: bits 26-29 hold its triangle count minus one, the low bits its first
+    /// pack; its triangles fill consecutive packs (slots `4 * pack ..`).
+    pub const PACK: u32 = 1 << 31;
+    /// A shell (only in the tree over shells): the low bits hold its index.
+    pub const SHELL: u32 = 1 << 30;
+    pub const INDEX: u32 = (1 << 26) - 1;
+
+    pub fn leaf(pack: u32, triangles: usize) -> u32 {
+        debug_assert!(pack <= INDEX && (1..=16).contains(&triangles));
+        PACK | ((triangles as u32 - 1) << 26) | pack
+    }
+    /// `(first pack, triangles)`.
+    pub fn leaf_parts(r: u32) -> (usize, usize) {
+        ((r & INDEX) as usize, ((r >> 26) & 15) as usize + 1)
+    }
+    pub fn is_node(r: u32) -> bool {
+        r & (PACK | SHELL) == 0
+    }
+}
+
+/// Four child boxes (f32, local frame, rounded outward; unused slots inverted) and
+/// their references.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+pub(crate) struct Node4 {
+    pub lo: [Vec4; 3],
+    pub hi: [Vec4; 3],
+    pub child: [u32; 4],
+}
+
+/// Four triangles' data for the SIMD distance estimate, structure of arrays, local frame:
+/// vertex a, edges ab and ac, unit normal (from f64, so edge tests stay well
+/// conditioned on slivers), inverse squared edge lengths. 256 bytes.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+pub(crate) struct Pack {
+    pub a: [Vec4; 3],
+    pub ab: [Vec4; 3],
+    pub ac: [Vec4; 3],
+    pub n: [Vec4; 3],
+    pub inv_ab2: Vec4,
+    pub inv_ac2: Vec4,
+    pub inv_bc2: Vec4,
+}
+
+/// One triangle in leaf order, exact.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Slot {
+    pub v: [DVec3; 3],
+    pub triangle: u32,
+    pub shell: u32,
+}
+
+/// Outward unit normals of a triangle: face, edges (from vertex k to k + 1), vertices.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct SlotNormals {
+    pub face: DVec3,
+    pub edge: [DVec3; 3],
+    pub vertex: [DVec3; 3],
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum ShellKind {
+    Solid,
+    Cavity,
+    Open,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Shell {
+    pub kind: ShellKind,
+    /// Its subtree (a node or a pack).
+    pub root: u32,
+    pub lo: DVec3,
+    pub hi: DVec3,
+    pub triangles: usize,
+}
+
+/// First-order summary of a subtree for the far-field winding number.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Dipole {
+    /// Sum of area times unit normal.
+    pub vector_area: DVec3,
+    /// Area-weighted centroid.
+    pub centre: DVec3,
+    /// Radius of a ball about `centre` holding the subtree.
+    pub radius: f64,
+    pub area: f64,
+}

@@ -1,0 +1,666 @@
+//! Traversals: nearest triangle (f32 SIMD estimates, exact f64 finish), shells holding a
+//! point, hierarchical winding number, rays.
+
+use glam::{DVec3, Vec4};
+
+use crate::exact::{Feature, TriPoint, closest_on_triangle, ray_triangle, winding_of_triangle};
+use crate::{ClosestPoint, MeshBvh, Node4, Pack, RayHit, ShellKind, refs};
+
+/// The f32 error margin is this many units of 2^-24 times (mesh radius + distance of the
+/// point from the mesh centre): input rounding costs about 4, the arithmetic on small
+/// differences about 10; the rest is headroom.
+const MARGIN_ULPS: f64 = 32.0;
+/// Traversal stacks up to this size live on the call stack.
+const INLINE_STACK: usize = 256;
+/// Candidates kept for the exact finish (more are evaluated as they come).
+const CANDIDATES: usize = 16;
+/// Far-field test of the hierarchical winding number: `|p - centre| > BETA * radius`.
+const BETA: f64 = 3.0;
+
+/// A traversal stack entry: a lower bound (squared distance, or ray entry) and a reference.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Entry {
+    pub bound: f32,
+    pub r: u32,
+}
+
+/// The exact nearest triangle found by a search.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Hit {
+    pub slot: usize,
+    pub d2: f64,
+    pub tp: TriPoint,
+}
+
+/// Candidate triangles within the margin, for the exact finish.
+struct Candidates {
+    est: [f32; CANDIDATES],
+    slot: [u32; CANDIDATES],
+    len: usize,
+}
+
+impl Candidates {
+    fn new() -> Self {
+        Candidates {
+            est: [0.0; CANDIDATES],
+            slot: [0; CANDIDATES],
+            len: 0,
+        }
+    }
+
+    /// Adds a candidate; when full (many ties), returns the one that did not fit (the
+    /// largest `(estimate, slot)`), for the caller to evaluate at once.
+    #[inline]
+    fn push(&mut self, est: f32, slot: u32, limit: f32) -> Option<u32> {
+        if self.len == CANDIDATES {
+            let mut j = 0;
+            for i in 0..self.len {
+                if self.est[i] <= limit {
+                    self.est[j] = self.est[i];
+                    self.slot[j] = self.slot[i];
+                    j += 1;
+                }
+            }
+            self.len = j;
+            if j == CANDIDATES {
+                let key = |i: usize| (self.est[i], self.slot[i]);
+                let worst = (1..CANDIDATES).fold(0, |w, i| if key(i) > key(w) { i } else { w });
+                if (est, slot) < key(worst) {
+                    let out = self.slot[worst];
+                    self.est[worst] = est;
+                    self.slot[worst] = slot;
+                    return Some(out);
+                }
+                return Some(slot);
+            }
+        }
+        self.est[self.len] = est;
+        self.slot[self.len] = slot;
+        self.len += 1;
+        None
+    }
+}
+
+#[inline(always)]
+fn threshold2(u: f64, e: f64) -> f32 {
+    let t = u + e;
+    ((t * t) as f32).min(f32::MAX)
+}
+
+/// Squared distances from the point to the four child boxes (infinite for unused slots).
+#[inline(always)]
+fn box_dist2(n: &Node4, px: Vec4, py: Vec4, pz: Vec4) -> Vec4 {
+    let dx = (n.lo[0] - px).max(px - n.hi[0]).max(Vec4::ZERO);
+    let dy = (n.lo[1] - py).max(py - n.hi[1]).max(Vec4::ZERO);
+    let dz = (n.lo[2] - pz).max(pz - n.hi[2]).max(Vec4::ZERO);
+    dx * dx + dy * dy + dz * dz
+}
+
+/// Estimated squared distances from the point to the pack's four triangles: the plane
+/// distance where the foot falls inside (three edge functions), else
+/// the nearest of the three edges.
+#[inline(always)]
+fn pack_dist2(k: &Pack, px: Vec4, py: Vec4, pz: Vec4) -> Vec4 {
+    let (wx, wy, wz) = (px - k.a[0], py - k.a[1], pz - k.a[2]);
+    let (nx, ny, nz) = (k.n[0], k.n[1], k.n[2]);
+    // Edge functions det(edge, point - edge start, n): the foot's side of each edge.
+    let det = |ux: Vec4, uy: Vec4, uz: Vec4, vx: Vec4, vy: Vec4, vz: Vec4| {
+        (uy * vz - uz * vy) * nx + (uz * vx - ux * vz) * ny + (ux * vy - uy * vx) * nz
+    };
+    let e0 = det(k.ab[0], k.ab[1], k.ab[2], wx, wy, wz);
+    let (bcx, bcy, bcz) = (k.ac[0] - k.ab[0], k.ac[1] - k.ab[1], k.ac[2] - k.ab[2]);
+    let e1 = det(bcx, bcy, bcz, wx - k.ab[0], wy - k.ab[1], wz - k.ab[2]);
+    let e2 = det(wx - k.ac[0], wy - k.ac[1], wz - k.ac[2], k.ac[0], k.ac[1], k.ac[2]);
+    let inside = e0.cmpge(Vec4::ZERO) & e1.cmpge(Vec4::ZERO) & e2.cmpge(Vec4::ZERO);
+    let h = wx * nx + wy * ny + wz * nz;
+    let plane = h * h;
+
+    let d1 = wx * k.ab[0] + wy * k.ab[1] + wz * k.ab[2];
+    let s = (d1 * k.inv_ab2).clamp(Vec4::ZERO, Vec4::ONE);
+    let (ex, ey, ez) = (wx - s * k.ab[0], wy - s * k.ab[1], wz - s * k.ab[2]);
+    let e_ab = ex * ex + ey * ey + ez * ez;
+
+    let d2 = wx * k.ac[0] + wy * k.ac[1] + wz * k.ac[2];
+    let s = (d2 * k.inv_ac2).clamp(Vec4::ZERO, Vec4::ONE);
+    let (ex, ey, ez) = (wx - s * k.ac[0], wy - s * k.ac[1], wz - s * k.ac[2]);
+    let e_ac = ex * ex + ey * ey + ez * ez;
+
+    let (bx, by, bz) = (k.ac[0] - k.ab[0], k.ac[1] - k.ab[1], k.ac[2] - k.ab[2]);
+    let (ux, uy, uz) = (wx - k.ab[0], wy - k.ab[1], wz - k.ab[2]);
+    let s = ((ux * bx + uy * by + uz * bz) * k.inv_bc2).clamp(Vec4::ZERO, Vec4::ONE);
+    let (ex, ey, ez) = (ux - s * bx, uy - s * by, uz - s * bz);
+    let e_bc = ex * ex + ey * ey + ez * ez;
+
+    Vec4::select(inside, plane, e_ab.min(e_ac).min(e_bc))
+}
+
+/// Sorts up to four entries by decreasing bound (the nearest ends up last).
+#[inline(always)]
+fn sort_far_first(items: &mut [Entry]) {
+    for i in 1..items.len() {
+        let mut j = i;
+        while j > 0 && items[j - 1].bound < items[j].bound {
+            items.swap(j - 1, j);
+            j -= 1;
+        }
+    }
+}
+
+/// One nearest-triangle search in progress: the point, the bound and the candidates.
+pub(crate) struct Search {
+    p: DVec3,
+    pub px: Vec4,
+    pub py: Vec4,
+    pub pz: Vec4,
+    /// Estimates are compared with t2 = (u + e)^2, where u bounds the true distance
+    /// from above (an estimate plus e is such a bound): boxes and triangles whose
+    /// estimate exceeds u + e cannot hold the nearest point.
+    pub t2: f32,
+    two_e: f32,
+    cands: Candidates,
+    /// The best of the candidates that did not fit, evaluated exactly on the spot.
+    spill: Option<Hit>,
+}
+
+impl Search {
+    #[inline]
+    pub fn new(bvh: &MeshBvh, p: DVec3, upper: f64) -> Self {
+        let q = p - bvh.origin;
+        let e = bvh.margin(q);
+        let qf = q.as_vec3();
+        Search {
+            p,
+            px: Vec4::splat(qf.x),
+            py: Vec4::splat(qf.y),
+            pz: Vec4::splat(qf.z),
+            t2: threshold2(upper, e),
+            two_e: ((2.0 * e) as f32).next_up(),
+            cands: Candidates::new(),
+            spill: None,
+        }
+    }
+
+    /// Estimates a leaf's triangles and keeps those within the bound.
+    #[inline(always)]
+    pub fn leaf(&mut self, bvh: &MeshBvh, r: u32) {
+        let (first, count) = refs::leaf_parts(r);
+        for index in first..first + count.div_ceil(4) {
+            let lanes = (first * 4 + count - index * 4).min(4);
+            let d2 = pack_dist2(&bvh.packs[index], self.px, self.py, self.pz);
+            let mut m = d2.cmple(Vec4::splat(self.t2)).bitmask() & ((1 << lanes) - 1);
+            if m != 0 {
+                let ds = d2.to_array();
+                while m != 0 {
+                    let i = m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let est = ds[i];
+                    if est <= self.t2 {
+                        if let Some(out) = self.cands.push(est, (4 * index + i) as u32, self.t2) {
+                            self.spill = bvh.better(self.p, out as usize, self.spill);
+                        }
+                        let t = est.sqrt() + self.two_e;
+                        // Rounded up, so it stays a bound.
+                        self.t2 = self.t2.min(t * t * (1.0 + 1e-6));
+                    }
+                }
+            }
+        }
+    }
+
+    /// The exact best of the candidates, if within `upper`.
+    #[inline]
+    pub fn finish(&self, bvh: &MeshBvh, upper: f64) -> Option<Hit> {
+        let mut best = self.spill;
+        for i in 0..self.cands.len {
+            if self.cands.est[i] <= self.t2 {
+                best = bvh.better(self.p, self.cands.slot[i] as usize, best);
+            }
+        }
+        best.filter(|h| h.d2 <= upper * upper)
+    }
+}
+
+impl MeshBvh {
+    pub(crate) fn stack_len(&self) -> usize {
+        self.top_stack + self.stack
+    }
+
+    pub(crate) fn with_stack<R>(&self, f: impl FnOnce(&mut [Entry]) -> R) -> R {
+        let n = self.stack_len();
+        if n <= 64 {
+            let mut buf = [Entry::default(); 64];
+            f(&mut buf[..n])
+        } else if n <= INLINE_STACK {
+            let mut buf = [Entry::default(); INLINE_STACK];
+            f(&mut buf[..n])
+        } else {
+            f(&mut vec![Entry::default(); n])
+        }
+    }
+
+    /// Absolute error bound of the f32 estimates for a point at `q` in the local frame.
+    #[inline]
+    pub(crate) fn margin(&self, q: DVec3) -> f64 {
+        // The 1-norm bounds the length from above without a square root.
+        MARGIN_ULPS * (0.5 * f32::EPSILON as f64) * (self.radius + q.abs().element_sum())
+    }
+
+    /// The exact nearest triangle under `root` within `upper` (inclusive).
+    pub(crate) fn nearest(&self, root: u32, p: DVec3, upper: f64, stack: &mut [Entry]) -> Option<Hit> {
+        if root == refs::EMPTY || !p.is_finite() || upper.is_nan() || upper < 0.0 {
+            return None;
+        }
+        let mut s = Search::new(self, p, upper);
+        let (px, py, pz) = (s.px, s.py, s.pz);
+        let mut sp = 0usize;
+        let mut cur = root;
+        'walk: loop {
+            if refs::is_node(cur) {
+                let n = &self.nodes[cur as usize];
+                let lb = box_dist2(n, px, py, pz);
+                let mask = lb.cmple(Vec4::splat(s.t2)).bitmask();
+                if mask != 0 {
+                    if mask & (mask - 1) != 0 {
+                        // Descend into the nearest child; the others wait on the stack
+                        // (each is re-checked against the bound when popped).
+                        let masked = Vec4::select(lb.cmple(Vec4::splat(s.t2)), lb, Vec4::INFINITY);
+                        let nearest = masked.cmpeq(Vec4::splat(masked.min_element())).bitmask() & mask;
+                        let first = nearest.trailing_zeros();
+                        let lbs = lb.to_array();
+                        let mut m = mask & !(1 << first);
+                        while m != 0 {
+                            let i = m.trailing_zeros() as usize;
+                            m &= m - 1;
+                            stack[sp] = Entry {
+                                bound: lbs[i],
+                                r: n.child[i],
+                            };
+                            sp += 1;
+                        }
+                        cur = n.child[first as usize];
+                    } else {
+                        cur = n.child[mask.trailing_zeros() as usize];
+                    }
+                    continue;
+                }
+            } else if cur & refs::PACK != 0 {
+                s.leaf(self, cur);
+            } else {
+                cur = self.shells[(cur & refs::INDEX) as usize].root;
+                continue;
+            }
+            loop {
+                if sp == 0 {
+                    break 'walk;
+                }
+                sp -= 1;
+                let it = stack[sp];
+                if it.bound <= s.t2 {
+                    cur = it.r;
+                    continue 'walk;
+                }
+            }
+        }
+        s.finish(self, upper)
+    }
+
+    /// The better of `best` and the exact closest point on `slot`'s triangle; ties go to
+    /// the lower triangle index, so answers do not depend on the tree or the order.
+    #[inline]
+    fn better(&self, p: DVec3, slot: usize, best: Option<Hit>) -> Option<Hit> {
+        let [a, b, c] = self.slots[slot].v;
+        let tp = closest_on_triangle(p, a, b, c);
+        let d2 = p.distance_squared(tp.point);
+        match best {
+            Some(h) if h.d2 < d2 || (h.d2 == d2 && self.slots[h.slot].triangle <= self.slots[slot].triangle) => best,
+            _ => Some(Hit { slot, d2, tp }),
+        }
+    }
+
+    /// The outward normal at a hit's feature.
+    #[inline]
+    fn hit_normal(&self, h: &Hit) -> DVec3 {
+        let n = &self.normals[h.slot];
+        match h.tp.feature {
+            Feature::Face => n.face,
+            Feature::Edge(k) => n.edge[k as usize],
+            Feature::Vertex(k) => n.vertex[k as usize],
+        }
+    }
+
+    /// Whether the point lies behind the surface at its nearest point (inside, for the
+    /// hit's closed shell).
+    #[inline]
+    pub(crate) fn behind(&self, p: DVec3, h: &Hit) -> bool {
+        (p - h.tp.point).dot(self.hit_normal(h)) < 0.0
+    }
+
+    pub(crate) fn to_closest(&self, h: &Hit) -> ClosestPoint {
+        ClosestPoint {
+            point: h.tp.point,
+            distance: h.d2.sqrt(),
+            triangle: self.slots[h.slot].triangle,
+            barycentric: h.tp.bary,
+            normal: self.hit_normal(h),
+        }
+    }
+
+    pub(crate) fn closest_impl(&self, p: DVec3, max_distance: f64, stack: &mut [Entry]) -> Option<ClosestPoint> {
+        let rest = &mut stack[self.top_stack..];
+        self.nearest(self.root, p, max_distance, rest)
+            .map(|h| self.to_closest(&h))
+    }
+
+    /// Signed distance and the global nearest hit; `warm` bounds the distance from above
+    /// (infinity when unknown).
+    pub(crate) fn signed_impl(&self, p: DVec3, warm: f64, stack: &mut [Entry]) -> (f64, Option<Hit>) {
+        if !p.is_finite() {
+            return (f64::NAN, None);
+        }
+        let (top, rest) = stack.split_at_mut(self.top_stack);
+        let g = match self.nearest(self.root, p, warm, rest) {
+            Some(g) => g,
+            None if warm < f64::INFINITY => match self.nearest(self.root, p, f64::INFINITY, rest) {
+                Some(g) => g,
+                None => return (f64::INFINITY, None),
+            },
+            None => return (f64::INFINITY, None),
+        };
+        let d = g.d2.sqrt();
+        if self.single_solid {
+            return (if self.behind(p, &g) { -d } else { d }, Some(g));
+        }
+        let (w, deepest) = self.winding_parts(p, Some(&g), top, rest, true);
+        if w < 0.5 {
+            return (d, Some(g));
+        }
+        let mut depth = deepest.unwrap_or(d);
+        for &c in &self.cavities {
+            if let Some(h) = self.nearest(self.shells[c as usize].root, p, depth, rest) {
+                depth = depth.min(h.d2.sqrt());
+            }
+        }
+        (-depth, Some(g))
+    }
+
+    pub(crate) fn contains_impl(&self, p: DVec3, stack: &mut [Entry]) -> bool {
+        if !p.is_finite() || self.root == refs::EMPTY {
+            return false;
+        }
+        let (top, rest) = stack.split_at_mut(self.top_stack);
+        if self.single_solid {
+            return self
+                .nearest(self.root, p, f64::INFINITY, rest)
+                .is_some_and(|h| self.behind(p, &h));
+        }
+        if self.cavities.is_empty() && self.open.is_none() {
+            // Solids only: inside the first shell that holds the point.
+            let mut inside = false;
+            self.for_shells_containing(p, top, |s| {
+                inside = self
+                    .nearest(self.shells[s].root, p, f64::INFINITY, rest)
+                    .is_some_and(|h| self.behind(p, &h));
+                inside
+            });
+            return inside;
+        }
+        self.winding_parts(p, None, top, rest, false).0 >= 0.5
+    }
+
+    pub(crate) fn winding_impl(&self, p: DVec3, stack: &mut [Entry]) -> f64 {
+        if !p.is_finite() {
+            return f64::NAN;
+        }
+        if self.root == refs::EMPTY {
+            return 0.0;
+        }
+        let (top, rest) = stack.split_at_mut(self.top_stack);
+        self.winding_parts(p, None, top, rest, false).0
+    }
+
+    /// The winding number and, with `want_depth`, the largest depth below a solid shell
+    /// (or the open group) holding the point. `g` is the global nearest hit, if known.
+    fn winding_parts(
+        &self,
+        p: DVec3,
+        g: Option<&Hit>,
+        top: &mut [Entry],
+        rest: &mut [Entry],
+        want_depth: bool,
+    ) -> (f64, Option<f64>) {
+        let g_shell = g.map(|g| self.slots[g.slot].shell as usize);
+        let mut w = 0.0;
+        let mut deepest: Option<f64> = None;
+        self.for_shells_containing(p, top, |s| {
+            let shell = &self.shells[s];
+            if shell.kind == ShellKind::Open {
+                return false;
+            }
+            let h = match g {
+                Some(g) if g_shell == Some(s) => Some(*g),
+                _ => self.nearest(shell.root, p, f64::INFINITY, rest),
+            };
+            let Some(h) = h else { return false };
+            let behind = self.behind(p, &h);
+            match shell.kind {
+                ShellKind::Solid if behind => {
+                    w += 1.0;
+                    deepest = Some(deepest.unwrap_or(0.0).max(h.d2.sqrt()));
+                }
+                ShellKind::Cavity if !behind => w -= 1.0,
+                _ => {}
+            }
+            false
+        });
+        if let Some(o) = self.open {
+            let root = self.shells[o as usize].root;
+            let wo = self.open_winding(root, p, rest);
+            w += wo;
+            if want_depth
+                && wo >= 0.5
+                && let Some(h) = self.nearest(root, p, f64::INFINITY, rest)
+            {
+                deepest = Some(deepest.unwrap_or(0.0).max(h.d2.sqrt()));
+            }
+        }
+        (w, deepest)
+    }
+
+    /// Calls `f` with every shell whose (exact) bounding box holds `p`, until it returns
+    /// true.
+    fn for_shells_containing(&self, p: DVec3, stack: &mut [Entry], mut f: impl FnMut(usize) -> bool) {
+        let holds = |s: usize| {
+            let sh = &self.shells[s];
+            p.cmpge(sh.lo).all() && p.cmple(sh.hi).all()
+        };
+        if self.root == refs::EMPTY {
+            return;
+        }
+        if !refs::is_node(self.root) {
+            let s = (self.root & refs::INDEX) as usize;
+            if holds(s) {
+                f(s);
+            }
+            return;
+        }
+        let q = p - self.origin;
+        let e = self.margin(q);
+        let qf = q.as_vec3();
+        let (px, py, pz) = (Vec4::splat(qf.x), Vec4::splat(qf.y), Vec4::splat(qf.z));
+        let tiny = Vec4::splat((e * e) as f32);
+        let mut sp = 0;
+        stack[sp].r = self.root;
+        sp += 1;
+        while sp > 0 {
+            sp -= 1;
+            let n = &self.nodes[stack[sp].r as usize];
+            let mut m = box_dist2(n, px, py, pz).cmple(tiny).bitmask();
+            while m != 0 {
+                let i = m.trailing_zeros() as usize;
+                m &= m - 1;
+                let c = n.child[i];
+                if refs::is_node(c) {
+                    stack[sp].r = c;
+                    sp += 1;
+                } else {
+                    let s = (c & refs::INDEX) as usize;
+                    if holds(s) && f(s) {
+                        return;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Generalized winding number of the subtree at `root`: exact solid angles for
+    /// leaves near `p`, dipoles for far nodes.
+    fn open_winding(&self, root: u32, p: DVec3, stack: &mut [Entry]) -> f64 {
+        if !refs::is_node(root) {
+            return self.pack_winding(root, p);
+        }
+        let mut w = 0.0;
+        let mut sp = 0;
+        stack[sp].r = root;
+        sp += 1;
+        while sp > 0 {
+            sp -= 1;
+            let n = &self.nodes[stack[sp].r as usize];
+            for &c in &n.child {
+                if c == refs::EMPTY {
+                    continue;
+                }
+                if refs::is_node(c) {
+                    let d = &self.dipoles[c as usize];
+                    let r = d.centre - p;
+                    let dist2 = r.length_squared();
+                    if dist2 > (BETA * d.radius).powi(2) {
+                        w += d.vector_area.dot(r) / (4.0 * std::f64::consts::PI * dist2 * dist2.sqrt());
+                    } else {
+                        stack[sp].r = c;
+                        sp += 1;
+                    }
+                } else {
+                    w += self.pack_winding(c, p);
+                }
+            }
+        }
+        w
+    }
+
+    fn pack_winding(&self, r: u32, p: DVec3) -> f64 {
+        let (first, count) = refs::leaf_parts(r);
+        self.slots[4 * first..4 * first + count]
+            .iter()
+            .map(|s| winding_of_triangle(p, s.v[0], s.v[1], s.v[2]))
+            .sum()
+    }
+
+    pub(crate) fn ray_impl(&self, o: DVec3, d: DVec3, max_t: f64, stack: &mut [Entry]) -> Option<RayHit> {
+        if self.root == refs::EMPTY
+            || !o.is_finite()
+            || !d.is_finite()
+            || d == DVec3::ZERO
+            || max_t.is_nan()
+            || max_t < 0.0
+        {
+            return None;
+        }
+        let q = o - self.origin;
+        let e = self.margin(q) as f32;
+        let qf = q.as_vec3();
+        // Tiny components instead of zeros keep the slab arithmetic free of 0 * inf.
+        let df = d
+            .as_vec3()
+            .to_array()
+            .map(|c| if c.abs() < 1e-30 { 1e-30f32.copysign(c) } else { c });
+        let inv = df.map(|c| 1.0 / c);
+        // Per axis: (entry offset, exit offset, whether entry uses the box's min).
+        let axes: [(Vec4, Vec4, Vec4, bool); 3] = [0, 1, 2].map(|a| {
+            let (lo_o, hi_o) = (Vec4::splat(qf[a] + e), Vec4::splat(qf[a] - e));
+            (lo_o, hi_o, Vec4::splat(inv[a]), inv[a] >= 0.0)
+        });
+        let slab = |n: &Node4| -> (Vec4, Vec4) {
+            let mut near = Vec4::ZERO;
+            let mut far = Vec4::INFINITY;
+            for (a, (lo_o, hi_o, inv, forward)) in axes.iter().enumerate() {
+                let t_lo = (n.lo[a] - *lo_o) * *inv;
+                let t_hi = (n.hi[a] - *hi_o) * *inv;
+                let (en, ex) = if *forward { (t_lo, t_hi) } else { (t_hi, t_lo) };
+                near = near.max(en);
+                far = far.min(ex);
+            }
+            (near, far + far.abs() * 1e-6)
+        };
+        let mut best: Option<(usize, f64, [f64; 3])> = None;
+        let mut t_best = max_t;
+        let limit = |t: f64| ((t * (1.0 + 1e-6)) as f32 + 1e-30).min(f32::MAX);
+        let mut t_lim = limit(t_best);
+        let mut sp = 0usize;
+        let mut cur = self.root;
+        'walk: loop {
+            if refs::is_node(cur) {
+                let n = &self.nodes[cur as usize];
+                let (near, far) = slab(n);
+                let mask = (near.cmple(far) & near.cmple(Vec4::splat(t_lim))).bitmask();
+                if mask != 0 {
+                    let ns = near.to_array();
+                    let mut items = [Entry::default(); 4];
+                    let mut k = 0;
+                    let mut m = mask;
+                    while m != 0 {
+                        let i = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        items[k] = Entry {
+                            bound: ns[i],
+                            r: n.child[i],
+                        };
+                        k += 1;
+                    }
+                    sort_far_first(&mut items[..k]);
+                    stack[sp..sp + k - 1].copy_from_slice(&items[..k - 1]);
+                    sp += k - 1;
+                    cur = items[k - 1].r;
+                    continue;
+                }
+            } else if cur & refs::PACK != 0 {
+                let (first, count) = refs::leaf_parts(cur);
+                for slot in 4 * first..4 * first + count {
+                    let [a, b, c] = self.slots[slot].v;
+                    if let Some((t, bary)) = ray_triangle(o, d, t_best, a, b, c) {
+                        let better = best.is_none_or(|(s, bt, _)| {
+                            t < bt || (t == bt && self.slots[slot].triangle < self.slots[s].triangle)
+                        });
+                        if better {
+                            best = Some((slot, t, bary));
+                            t_best = t;
+                            t_lim = limit(t_best);
+                        }
+                    }
+                }
+            } else {
+                cur = self.shells[(cur & refs::INDEX) as usize].root;
+                continue;
+            }
+            loop {
+                if sp == 0 {
+                    break 'walk;
+                }
+                sp -= 1;
+                let it = stack[sp];
+                if it.bound <= t_lim {
+                    cur = it.r;
+                    continue 'walk;
+                }
+            }
+        }
+        best.map(|(slot, t, bary)| {
+            let v = self.slots[slot].v;
+            RayHit {
+                t,
+                point: bary[0] * v[0] + bary[1] * v[1] + bary[2] * v[2],
+                triangle: self.slots[slot].triangle,
+                normal: self.normals[slot].face,
+            }
+        })
+    }
+}
