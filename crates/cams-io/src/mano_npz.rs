@@ -338,7 +338,11 @@ pub fn read_mano_npz(path: &Path) -> Result<ManoArrays, Error> {
     })
 }
 
-fn npy_bytes<T: npyz::Serialize + npyz::AutoSerialize + Copy>(shape: &[u64], data: &[T]) -> std::io::Result<Vec<u8>> {
+/// One array as `.npy` bytes in numpy's default dtype for `T`.
+pub(crate) fn npy_bytes<T: npyz::Serialize + npyz::AutoSerialize + Copy>(
+    shape: &[u64],
+    data: &[T],
+) -> std::io::Result<Vec<u8>> {
     let mut out = Vec::new();
     let mut writer = npyz::WriteOptions::new()
         .default_dtype()

@@ -36,6 +36,7 @@ use npyz::WriterBuilder;
 use serde::{Deserialize, Serialize};
 
 use crate::glb::{GlbWriter, MeshData, SkinAttributes};
+use crate::mano_npz::npy_bytes;
 use crate::{Error, write_atomic};
 
 /// The hand's material colour (skin); the object's is blue-grey, so they read apart.
@@ -557,18 +558,6 @@ pub fn parse_sequence_glb(bytes: &[u8], path: &Path) -> Result<ManipulationSeque
     from_json(parsed.cams).map_err(|m| Error::invalid(path, "scenes[0].extras.cams", m))
 }
 
-fn npy<T: npyz::Serialize + npyz::AutoSerialize + Copy>(shape: &[u64], data: &[T]) -> std::io::Result<Vec<u8>> {
-    let mut out = Vec::new();
-    let mut writer = npyz::WriteOptions::new()
-        .default_dtype()
-        .shape(shape)
-        .writer(&mut out)
-        .begin_nd()?;
-    writer.extend(data.iter().copied())?;
-    writer.finish()?;
-    Ok(out)
-}
-
 fn npy_strings(names: &[String]) -> std::io::Result<Vec<u8>> {
     let width = names.iter().map(|n| n.chars().count()).max().unwrap_or(1).max(1);
     let dtype = npyz::DType::Plain(
@@ -638,14 +627,14 @@ pub fn write_params(path: &Path, seq: &ManipulationSequence) -> Result<(), Error
     match ext.as_str() {
         "npz" => {
             let entries: Vec<(&str, Vec<u8>)> = vec![
-                ("hand_pose", npy(&[t, 48], &a.hand_pose).map_err(enc)?),
-                ("hand_trans", npy(&[t, 3], &a.hand_trans).map_err(enc)?),
-                ("obj_traj", npy(&[t, p, 6], &a.obj_traj).map_err(enc)?),
+                ("hand_pose", npy_bytes(&[t, 48], &a.hand_pose).map_err(enc)?),
+                ("hand_trans", npy_bytes(&[t, 3], &a.hand_trans).map_err(enc)?),
+                ("obj_traj", npy_bytes(&[t, p, 6], &a.obj_traj).map_err(enc)?),
                 (
                     "keypoints",
-                    npy(&[t, NUM_KEYPOINTS as u64, 3], &a.keypoints).map_err(enc)?,
+                    npy_bytes(&[t, NUM_KEYPOINTS as u64, 3], &a.keypoints).map_err(enc)?,
                 ),
-                ("fps", npy(&[], &[a.fps]).map_err(enc)?),
+                ("fps", npy_bytes(&[], &[a.fps]).map_err(enc)?),
                 ("part_names", npy_strings(&a.part_names).map_err(enc)?),
             ];
             crate::mano_npz::write_npz(path, entries)

@@ -5,19 +5,12 @@ use std::process::ExitCode;
 
 use cams_core::object::JointKind;
 use cams_core::request::{ObjectSource, object_bounds};
-use cams_io::GoalsContext;
 
-use super::shared::{generate, load_hand_model};
+use super::shared::load_request;
 use crate::cli::{CheckArgs, GlobalArgs};
 
 pub fn run(global: &GlobalArgs, args: &CheckArgs) -> anyhow::Result<ExitCode> {
-    let model = load_hand_model(args.mano.as_deref())?;
-    let hand = model.shaped(&[])?;
-    let ctx = GoalsContext {
-        generator: &generate,
-        frames: hand.anatomical_frames(),
-    };
-    let request = cams_io::read_goals(&args.goals, &ctx)?;
+    let (_, request) = load_request(&args.goals, args.mano.as_deref())?;
     let object = &request.object;
     let trajectory = &request.trajectory;
     let (lo, hi) = object_bounds(object, &request.goals.initial);

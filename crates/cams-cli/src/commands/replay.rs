@@ -4,20 +4,13 @@ use std::io::Write;
 use std::process::ExitCode;
 
 use cams_core::sequence::{ManipulationSequence, ride_with};
-use cams_io::GoalsContext;
 
-use super::shared::{generate, load_hand_model};
+use super::shared::load_request;
 use crate::cli::{GlobalArgs, ReplayArgs};
 use crate::exit::InputError;
 
 pub fn run(global: &GlobalArgs, args: &ReplayArgs) -> anyhow::Result<ExitCode> {
-    let model = load_hand_model(args.mano.as_deref())?;
-    let hand = model.shaped(&[])?;
-    let ctx = GoalsContext {
-        generator: &generate,
-        frames: hand.anatomical_frames(),
-    };
-    let request = cams_io::read_goals(&args.goals, &ctx)?;
+    let (hand, request) = load_request(&args.goals, args.mano.as_deref())?;
     let object = &request.object;
     let part = match &args.attach {
         Some(name) => object.part_index(name).ok_or_else(|| {

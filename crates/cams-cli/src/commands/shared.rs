@@ -3,8 +3,9 @@
 use std::path::Path;
 
 use anyhow::Context;
-use cams_core::hand::HandModel;
+use cams_core::hand::{Hand, HandModel};
 use cams_core::object::{ArticulatedObject, Category};
+use cams_core::request::SynthRequest;
 
 /// The open hand, or a MANO model from an `.npz`.
 pub fn load_hand_model(mano: Option<&Path>) -> anyhow::Result<HandModel> {
@@ -32,4 +33,15 @@ pub fn generate(category: Category, seed: u64, size: Option<f64>) -> Result<Arti
         ));
     }
     Ok(cams_shapes::generate(category, seed, &cams_shapes::Overrides { size }))
+}
+
+/// The hand (open, or MANO from `mano`) and the validated request of a goals file.
+pub fn load_request(goals: &Path, mano: Option<&Path>) -> anyhow::Result<(Hand, SynthRequest)> {
+    let hand = load_hand_model(mano)?.shaped(&[])?;
+    let ctx = cams_io::GoalsContext {
+        generator: &generate,
+        frames: hand.anatomical_frames(),
+    };
+    let request = cams_io::read_goals(goals, &ctx)?;
+    Ok((hand, request))
 }
