@@ -102,6 +102,53 @@ impl TriMesh {
         vertex_normals(&self.vertices, &self.triangles)
     }
 
+    /// The connected components (triangles sharing a vertex index), each as the list of
+    /// its triangle indices, in order of their first triangle.
+    pub fn connected_components(&self) -> Vec<Vec<usize>> {
+        fn root(parent: &mut [usize], mut i: usize) -> usize {
+            while parent[i] != i {
+                parent[i] = parent[parent[i]];
+                i = parent[i];
+            }
+            i
+        }
+        let mut parent: Vec<usize> = (0..self.vertices.len()).collect();
+        for t in &self.triangles {
+            for k in 1..3 {
+                let (a, b) = (root(&mut parent, t[0] as usize), root(&mut parent, t[k] as usize));
+                parent[a] = b;
+            }
+        }
+        let mut index = HashMap::new();
+        let mut out: Vec<Vec<usize>> = Vec::new();
+        for (i, t) in self.triangles.iter().enumerate() {
+            let r = root(&mut parent, t[0] as usize);
+            let k = *index.entry(r).or_insert_with(|| {
+                out.push(Vec::new());
+                out.len() - 1
+            });
+            out[k].push(i);
+        }
+        out
+    }
+
+    /// The mesh made of some of the triangles (vertices renumbered in order of use).
+    pub fn submesh(&self, triangles: &[usize]) -> TriMesh {
+        let mut remap = vec![u32::MAX; self.vertices.len()];
+        let mut out = TriMesh::default();
+        for &i in triangles {
+            let t = self.triangles[i].map(|k| {
+                if remap[k as usize] == u32::MAX {
+                    remap[k as usize] = out.vertices.len() as u32;
+                    out.vertices.push(self.vertices[k as usize]);
+                }
+                remap[k as usize]
+            });
+            out.triangles.push(t);
+        }
+        out
+    }
+
     /// Appends another mesh (its indices shifted).
     pub fn append(&mut self, other: &TriMesh) {
         let base = self.vertices.len() as u32;
@@ -220,6 +267,19 @@ mod tests {
         assert!(topo.is_closed_and_oriented(), "{topo:?}");
         assert_eq!(topo.euler_characteristic(), 2);
         assert!((signed_volume(&p, &t) - 1.0 / 6.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn components_split_disjoint_shells() {
+        let (p, t) = tetrahedron();
+        let mut mesh = TriMesh::new(p.clone(), t.clone());
+        mesh.append(&TriMesh::new(p.iter().map(|v| *v + DVec3::X * 5.0).collect(), t));
+        let parts = mesh.connected_components();
+        assert_eq!(parts, vec![vec![0, 1, 2, 3], vec![4, 5, 6, 7]]);
+        let second = mesh.submesh(&parts[1]);
+        assert_eq!(second.triangles.len(), 4);
+        assert!(second.topology().is_closed_and_oriented());
+        assert!((second.signed_volume() - 1.0 / 6.0).abs() < 1e-12);
     }
 
     #[test]

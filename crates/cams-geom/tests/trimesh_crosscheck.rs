@@ -31,23 +31,6 @@ fn have_trimesh() -> bool {
     present
 }
 
-/// One connected shell of a mesh, as its own mesh.
-fn shell(mesh: &TriMesh, triangles: &[usize]) -> TriMesh {
-    let mut remap = vec![u32::MAX; mesh.vertices.len()];
-    let mut out = TriMesh::default();
-    for &i in triangles {
-        let t = mesh.triangles[i].map(|k| {
-            if remap[k as usize] == u32::MAX {
-                remap[k as usize] = out.vertices.len() as u32;
-                out.vertices.push(mesh.vertices[k as usize]);
-            }
-            remap[k as usize]
-        });
-        out.triangles.push(t);
-    }
-    out
-}
-
 /// Single closed shells only: trimesh signs a point by the face normal of its nearest
 /// triangle (or by ray parity), which is not the union's answer where shells overlap
 /// (inside the kettle body near the spout's inner wall). So: the laptop lid (one
@@ -61,13 +44,13 @@ fn meshes() -> Vec<(String, TriMesh)> {
     let scissors = &cams_shapes::generate(Category::Scissors, 1, &cams_shapes::Overrides::default()).parts[0].mesh;
     let rings: Vec<TriMesh> = components(scissors)
         .iter()
-        .map(|c| shell(scissors, c))
+        .map(|c| scissors.submesh(c))
         .filter(|m| m.topology().euler_characteristic() == 0)
         .collect();
     assert!(!rings.is_empty(), "the scissors have a ring-like loop");
     vec![
         ("laptop lid".to_string(), lid),
-        ("kettle body".to_string(), shell(kettle, &body)),
+        ("kettle body".to_string(), kettle.submesh(&body)),
         ("scissors loop".to_string(), rings[0].clone()),
     ]
 }

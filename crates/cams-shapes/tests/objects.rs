@@ -19,40 +19,7 @@ fn default(category: Category, seed: u64) -> ArticulatedObject {
 
 /// The connected components of a mesh (by shared vertices), each as its own mesh.
 fn shells(mesh: &TriMesh) -> Vec<TriMesh> {
-    let mut parent: Vec<usize> = (0..mesh.vertices.len()).collect();
-    fn root(p: &mut [usize], mut i: usize) -> usize {
-        while p[i] != i {
-            p[i] = p[p[i]];
-            i = p[i];
-        }
-        i
-    }
-    for t in &mesh.triangles {
-        for k in 1..3 {
-            let (a, b) = (root(&mut parent, t[0] as usize), root(&mut parent, t[k] as usize));
-            parent[a] = b;
-        }
-    }
-    let mut index_of_root = std::collections::HashMap::new();
-    let mut out: Vec<TriMesh> = Vec::new();
-    let mut remap = vec![u32::MAX; mesh.vertices.len()];
-    for t in &mesh.triangles {
-        let r = root(&mut parent, t[0] as usize);
-        let s = *index_of_root.entry(r).or_insert_with(|| {
-            out.push(TriMesh::default());
-            out.len() - 1
-        });
-        let shell = &mut out[s];
-        let tri = t.map(|i| {
-            if remap[i as usize] == u32::MAX {
-                remap[i as usize] = shell.vertices.len() as u32;
-                shell.vertices.push(mesh.vertices[i as usize]);
-            }
-            remap[i as usize]
-        });
-        shell.triangles.push(tri);
-    }
-    out
+    mesh.connected_components().iter().map(|c| mesh.submesh(c)).collect()
 }
 
 /// Every mesh requirement; returns the number of ring-like (genus 1) shells per part.

@@ -81,31 +81,7 @@ pub fn bumpy_sphere(centre: DVec3, radius: f64, stacks: usize, slices: usize, bu
 
 /// The connected components (by shared vertex index) of a mesh, as triangle lists.
 pub fn components(mesh: &TriMesh) -> Vec<Vec<usize>> {
-    let mut parent: Vec<usize> = (0..mesh.vertices.len()).collect();
-    fn root(p: &mut [usize], mut i: usize) -> usize {
-        while p[i] != i {
-            p[i] = p[p[i]];
-            i = p[i];
-        }
-        i
-    }
-    for t in &mesh.triangles {
-        for k in 1..3 {
-            let (a, b) = (root(&mut parent, t[0] as usize), root(&mut parent, t[k] as usize));
-            parent[a] = b;
-        }
-    }
-    let mut out: Vec<Vec<usize>> = Vec::new();
-    let mut index = std::collections::HashMap::new();
-    for (i, t) in mesh.triangles.iter().enumerate() {
-        let r = root(&mut parent, t[0] as usize);
-        let k = *index.entry(r).or_insert_with(|| {
-            out.push(Vec::new());
-            out.len() - 1
-        });
-        out[k].push(i);
-    }
-    out
+    mesh.connected_components()
 }
 
 pub fn tri(mesh: &TriMesh, i: usize) -> [DVec3; 3] {
