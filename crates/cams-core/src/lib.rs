@@ -7,6 +7,8 @@
 //!   generated mesh, and real MANO models from their arrays.
 //! - [`object`]: rigid and articulated objects (parts, joints), the five categories,
 //!   NPCS canonicalization.
+//! - [`plan`]: the CAMS representation: contact targets per stage transition and finger
+//!   embeddings over time, per part.
 //! - [`request`]: the validated synthesis request (object, goals, initial hand, trajectory).
 //! - [`sequence`]: the result: a hand-object manipulation sequence, frame by frame.
 //! - [`mesh`]: triangle meshes and their facts (topology, volume, normals, defects).
@@ -17,6 +19,7 @@
 pub mod hand;
 pub mod mesh;
 pub mod object;
+pub mod plan;
 pub mod request;
 pub mod sequence;
 pub mod so3;

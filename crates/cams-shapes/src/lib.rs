@@ -42,6 +42,7 @@ use cams_core::object::{ArticulatedObject, Category, Joint, JointKind, Part, Rig
 use glam::DVec3;
 
 mod bucket;
+pub mod demo;
 mod kettle;
 mod laptop;
 mod pliers;

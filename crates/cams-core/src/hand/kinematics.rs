@@ -186,6 +186,12 @@ impl PosedHand<'_> {
 
     /// The derivative of vertex `i`'s world position with respect to the 51 parameters.
     pub fn vertex_jacobian(&self, i: usize, out: &mut PointJacobian) {
+        self.vertex_and_jacobian(i, out);
+    }
+
+    /// Vertex `i`'s world position and (into `out`) its derivative: one skinning pass for
+    /// both, for solvers that need the two together.
+    pub fn vertex_and_jacobian(&self, i: usize, out: &mut PointJacobian) -> DVec3 {
         out.fill(DVec3::ZERO);
         let x = self.corrected_rest_vertex(i);
         let skin = self.hand.model.skin().vertex(i);
@@ -193,10 +199,12 @@ impl PosedHand<'_> {
         // vertex about k's centre: d v = omega_k d theta_k x sum_j w_j (v_j - p_k).
         let mut lever = [DVec3::ZERO; NUM_JOINTS];
         let mut weight_sum = 0.0;
+        let mut position = DVec3::ZERO;
         for (j, w) in skin {
             let j = *j as usize;
             let posed = self.world_from_rest(j, x);
             weight_sum += w;
+            position += posed * *w;
             let mut k = Some(j);
             while let Some(kk) = k {
                 lever[kk] += (posed - self.joints[kk]) * *w;
@@ -214,6 +222,7 @@ impl PosedHand<'_> {
             out[NUM_POSE + c][c] = weight_sum;
         }
         self.add_corrective_jacobian(i, skin, out);
+        position
     }
 
     /// Adds the pose blend shapes' share of the derivative: the corrective offset of a

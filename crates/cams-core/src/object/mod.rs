@@ -13,4 +13,6 @@ pub use articulation::{
 pub use category::{Category, CategoryInfo, DefaultGoal, StageInfo};
 pub use npcs::Npcs;
 pub use rigid::Rigid;
-pub use trajectory::{GoalSequence, ObjectTrajectory, StageGoal, TrajectoryError, bezier_ease, stage_end_frames};
+pub use trajectory::{
+    GoalSequence, ObjectTrajectory, StageGoal, TrajectoryError, bezier_ease, stage_end_frames, stage_of_frame,
+};

@@ -159,6 +159,18 @@ pub fn stage_end_frames(durations_secs: &[f64], fps: f64) -> Result<Vec<usize>, 
     Ok(ends)
 }
 
+/// The stage a frame belongs to and its normalized time in it, in (0, 1] (frame 0: stage
+/// 0 at time 0), given each stage's end frame. A boundary frame ends its stage (time 1).
+pub fn stage_of_frame(stage_end_frames: &[usize], frame: usize) -> (usize, f64) {
+    let stage = stage_end_frames
+        .iter()
+        .position(|end| frame <= *end)
+        .unwrap_or(stage_end_frames.len() - 1);
+    let start = if stage == 0 { 0 } else { stage_end_frames[stage - 1] };
+    let span = (stage_end_frames[stage] - start) as f64;
+    (stage, (frame.saturating_sub(start)) as f64 / span)
+}
+
 /// The object's state on every frame.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ObjectTrajectory {
@@ -214,21 +226,9 @@ impl ObjectTrajectory {
         self.states.len()
     }
 
-    /// The stage a frame belongs to and its normalized time in it, in (0, 1]
-    /// (frame 0: stage 0 at time 0).
+    /// The stage a frame belongs to and its normalized time in it (see [`stage_of_frame`]).
     pub fn stage_of_frame(&self, frame: usize) -> (usize, f64) {
-        let stage = self
-            .stage_end_frames
-            .iter()
-            .position(|end| frame <= *end)
-            .unwrap_or(self.stage_end_frames.len() - 1);
-        let start = if stage == 0 {
-            0
-        } else {
-            self.stage_end_frames[stage - 1]
-        };
-        let span = (self.stage_end_frames[stage] - start) as f64;
-        (stage, (frame.saturating_sub(start)) as f64 / span)
+        stage_of_frame(&self.stage_end_frames, frame)
     }
 
     /// Every part's world pose on a frame.

@@ -1,0 +1,134 @@
+//! The synthesizer's speed on one core: a 120-frame, two-stage laptop opening synthesized
+//! from a scripted demonstration's plan, by Levenberg-Marquardt (cams) and by the
+//! reference implementation's Adam schedule over the same residuals, with the final costs
+//! and the paper's metrics of both. Run with `cargo bench -p cams-optim`.
+
+use std::time::Instant;
+
+use cams_core::hand::{Hand, HandParams, Preset};
+use cams_core::object::{Category, GoalSequence, ObjectTrajectory, Rigid};
+use cams_core::request::default_initial_hand;
+use cams_eval::{EvalConfig, Report, evaluate_vertices};
+use cams_optim::{
+    ExtractSettings, Method, Silent, SynthInput, SynthSettings, Synthesis, Term, extract_plan, synthesize,
+};
+use cams_shapes::demo::{demonstrate, grasp_styles};
+use cams_shapes::{Overrides, generate};
+use glam::DVec3;
+
+const FPS: f64 = 30.0;
+
+fn main() {
+    // `cargo bench` passes `--bench`; any other argument filters nothing here.
+    let quick = std::env::args().any(|a| a == "--quick");
+    let hand = Hand::open();
+    let object = generate(Category::Laptop, 0, &Overrides::default());
+    let mut goals = GoalSequence::category_default(Category::Laptop, object.rest_state(Rigid::IDENTITY));
+    // 1.5 s approach + 2.47 s opening at 30 fps: frames 0..=119.
+    goals.stages[0].duration_secs = 1.5;
+    goals.stages[1].duration_secs = 2.47;
+    let trajectory = ObjectTrajectory::new(&goals, FPS).expect("valid durations");
+    let initial = default_initial_hand(
+        &object,
+        &trajectory.states[0],
+        hand.anatomical_frames(),
+        Preset::Relaxed,
+    );
+    let style = &grasp_styles(Category::Laptop)[0];
+    let demo = demonstrate(
+        &hand,
+        &object,
+        &trajectory.states,
+        &trajectory.stage_end_frames,
+        &initial,
+        style,
+    )
+    .expect("the laptop's style has a surface to touch");
+    let plan = extract_plan(
+        &hand,
+        &demo.hand_params,
+        &object,
+        &trajectory.states,
+        &trajectory.stage_end_frames,
+        &ExtractSettings::default(),
+    );
+    let input = SynthInput {
+        hand: &hand,
+        object: &object,
+        states: &trajectory.states,
+        stage_end_frames: &trajectory.stage_end_frames,
+        initial_hand: &initial,
+        plan: &plan,
+    };
+    let report = |params: &[HandParams]| -> Report {
+        let vertices: Vec<Vec<DVec3>> = params.iter().map(|p| hand.pose(p).vertices()).collect();
+        evaluate_vertices(&object, &trajectory.states, FPS, &vertices, &EvalConfig::default())
+    };
+    println!(
+        "laptop seed 0, {} frames, stages end at {:?}, one thread",
+        trajectory.num_frames(),
+        trajectory.stage_end_frames
+    );
+
+    let runs = if quick { 1 } else { 7 };
+    let mut lm: Vec<(f64, Synthesis)> = (0..runs)
+        .map(|_| {
+            let start = Instant::now();
+            let out = synthesize(input, &SynthSettings::default(), &mut Silent).expect("the plan fits");
+            (start.elapsed().as_secs_f64(), out)
+        })
+        .collect();
+    lm.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (lm_total, lm_out) = &lm[lm.len() / 2];
+    print_row(
+        "cams (LM), median of runs",
+        *lm_total,
+        lm_out,
+        &report(&lm_out.hand_params),
+    );
+
+    if quick {
+        return;
+    }
+    let settings = SynthSettings {
+        method: Method::ReferenceAdam,
+        ..SynthSettings::default()
+    };
+    let start = Instant::now();
+    let adam_out = synthesize(input, &settings, &mut Silent).expect("the plan fits");
+    let adam_total = start.elapsed().as_secs_f64();
+    print_row(
+        "reference mode (Adam)",
+        adam_total,
+        &adam_out,
+        &report(&adam_out.hand_params),
+    );
+    println!("speed-up: {:.0}x", adam_total / lm_total);
+}
+
+fn print_row(label: &str, total: f64, out: &Synthesis, report: &Report) {
+    let stage2 = out.stage2.as_ref().expect("stage 2 runs by default");
+    println!("{label}:");
+    println!(
+        "  stage 1 {:8.4} s ({} iterations)  stage 2 {:8.4} s ({} iterations, {} rounds)  total {:8.4} s",
+        out.stage1.seconds, out.stage1.iterations, stage2.seconds, stage2.iterations, stage2.rounds, total
+    );
+    let costs = |c: &[f64; Term::COUNT]| -> String {
+        Term::ALL
+            .iter()
+            .zip(c)
+            .filter(|(_, v)| **v != 0.0)
+            .map(|(t, v)| format!("{} {:.4}", t.name(), v))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    println!("  stage 1 cost {:.4}: {}", out.stage1.cost(), costs(&out.stage1.costs));
+    println!("  stage 2 cost {:.4}: {}", stage2.cost(), costs(&stage2.costs));
+    println!(
+        "  Pen {:.3} %  max depth {:.2} mm  Mov {:.3}  Art {:.3}",
+        report.penetration_percent,
+        report.max_penetration_m * 1e3,
+        report.contact_movement,
+        report.articulation
+    );
+}

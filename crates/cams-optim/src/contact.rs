@@ -1,0 +1,340 @@
+//! Contact analysis: finger regions of the hand, contact patches on a part's surface
+//! (contact matching), and the extraction of a CAMS plan from a hand-object motion.
+
+use std::collections::HashMap;
+
+use cams_core::hand::{Finger, Hand, HandParams, HandPart, NUM_KEYPOINTS};
+use cams_core::mesh::TriMesh;
+use cams_core::object::{ArticulatedObject, Npcs, ObjectState, Rigid, stage_of_frame};
+use cams_core::plan::{CamsPlan, ContactTarget, FingerEmbedding, FingerState, StagePlan};
+use cams_geom::MeshBvh;
+use glam::DVec3;
+
+/// The hand's vertices by finger segment.
+#[derive(Clone, Debug)]
+pub struct HandRegions {
+    /// `segments[finger][segment]`: vertex ids; segment 0 proximal, 2 distal.
+    pub segments: [[Vec<u32>; 3]; 5],
+}
+
+impl HandRegions {
+    /// The regions of a hand, from its vertices' dominant bones.
+    pub fn new(hand: &Hand) -> Self {
+        let mut segments: [[Vec<u32>; 3]; 5] = Default::default();
+        for (i, part) in hand.model().part_labels().iter().enumerate() {
+            if let HandPart::Finger { finger, segment } = part {
+                segments[finger.index()][*segment as usize].push(i as u32);
+            }
+        }
+        Self { segments }
+    }
+
+    /// The vertices of a finger's distal segment (the one carrying the tip).
+    pub fn distal(&self, finger: Finger) -> &[u32] {
+        &self.segments[finger.index()][2]
+    }
+}
+
+/// A part's surface with what contact queries need: its BVH, face normals, edge adjacency
+/// and NPCS. Built once per part and shared by every query.
+pub struct PartSurface {
+    /// The part's mesh, in its own frame.
+    pub mesh: TriMesh,
+    /// The BVH over the whole mesh.
+    pub bvh: MeshBvh,
+    /// The part's NPCS.
+    pub npcs: Npcs,
+    /// The mesh's bounding box, part frame.
+    pub bounds: (DVec3, DVec3),
+    face_normals: Vec<DVec3>,
+    /// Triangles sharing an edge with each triangle.
+    neighbours: Vec<Vec<u32>>,
+}
+
+impl PartSurface {
+    /// Prepares a part mesh (given in its canonical frame).
+    pub fn new(mesh: &TriMesh) -> Self {
+        let face_normals = mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|i| mesh.vertices[i as usize]);
+                (b - a).cross(c - a).normalize_or_zero()
+            })
+            .collect();
+        let mut by_edge: HashMap<(u32, u32), Vec<u32>> = HashMap::with_capacity(mesh.triangles.len() * 2);
+        for (ti, t) in mesh.triangles.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                by_edge.entry((a.min(b), a.max(b))).or_default().push(ti as u32);
+            }
+        }
+        let mut neighbours = vec![Vec::new(); mesh.triangles.len()];
+        for tris in by_edge.values() {
+            for &a in tris {
+                for &b in tris {
+                    if a != b {
+                        neighbours[a as usize].push(b);
+                    }
+                }
+            }
+        }
+        for n in &mut neighbours {
+            n.sort_unstable();
+            n.dedup();
+        }
+        Self {
+            bvh: MeshBvh::new(mesh),
+            npcs: Npcs::of_mesh(mesh),
+            bounds: mesh.bounds(),
+            mesh: mesh.clone(),
+            face_normals,
+            neighbours,
+        }
+    }
+
+    /// Whether a part-frame point lies within `margin` of the bounding box.
+    pub fn near_bounds(&self, p: DVec3, margin: f64) -> bool {
+        p.cmpge(self.bounds.0 - margin).all() && p.cmple(self.bounds.1 + margin).all()
+    }
+}
+
+/// A contact target matched to the real surface: the connected patch whose normals lie
+/// within the cone of the predicted normal, nearest to the predicted point.
+pub struct ContactPatch {
+    /// The patch's triangles as a mesh, with its own BVH (part frame).
+    pub bvh: MeshBvh,
+    /// The patch point nearest the predicted point, part frame.
+    pub point: DVec3,
+    /// The surface normal there, part frame.
+    pub normal: DVec3,
+    /// Triangles in the patch.
+    pub triangles: usize,
+}
+
+impl ContactPatch {
+    /// Matches a predicted contact (part-frame point and unit normal) to the surface;
+    /// `None` when no triangle faces within `max_angle` (radians) of the normal.
+    pub fn match_target(surface: &PartSurface, point: DVec3, normal: DVec3, max_angle: f64) -> Option<ContactPatch> {
+        let cos = max_angle.cos();
+        let normal = normal.normalize_or_zero();
+        let candidates: Vec<usize> = (0..surface.face_normals.len())
+            .filter(|&t| surface.face_normals[t].dot(normal) >= cos)
+            .collect();
+        if candidates.is_empty() {
+            return None;
+        }
+        let candidate_bvh = MeshBvh::new(&surface.mesh.submesh(&candidates));
+        let seed = candidates[candidate_bvh.closest_point(point)?.triangle as usize];
+        // Flood fill over edge neighbours that also face the right way.
+        let mut in_patch = vec![false; surface.face_normals.len()];
+        in_patch[seed] = true;
+        let mut patch = vec![seed];
+        let mut next = 0;
+        while next < patch.len() {
+            let t = patch[next];
+            next += 1;
+            for &nb in &surface.neighbours[t] {
+                let nb = nb as usize;
+                if !in_patch[nb] && surface.face_normals[nb].dot(normal) >= cos {
+                    in_patch[nb] = true;
+                    patch.push(nb);
+                }
+            }
+        }
+        patch.sort_unstable();
+        let bvh = MeshBvh::new(&surface.mesh.submesh(&patch));
+        let nearest = bvh.closest_point(point)?;
+        Some(ContactPatch {
+            point: nearest.point,
+            normal: nearest.normal,
+            triangles: patch.len(),
+            bvh,
+        })
+    }
+}
+
+/// The contact analysis' distances (the reference's).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ExtractSettings {
+    /// A finger touches a part when a segment is within this, metres (1 cm).
+    pub contact_m: f64,
+    /// A finger is near a part when a segment is within this, metres (10 cm).
+    pub near_m: f64,
+}
+
+impl Default for ExtractSettings {
+    fn default() -> Self {
+        Self {
+            contact_m: 0.01,
+            near_m: 0.10,
+        }
+    }
+}
+
+/// The smallest distance from a set of world points to a part, capped at `cap`.
+fn min_distance(surface: &PartSurface, part_from_world: &Rigid, points: impl Iterator<Item = DVec3>, cap: f64) -> f64 {
+    let mut best = cap;
+    for p in points {
+        let local = part_from_world.transform_point(p);
+        if !surface.near_bounds(local, best) {
+            continue;
+        }
+        if let Some(c) = surface.bvh.closest_point_within(local, best) {
+            best = best.min(c.distance);
+        }
+    }
+    best
+}
+
+/// The contact of a finger's distal segment with a part (the reference's analysis): the
+/// surface points within `contact_m` of the segment's vertices; of those, the one with the
+/// smallest summed distance to the segment's vertices, with its normal (part frame).
+fn distal_contact(surface: &PartSurface, distal_in_part: &[DVec3], contact_m: f64) -> Option<(DVec3, DVec3)> {
+    let candidates: Vec<(DVec3, DVec3)> = distal_in_part
+        .iter()
+        .filter(|p| surface.near_bounds(**p, contact_m))
+        .filter_map(|p| surface.bvh.closest_point_within(*p, contact_m))
+        .map(|c| (c.point, c.normal))
+        .collect();
+    candidates
+        .iter()
+        .map(|(c, n)| (distal_in_part.iter().map(|v| (*v - *c).length()).sum::<f64>(), *c, *n))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, c, n)| (c, n))
+}
+
+/// One frame of a hand-object motion, prepared for the analysis.
+struct FrameView {
+    vertices: Vec<DVec3>,
+    keypoints: [DVec3; NUM_KEYPOINTS],
+    part_from_world: Vec<Rigid>,
+}
+
+/// Extracts the CAMS plan of a hand-object motion: contact targets at each stage's end
+/// frame, and per stage frame the finger embeddings relative to the stage's two contacts
+/// and the contact / near flags (paper 4.1, the reference's contact analysis).
+pub fn extract_plan(
+    hand: &Hand,
+    hand_params: &[HandParams],
+    object: &ArticulatedObject,
+    states: &[ObjectState],
+    stage_end_frames: &[usize],
+    settings: &ExtractSettings,
+) -> CamsPlan {
+    let surfaces: Vec<PartSurface> = object.parts.iter().map(|p| PartSurface::new(&p.mesh)).collect();
+    extract_plan_with(hand, &surfaces, hand_params, object, states, stage_end_frames, settings)
+}
+
+/// [`extract_plan`] with the parts' surfaces already prepared.
+pub fn extract_plan_with(
+    hand: &Hand,
+    surfaces: &[PartSurface],
+    hand_params: &[HandParams],
+    object: &ArticulatedObject,
+    states: &[ObjectState],
+    stage_end_frames: &[usize],
+    settings: &ExtractSettings,
+) -> CamsPlan {
+    let regions = HandRegions::new(hand);
+    let num_parts = object.parts.len();
+    let view = |f: usize| {
+        let posed = hand.pose(&hand_params[f]);
+        FrameView {
+            vertices: posed.vertices(),
+            keypoints: posed.keypoints(),
+            part_from_world: object.part_poses(&states[f]).iter().map(Rigid::inverse).collect(),
+        }
+    };
+    let contacts: Vec<Vec<[Option<ContactTarget>; 5]>> = stage_end_frames
+        .iter()
+        .map(|&end| {
+            let v = view(end);
+            (0..num_parts)
+                .map(|p| {
+                    std::array::from_fn(|fi| {
+                        let distal: Vec<DVec3> = regions
+                            .distal(Finger::ALL[fi])
+                            .iter()
+                            .map(|i| v.part_from_world[p].transform_point(v.vertices[*i as usize]))
+                            .collect();
+                        distal_contact(&surfaces[p], &distal, settings.contact_m)
+                            .map(|(c, n)| ContactTarget::from_part(&surfaces[p].npcs, c, n))
+                    })
+                })
+                .collect()
+        })
+        .collect();
+    // Contact points in each part's frame, per transition, part and finger.
+    let contact_points: Vec<Vec<[Option<DVec3>; 5]>> = contacts
+        .iter()
+        .map(|parts| {
+            parts
+                .iter()
+                .zip(surfaces)
+                .map(|(fingers, s)| fingers.map(|c| c.map(|c| c.point_in_part(&s.npcs))))
+                .collect()
+        })
+        .collect();
+    let mut stages: Vec<StagePlan> = stage_end_frames
+        .iter()
+        .map(|_| StagePlan {
+            times: Vec::new(),
+            states: Vec::new(),
+        })
+        .collect();
+    let last = *stage_end_frames.last().expect("at least one stage");
+    for f in 0..=last.min(hand_params.len() - 1) {
+        let v = view(f);
+        let (stage, t) = stage_of_frame(stage_end_frames, f);
+        // A boundary frame ends its stage and also starts the next one.
+        let mut slots = vec![(stage, t)];
+        if f > 0 && t == 1.0 && stage + 1 < stage_end_frames.len() {
+            slots.push((stage + 1, 0.0));
+        }
+        let keypoints: Vec<[DVec3; NUM_KEYPOINTS]> = v
+            .part_from_world
+            .iter()
+            .map(|to_part| v.keypoints.map(|k| to_part.transform_point(k)))
+            .collect();
+        // Per part and finger: the distance of the nearest segment, capped at `near_m`.
+        let distances: Vec<[f64; 5]> = (0..num_parts)
+            .map(|p| {
+                std::array::from_fn(|fi| {
+                    (0..3).fold(settings.near_m, |best, s| {
+                        let points = regions.segments[fi][s].iter().map(|i| v.vertices[*i as usize]);
+                        best.min(min_distance(&surfaces[p], &v.part_from_world[p], points, best))
+                    })
+                })
+            })
+            .collect();
+        for (s, time) in slots {
+            let states = (0..num_parts)
+                .map(|p| {
+                    std::array::from_fn(|fi| {
+                        let finger = Finger::ALL[fi];
+                        let embed = |c: Option<DVec3>| {
+                            c.map_or_else(FingerEmbedding::default, |c| {
+                                FingerEmbedding::from_keypoints(finger, &keypoints[p], c)
+                            })
+                        };
+                        let start = if s == 0 { None } else { contact_points[s - 1][p][fi] };
+                        FingerState {
+                            start: embed(start),
+                            end: embed(contact_points[s][p][fi]),
+                            contact: f64::from(u8::from(distances[p][fi] < settings.contact_m)),
+                            near: f64::from(u8::from(distances[p][fi] < settings.near_m)),
+                        }
+                    })
+                })
+                .collect();
+            stages[s].times.push(time);
+            stages[s].states.push(states);
+        }
+    }
+    CamsPlan {
+        num_parts,
+        contacts,
+        stages,
+    }
+}

@@ -1,0 +1,269 @@
+//! Residuals and their analytic Jacobians, and the sinks that consume them.
+//!
+//! An [`Objective`] emits its residuals into a [`Sink`]: the solver's sink accumulates the
+//! cost, the gradient `J^T r` and the Gauss-Newton matrix `J^T J` (block-banded, see
+//! [`crate::banded`]); the tests' sink keeps the rows to compare with finite differences.
+
+use cams_core::hand::{AnatomicalJacobian, Hand, PointJacobian, PosedHand};
+use glam::DVec3;
+
+use crate::banded::BlockBanded;
+use crate::vars::{NUM_VARS, Vars, params_from_vars};
+
+/// The named terms of the cost, for reports.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Term {
+    /// Stage 1: fingertips to the plan's tip targets.
+    Tip,
+    /// Stage 1: finger directions to the plan's directions.
+    Direction,
+    /// Stage 1: first differences of the joint rotations.
+    PoseSmoothness,
+    /// Stage 1: first differences of the wrist position.
+    WristSmoothness,
+    /// Stage 2: in-contact fingers' distal vertices to their contact patches.
+    Contact,
+    /// Stage 2: hand vertices inside a part pushed out to its surface.
+    Penetration,
+    /// Stage 2: the wrist near its stage-1 path.
+    WristAnchor,
+    /// Stage 2: velocity of stage 2's correction to the motion.
+    Velocity,
+    /// Stage 2: acceleration of stage 2's correction to the motion.
+    Acceleration,
+}
+
+impl Term {
+    /// Number of terms.
+    pub const COUNT: usize = 9;
+
+    /// All terms, in report order.
+    pub const ALL: [Term; Term::COUNT] = [
+        Term::Tip,
+        Term::Direction,
+        Term::PoseSmoothness,
+        Term::WristSmoothness,
+        Term::Contact,
+        Term::Penetration,
+        Term::WristAnchor,
+        Term::Velocity,
+        Term::Acceleration,
+    ];
+
+    /// Lower-case name for reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Term::Tip => "tip",
+            Term::Direction => "direction",
+            Term::PoseSmoothness => "pose_smoothness",
+            Term::WristSmoothness => "wrist_smoothness",
+            Term::Contact => "contact",
+            Term::Penetration => "penetration",
+            Term::WristAnchor => "wrist_anchor",
+            Term::Velocity => "velocity",
+            Term::Acceleration => "acceleration",
+        }
+    }
+}
+
+/// Where residuals go. Residuals already carry the square roots of their weights, so the
+/// cost is the plain sum of squares (Huber-robustified where a delta is given).
+pub trait Sink {
+    /// A 3-row residual of one frame's variables; `huber_delta` (metres, or infinity)
+    /// switches to a Huber loss beyond that residual length.
+    fn point(&mut self, term: Term, frame: usize, r: DVec3, jac: &AnatomicalJacobian, huber_delta: f64);
+    /// A 1-row residual of one frame's variables.
+    fn scalar(&mut self, term: Term, frame: usize, r: f64, jac: &Vars);
+    /// A 1-row residual of variable `var` over frames `first..first + coeffs.len()`, with
+    /// `d r / d x[first + k][var] = coeffs[k]`.
+    fn temporal(&mut self, term: Term, first: usize, var: usize, coeffs: &[f64], r: f64);
+}
+
+/// A least-squares problem over the variables of every frame.
+pub trait Objective {
+    /// Number of frames.
+    fn num_frames(&self) -> usize;
+    /// Emits every residual at `x` (one entry per frame).
+    fn residuals<S: Sink>(&self, x: &[Vars], sink: &mut S);
+}
+
+/// The solver's sink: cost per term, gradient and (optionally) the Gauss-Newton matrix.
+pub struct NormalSink {
+    /// Cost per [`Term`] (sums of squares).
+    pub costs: [f64; Term::COUNT],
+    /// `J^T r` per frame.
+    pub grad: Vec<Vars>,
+    /// `J^T J`, when asked for.
+    pub hess: Option<BlockBanded>,
+}
+
+impl NormalSink {
+    /// An empty sink for `frames` frames.
+    pub fn new(frames: usize, with_hessian: bool) -> Self {
+        Self {
+            costs: [0.0; Term::COUNT],
+            grad: vec![[0.0; NUM_VARS]; frames],
+            hess: with_hessian.then(|| BlockBanded::zeros(frames)),
+        }
+    }
+
+    /// The total cost.
+    pub fn cost(&self) -> f64 {
+        self.costs.iter().sum()
+    }
+}
+
+impl Sink for NormalSink {
+    fn point(&mut self, term: Term, frame: usize, r: DVec3, jac: &AnatomicalJacobian, huber_delta: f64) {
+        let norm = r.length();
+        // Huber: cost 2 delta |r| - delta^2 beyond delta; the Gauss-Newton system then uses
+        // the IRLS weight delta / |r| on J^T J and J^T r.
+        let (cost, weight) = if norm <= huber_delta {
+            (norm * norm, 1.0)
+        } else {
+            (2.0 * huber_delta * norm - huber_delta * huber_delta, huber_delta / norm)
+        };
+        self.costs[term as usize] += cost;
+        let g = &mut self.grad[frame];
+        for (gi, ji) in g.iter_mut().zip(jac) {
+            *gi += weight * ji.dot(r);
+        }
+        if let Some(h) = &mut self.hess {
+            // A point moves with few variables (a fingertip: 6 global and its finger's 4).
+            let mut used = [0u8; NUM_VARS];
+            let mut n = 0;
+            for (k, c) in jac.iter().enumerate() {
+                if *c != DVec3::ZERO {
+                    used[n] = k as u8;
+                    n += 1;
+                }
+            }
+            let block = &mut h.diag[frame];
+            for (ia, &a) in used[..n].iter().enumerate() {
+                let ja = jac[a as usize] * weight;
+                for &b in &used[..=ia] {
+                    block[a as usize][b as usize] += ja.dot(jac[b as usize]);
+                }
+            }
+        }
+    }
+
+    fn scalar(&mut self, term: Term, frame: usize, r: f64, jac: &Vars) {
+        self.costs[term as usize] += r * r;
+        for (gi, ji) in self.grad[frame].iter_mut().zip(jac) {
+            *gi += ji * r;
+        }
+        if let Some(h) = &mut self.hess {
+            let block = &mut h.diag[frame];
+            for a in 0..NUM_VARS {
+                if jac[a] == 0.0 {
+                    continue;
+                }
+                for b in 0..=a {
+                    block[a][b] += jac[a] * jac[b];
+                }
+            }
+        }
+    }
+
+    fn temporal(&mut self, term: Term, first: usize, var: usize, coeffs: &[f64], r: f64) {
+        self.costs[term as usize] += r * r;
+        for (k, c) in coeffs.iter().enumerate() {
+            self.grad[first + k][var] += c * r;
+        }
+        if let Some(h) = &mut self.hess {
+            for (i, ci) in coeffs.iter().enumerate() {
+                for (j, cj) in coeffs.iter().enumerate().take(i + 1) {
+                    h.add(first + i, var, first + j, var, ci * cj);
+                }
+            }
+        }
+    }
+}
+
+impl NormalSink {
+    /// Mirrors the diagonal blocks' lower triangles into their upper halves, so the
+    /// matrix can be multiplied as a whole.
+    pub fn symmetrize(&mut self) {
+        if let Some(h) = &mut self.hess {
+            h.symmetrize_diagonal();
+        }
+    }
+}
+
+/// A posed frame: the hand at one frame's variables, with helpers for residual Jacobians.
+pub struct PosedFrame<'a> {
+    /// The posed hand.
+    pub posed: PosedHand<'a>,
+    hand: &'a Hand,
+    scratch: PointJacobian,
+}
+
+impl<'a> PosedFrame<'a> {
+    /// Poses `hand` at `vars`.
+    pub fn new(hand: &'a Hand, vars: &Vars) -> Self {
+        Self {
+            posed: hand.pose(&params_from_vars(hand.anatomical_frames(), vars)),
+            hand,
+            scratch: [DVec3::ZERO; cams_core::hand::NUM_PARAMS],
+        }
+    }
+
+    /// Vertex `i`'s world position and its derivative by the frame's variables.
+    pub fn vertex(&mut self, i: usize) -> (DVec3, AnatomicalJacobian) {
+        let position = self.posed.vertex_and_jacobian(i, &mut self.scratch);
+        (position, self.hand.anatomical_frames().chain_jacobian(&self.scratch))
+    }
+
+    /// Joint `k`'s world position and its derivative by the frame's variables.
+    pub fn joint(&mut self, k: usize) -> (DVec3, AnatomicalJacobian) {
+        self.posed.joint_jacobian(k, &mut self.scratch);
+        (
+            self.posed.joints()[k],
+            self.hand.anatomical_frames().chain_jacobian(&self.scratch),
+        )
+    }
+}
+
+/// `d/dx (a - b) / |a - b|` for points `a`, `b` with Jacobians `ja`, `jb`: the unit
+/// direction and its Jacobian.
+pub fn unit_direction(
+    a: DVec3,
+    ja: &AnatomicalJacobian,
+    b: DVec3,
+    jb: &AnatomicalJacobian,
+) -> (DVec3, AnatomicalJacobian) {
+    let d = a - b;
+    let len = d.length().max(1e-12);
+    let u = d / len;
+    let jac = std::array::from_fn(|k| {
+        let dd = ja[k] - jb[k];
+        (dd - u * u.dot(dd)) / len
+    });
+    (u, jac)
+}
+
+/// First (velocity) and second (acceleration) differences of every variable in `vars`
+/// over all frames, each row weighted by `weights[var]` (square roots of cost weights).
+pub fn difference_terms<S: Sink>(term: Term, order: usize, x: &[Vars], weights: &Vars, sink: &mut S) {
+    let coeffs: &[f64] = match order {
+        1 => &[-1.0, 1.0],
+        2 => &[1.0, -2.0, 1.0],
+        _ => unreachable!("orders 1 and 2 only"),
+    };
+    for first in 0..x.len().saturating_sub(order) {
+        for (var, w) in weights.iter().enumerate() {
+            if *w == 0.0 {
+                continue;
+            }
+            let r: f64 = coeffs
+                .iter()
+                .enumerate()
+                .map(|(k, c)| c * x[first + k][var])
+                .sum::<f64>()
+                * w;
+            let scaled: [f64; 3] = std::array::from_fn(|k| coeffs.get(k).map_or(0.0, |c| c * w));
+            sink.temporal(term, first, var, &scaled[..coeffs.len()], r);
+        }
+    }
+}

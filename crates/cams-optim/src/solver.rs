@@ -1,0 +1,211 @@
+//! Minimizers over an [`Objective`]: Levenberg-Marquardt on the block-banded normal
+//! equations, and the reference implementation's Adam for comparison.
+
+use cams_core::hand::DOF_LIMITS;
+
+use crate::objective::{NormalSink, Objective, Term};
+use crate::vars::{FIRST_DOF, NUM_VARS, Vars, clamp_to_limits};
+
+/// Settings of the Levenberg-Marquardt solver.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LmSettings {
+    /// At most this many accepted or rejected steps.
+    pub max_iterations: usize,
+    /// Stop when an accepted step lowers the cost by less than this fraction.
+    pub relative_tolerance: f64,
+    /// Initial damping, relative to the matrix diagonal.
+    pub initial_damping: f64,
+}
+
+impl Default for LmSettings {
+    fn default() -> Self {
+        Self {
+            max_iterations: 30,
+            relative_tolerance: 1e-3,
+            initial_damping: 1e-3,
+        }
+    }
+}
+
+/// Settings of the first-order reference mode.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdamSettings {
+    /// Steps.
+    pub steps: usize,
+    /// Learning rate.
+    pub learning_rate: f64,
+}
+
+/// What a solve did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SolveStats {
+    /// Steps taken (accepted and rejected).
+    pub iterations: usize,
+    /// Objective evaluations.
+    pub evaluations: usize,
+    /// The cost before.
+    pub initial_cost: f64,
+    /// The final cost per term.
+    pub costs: [f64; Term::COUNT],
+    /// Whether it stopped by its convergence test (not by the iteration cap).
+    pub converged: bool,
+}
+
+impl SolveStats {
+    /// The final total cost.
+    pub fn cost(&self) -> f64 {
+        self.costs.iter().sum()
+    }
+}
+
+fn evaluate<O: Objective>(objective: &O, x: &[Vars], with_hessian: bool) -> NormalSink {
+    let mut sink = NormalSink::new(x.len(), with_hessian);
+    objective.residuals(x, &mut sink);
+    sink
+}
+
+/// Whether variable `v` sits on a limit that the descent direction `-g` pushes past.
+fn blocked(x: &Vars, g: &Vars, v: usize) -> bool {
+    if v < FIRST_DOF {
+        return false;
+    }
+    let [lo, hi] = DOF_LIMITS[v - FIRST_DOF];
+    (x[v] <= lo && g[v] > 0.0) || (x[v] >= hi && g[v] < 0.0)
+}
+
+/// Minimizes `objective` from `x` (updated in place) by Levenberg-Marquardt. Frame 0 stays
+/// fixed when `fix_first`; finger DOFs stay within their limits (projected steps, with
+/// variables held at a limit they are pushed against).
+pub fn levenberg_marquardt<O: Objective>(
+    objective: &O,
+    x: &mut [Vars],
+    fix_first: bool,
+    settings: &LmSettings,
+) -> SolveStats {
+    let n = x.len();
+    for v in x.iter_mut() {
+        clamp_to_limits(v);
+    }
+    let mut current = evaluate(objective, x, true);
+    let initial_cost = current.cost();
+    let mut lambda = settings.initial_damping;
+    let mut stats = SolveStats {
+        iterations: 0,
+        evaluations: 1,
+        initial_cost,
+        costs: current.costs,
+        converged: false,
+    };
+    while stats.iterations < settings.max_iterations {
+        stats.iterations += 1;
+        let mut h = current.hess.clone().expect("asked for the matrix");
+        let mut rhs: Vec<Vars> = current.grad.iter().map(|g| g.map(|v| -v)).collect();
+        for f in 0..n {
+            let frozen = fix_first && f == 0;
+            for v in 0..NUM_VARS {
+                if frozen || blocked(&x[f], &current.grad[f], v) {
+                    // Pin the variable: identity row and column, zero right-hand side.
+                    for (row_block, k) in [(f, 0usize), (f + 1, 1), (f + 2, 2)] {
+                        if row_block < n {
+                            let block = h.block_mut(row_block, f);
+                            if k == 0 {
+                                block[v] = [0.0; NUM_VARS];
+                                for row in block.iter_mut() {
+                                    row[v] = 0.0;
+                                }
+                            } else {
+                                for row in block.iter_mut() {
+                                    row[v] = 0.0;
+                                }
+                            }
+                        }
+                    }
+                    if f >= 1 {
+                        h.block_mut(f, f - 1)[v] = [0.0; NUM_VARS];
+                    }
+                    if f >= 2 {
+                        h.block_mut(f, f - 2)[v] = [0.0; NUM_VARS];
+                    }
+                    h.diag[f][v][v] = 1.0;
+                    rhs[f][v] = 0.0;
+                }
+            }
+            for v in 0..NUM_VARS {
+                let d = h.diag[f][v][v];
+                h.diag[f][v][v] = d + lambda * d.max(1e-6);
+            }
+        }
+        let Ok(step) = h.solve(&rhs) else {
+            lambda *= 10.0;
+            continue;
+        };
+        let trial: Vec<Vars> = x
+            .iter()
+            .zip(&step)
+            .map(|(xf, df)| {
+                let mut v: Vars = std::array::from_fn(|k| xf[k] + df[k]);
+                clamp_to_limits(&mut v);
+                v
+            })
+            .collect();
+        let candidate = evaluate(objective, &trial, true);
+        stats.evaluations += 1;
+        let (old, new) = (current.cost(), candidate.cost());
+        if new < old {
+            x.copy_from_slice(&trial);
+            current = candidate;
+            lambda = (lambda * 0.3).max(1e-9);
+            if old - new <= settings.relative_tolerance * old {
+                stats.converged = true;
+                break;
+            }
+        } else {
+            lambda *= 8.0;
+            if lambda > 1e8 {
+                // No descent left at any damping: a (constrained) minimum.
+                stats.converged = true;
+                break;
+            }
+        }
+    }
+    stats.costs = current.costs;
+    stats
+}
+
+/// Minimizes `objective` from `x` by Adam (the reference implementation's first-order
+/// method), with the same frame-0 and limit handling as [`levenberg_marquardt`].
+pub fn adam<O: Objective>(objective: &O, x: &mut [Vars], fix_first: bool, settings: &AdamSettings) -> SolveStats {
+    const BETA1: f64 = 0.9;
+    const BETA2: f64 = 0.999;
+    const EPS: f64 = 1e-8;
+    let n = x.len();
+    let mut m = vec![[0.0; NUM_VARS]; n];
+    let mut s = vec![[0.0; NUM_VARS]; n];
+    let first = evaluate(objective, x, false);
+    let initial_cost = first.cost();
+    let mut costs = first.costs;
+    let mut grad = first.grad;
+    for step in 1..=settings.steps {
+        let (c1, c2) = (1.0 - BETA1.powi(step as i32), 1.0 - BETA2.powi(step as i32));
+        for f in usize::from(fix_first)..n {
+            for v in 0..NUM_VARS {
+                // The gradient of the sum of squares is 2 J^T r.
+                let g = 2.0 * grad[f][v];
+                m[f][v] = BETA1 * m[f][v] + (1.0 - BETA1) * g;
+                s[f][v] = BETA2 * s[f][v] + (1.0 - BETA2) * g * g;
+                x[f][v] -= settings.learning_rate * (m[f][v] / c1) / ((s[f][v] / c2).sqrt() + EPS);
+            }
+            clamp_to_limits(&mut x[f]);
+        }
+        let next = evaluate(objective, x, false);
+        costs = next.costs;
+        grad = next.grad;
+    }
+    SolveStats {
+        iterations: settings.steps,
+        evaluations: settings.steps + 1,
+        initial_cost,
+        costs,
+        converged: false,
+    }
+}

@@ -1,0 +1,535 @@
+//! The two-stage synthesizer: contact matching, stage 1 (fit the plan's finger
+//! embeddings), stage 2 (contact and penetration, in rounds of rising smoothing).
+
+use std::time::Instant;
+
+use cams_core::hand::{Finger, Hand, HandParams};
+use cams_core::object::{ArticulatedObject, ObjectState, Rigid, stage_of_frame};
+use cams_core::plan::{CamsPlan, PlanError};
+use glam::DVec3;
+
+use crate::contact::{ContactPatch, HandRegions, PartSurface};
+use crate::objective::Term;
+use crate::solver::{AdamSettings, LmSettings, SolveStats, adam, levenberg_marquardt};
+use crate::terms::{FingerTarget, PlaneKind, PlaneTarget, Stage1, Stage1Weights, Stage2, Stage2Weights};
+use crate::vars::{Vars, params_from_vars, vars_from_params};
+
+/// How the stages are minimized.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// Levenberg-Marquardt on the block-banded normal equations, stopping on convergence.
+    LevenbergMarquardt,
+    /// The reference implementation's schedule: Adam, 2,000 steps at 0.05 for stage 1,
+    /// 500 steps at 0.01 per stage-2 round.
+    ReferenceAdam,
+}
+
+/// Everything the synthesizer can be told.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SynthSettings {
+    /// The minimizer.
+    pub method: Method,
+    /// Stage 1's weights.
+    pub stage1: Stage1Weights,
+    /// Stage 2's weights.
+    pub stage2: Stage2Weights,
+    /// Stage 2's rounds: the smoothing multiplier of each (targets are recomputed per round).
+    pub smoothing: Vec<f64>,
+    /// Run stage 2 at all (`false`: the plan's fit only, "without contact optimization").
+    pub contact_stage: bool,
+    /// Levenberg-Marquardt settings of stage 1.
+    pub lm: LmSettings,
+    /// Levenberg-Marquardt settings of each stage-2 round: a few steps suffice, since the
+    /// next round recomputes the targets anyway (an ICP).
+    pub round_lm: LmSettings,
+    /// The contact patch's normal cone, radians (45 degrees).
+    pub patch_angle: f64,
+    /// Falloff of contact weights with the offset along the normal, metres (2 mm).
+    pub contact_falloff_m: f64,
+    /// Relative weight of a contact's in-surface offset.
+    pub contact_tangential: f64,
+    /// Hand vertices outside a part but within this of it get a one-sided guard, metres.
+    pub guard_m: f64,
+}
+
+impl Default for SynthSettings {
+    fn default() -> Self {
+        Self {
+            method: Method::LevenbergMarquardt,
+            stage1: Stage1Weights::default(),
+            stage2: Stage2Weights::default(),
+            smoothing: vec![1.0, 1.0, 10.0, 10.0, 500.0, 500.0],
+            contact_stage: true,
+            lm: LmSettings::default(),
+            round_lm: LmSettings {
+                max_iterations: 4,
+                relative_tolerance: 1e-2,
+                ..LmSettings::default()
+            },
+            patch_angle: 45f64.to_radians(),
+            contact_falloff_m: 0.002,
+            contact_tangential: 0.3,
+            guard_m: 0.002,
+        }
+    }
+}
+
+/// What the synthesizer works from.
+#[derive(Clone, Copy, Debug)]
+pub struct SynthInput<'a> {
+    /// The hand (shape fixed).
+    pub hand: &'a Hand,
+    /// The object.
+    pub object: &'a ArticulatedObject,
+    /// The object's state on every frame.
+    pub states: &'a [ObjectState],
+    /// The frame at which each stage ends.
+    pub stage_end_frames: &'a [usize],
+    /// The hand on frame 0 (kept fixed).
+    pub initial_hand: &'a HandParams,
+    /// The plan to realize.
+    pub plan: &'a CamsPlan,
+}
+
+/// One stage's account.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StageReport {
+    /// Solver steps (over all rounds).
+    pub iterations: usize,
+    /// Objective evaluations.
+    pub evaluations: usize,
+    /// Rounds (stage 1: 1).
+    pub rounds: usize,
+    /// Wall time, seconds.
+    pub seconds: f64,
+    /// Cost per term at the end ([`Term::ALL`] order; terms the stage lacks are zero).
+    pub costs: [f64; Term::COUNT],
+    /// Whether every solve stopped by its convergence test.
+    pub converged: bool,
+}
+
+impl StageReport {
+    fn add(&mut self, stats: &SolveStats) {
+        self.iterations += stats.iterations;
+        self.evaluations += stats.evaluations;
+        self.rounds += 1;
+        self.costs = stats.costs;
+        self.converged &= stats.converged;
+    }
+
+    fn new() -> Self {
+        Self {
+            iterations: 0,
+            evaluations: 0,
+            rounds: 0,
+            seconds: 0.0,
+            costs: [0.0; Term::COUNT],
+            converged: true,
+        }
+    }
+
+    /// The final total cost.
+    pub fn cost(&self) -> f64 {
+        self.costs.iter().sum()
+    }
+}
+
+/// The synthesized motion and how it was made.
+#[derive(Clone, Debug)]
+pub struct Synthesis {
+    /// The hand on every frame.
+    pub hand_params: Vec<HandParams>,
+    /// Per frame, which fingers the plan puts in contact (and stage 2 pulled to a patch).
+    pub contacts: Vec<[bool; 5]>,
+    /// Stage 1.
+    pub stage1: StageReport,
+    /// Stage 2 (absent when switched off).
+    pub stage2: Option<StageReport>,
+}
+
+/// Receives the synthesizer's warnings (it never prints).
+pub trait Reporter {
+    /// Something the user should know about; the synthesis goes on.
+    fn warn(&mut self, message: &str);
+}
+
+/// A reporter that keeps nothing.
+pub struct Silent;
+
+impl Reporter for Silent {
+    fn warn(&mut self, _message: &str) {}
+}
+
+/// Input the synthesizer cannot work with.
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    /// The plan does not fit the task or the object.
+    #[error("the plan does not fit: {0}")]
+    Plan(#[from] PlanError),
+    /// Frame counts disagree.
+    #[error("the object has {states} frames but the stages end at frame {last}")]
+    Frames {
+        /// Object states given.
+        states: usize,
+        /// The last stage's end frame.
+        last: usize,
+    },
+}
+
+/// The matched contacts of a plan: per transition, part and finger.
+pub struct MatchedContacts {
+    /// `patches[transition][part][finger]`.
+    pub patches: Vec<Vec<[Option<ContactPatch>; 5]>>,
+}
+
+impl MatchedContacts {
+    /// Matches every contact target of `plan` to the parts' surfaces.
+    pub fn new(plan: &CamsPlan, surfaces: &[PartSurface], max_angle: f64, reporter: &mut dyn Reporter) -> Self {
+        let patches = plan
+            .contacts
+            .iter()
+            .enumerate()
+            .map(|(t, parts)| {
+                parts
+                    .iter()
+                    .zip(surfaces)
+                    .enumerate()
+                    .map(|(p, (fingers, surface))| {
+                        std::array::from_fn(|fi| {
+                            let c = fingers[fi]?;
+                            let patch = ContactPatch::match_target(
+                                surface,
+                                c.point_in_part(&surface.npcs),
+                                c.normal_in_part(&surface.npcs),
+                                max_angle,
+                            );
+                            if patch.is_none() {
+                                reporter.warn(&format!(
+                                    "transition {t}: no surface of part {p} faces the {}'s predicted contact normal; \
+                                     the contact is dropped",
+                                    Finger::ALL[fi].name()
+                                ));
+                            }
+                            patch
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
+        Self { patches }
+    }
+
+    /// The patch a finger uses on a frame of `stage`: the stage's end contact, else its start's.
+    fn for_stage(&self, stage: usize, part: usize, finger: usize) -> Option<&ContactPatch> {
+        self.patches[stage][part][finger].as_ref().or_else(|| {
+            stage
+                .checked_sub(1)
+                .and_then(|s| self.patches[s][part][finger].as_ref())
+        })
+    }
+}
+
+/// Prepared once per object: the part surfaces and the hand regions.
+pub struct Scene<'a> {
+    input: SynthInput<'a>,
+    surfaces: Vec<PartSurface>,
+    regions: HandRegions,
+    world_from_part: Vec<Vec<Rigid>>,
+}
+
+impl<'a> Scene<'a> {
+    /// Checks the input and prepares the parts.
+    pub fn new(input: SynthInput<'a>) -> Result<Self, SynthError> {
+        input
+            .plan
+            .check(input.stage_end_frames.len(), input.object.parts.len())?;
+        let last = *input.stage_end_frames.last().unwrap_or(&0);
+        if input.states.len() != last + 1 {
+            return Err(SynthError::Frames {
+                states: input.states.len(),
+                last,
+            });
+        }
+        Ok(Self {
+            surfaces: input.object.parts.iter().map(|p| PartSurface::new(&p.mesh)).collect(),
+            regions: HandRegions::new(input.hand),
+            world_from_part: input.states.iter().map(|s| input.object.part_poses(s)).collect(),
+            input,
+        })
+    }
+
+    /// The prepared part surfaces.
+    pub fn surfaces(&self) -> &[PartSurface] {
+        &self.surfaces
+    }
+
+    fn num_frames(&self) -> usize {
+        self.input.states.len()
+    }
+
+    /// Stage 1's targets: per frame, each near finger's tip and directions from the plan,
+    /// relative to the matched contacts, blended between the stage's two ends.
+    pub fn stage1_targets(&self, matched: &MatchedContacts) -> Vec<Vec<FingerTarget>> {
+        let plan = self.input.plan;
+        (0..self.num_frames())
+            .map(|f| {
+                let (stage, t) = stage_of_frame(self.input.stage_end_frames, f);
+                let sample = plan.sample(stage, t);
+                let mut targets = Vec::new();
+                for (p, fingers) in sample.iter().enumerate() {
+                    let pose = &self.world_from_part[f][p];
+                    for (fi, state) in fingers.iter().enumerate() {
+                        if state.near <= 0.5 {
+                            continue;
+                        }
+                        let start = stage
+                            .checked_sub(1)
+                            .and_then(|s| matched.patches[s][p][fi].as_ref())
+                            .map(|c| (c.point, state.start));
+                        let end = matched.patches[stage][p][fi].as_ref().map(|c| (c.point, state.end));
+                        let ends: Vec<(f64, DVec3, [DVec3; 4])> = match (start, end) {
+                            (Some(a), Some(b)) => vec![(1.0 - t, a.0, a.1.directions), (t, b.0, b.1.directions)]
+                                .into_iter()
+                                .zip([a.1.tip_offset, b.1.tip_offset])
+                                .map(|((w, c, d), o)| (w, c + o, d))
+                                .collect(),
+                            (Some((c, e)), None) | (None, Some((c, e))) => vec![(1.0, c + e.tip_offset, e.directions)],
+                            (None, None) => continue,
+                        };
+                        let tip: DVec3 = ends.iter().map(|(w, p, _)| *p * *w).sum();
+                        let directions = std::array::from_fn(|k| {
+                            let d: DVec3 = ends.iter().map(|(w, _, d)| d[k] * *w).sum();
+                            pose.transform_vector(d.normalize_or_zero())
+                        });
+                        targets.push(FingerTarget {
+                            finger: Finger::ALL[fi],
+                            tip: pose.transform_point(tip),
+                            directions,
+                        });
+                    }
+                }
+                targets
+            })
+            .collect()
+    }
+
+    /// Which fingers the plan puts in contact with which part on each frame, with the patch.
+    fn contact_fingers<'m>(&self, matched: &'m MatchedContacts, f: usize) -> Vec<(usize, usize, &'m ContactPatch)> {
+        let (stage, t) = stage_of_frame(self.input.stage_end_frames, f);
+        let sample = self.input.plan.sample(stage, t);
+        let mut out = Vec::new();
+        for (p, fingers) in sample.iter().enumerate() {
+            for (fi, state) in fingers.iter().enumerate() {
+                if state.contact > 0.5
+                    && let Some(patch) = matched.for_stage(stage, p, fi)
+                {
+                    out.push((p, fi, patch));
+                }
+            }
+        }
+        out
+    }
+
+    /// Stage 2's targets at the current hand: contact vertices to their patches (the
+    /// reference's falloff by the offset along the normal), and every hand vertex inside a
+    /// part, or outside within the guard distance, to the part's surface (one-sided).
+    pub fn stage2_targets(
+        &self,
+        matched: &MatchedContacts,
+        x: &[Vars],
+        settings: &SynthSettings,
+    ) -> Vec<Vec<PlaneTarget>> {
+        let hand = self.input.hand;
+        let sqrt_contact = settings.stage2.contact.sqrt();
+        let sqrt_penetration = settings.stage2.penetration.sqrt();
+        (0..self.num_frames())
+            .map(|f| {
+                let mut targets = Vec::new();
+                if f == 0 {
+                    return targets;
+                }
+                let posed = hand.pose(&params_from_vars(hand.anatomical_frames(), &x[f]));
+                let vertices = posed.vertices();
+                for (p, fi, patch) in self.contact_fingers(matched, f) {
+                    let pose = &self.world_from_part[f][p];
+                    let to_part = pose.inverse();
+                    let hits: Vec<(u32, DVec3, DVec3, f64)> = self
+                        .regions
+                        .distal(Finger::ALL[fi])
+                        .iter()
+                        .filter_map(|&i| {
+                            let local = to_part.transform_point(vertices[i as usize]);
+                            let c = patch.bvh.closest_point(local)?;
+                            Some((i, c.point, c.normal, c.normal.dot(local - c.point)))
+                        })
+                        .collect();
+                    let d_min = hits.iter().map(|h| h.3).fold(f64::INFINITY, f64::min);
+                    for (i, q, n, d) in hits {
+                        let w = (-((d - d_min) / settings.contact_falloff_m).powi(2)).exp();
+                        if w > 0.01 {
+                            targets.push(PlaneTarget {
+                                vertex: i,
+                                point: pose.transform_point(q),
+                                normal: pose.transform_vector(n),
+                                sqrt_weight: sqrt_contact * w.sqrt(),
+                                kind: PlaneKind::Contact {
+                                    tangential: settings.contact_tangential,
+                                },
+                            });
+                        }
+                    }
+                }
+                for (surface, pose) in self.surfaces.iter().zip(&self.world_from_part[f]) {
+                    let to_part = pose.inverse();
+                    for (i, v) in vertices.iter().enumerate() {
+                        let local = to_part.transform_point(*v);
+                        if !surface.near_bounds(local, settings.guard_m) {
+                            continue;
+                        }
+                        let hit = if surface.bvh.contains_point(local) {
+                            surface.bvh.closest_point(local)
+                        } else {
+                            surface.bvh.closest_point_within(local, settings.guard_m)
+                        };
+                        if let Some(c) = hit {
+                            targets.push(PlaneTarget {
+                                vertex: i as u32,
+                                point: pose.transform_point(c.point),
+                                normal: pose.transform_vector(c.normal),
+                                sqrt_weight: sqrt_penetration,
+                                kind: PlaneKind::Penetration,
+                            });
+                        }
+                    }
+                }
+                targets
+            })
+            .collect()
+    }
+}
+
+/// Synthesizes the motion a plan describes: stage 1, then (when enabled) stage 2.
+pub fn synthesize(
+    input: SynthInput<'_>,
+    settings: &SynthSettings,
+    reporter: &mut dyn Reporter,
+) -> Result<Synthesis, SynthError> {
+    let scene = Scene::new(input)?;
+    let matched = MatchedContacts::new(input.plan, &scene.surfaces, settings.patch_angle, reporter);
+    let (stage1_params, stage1) = fit_plan(&scene, &matched, settings);
+    if !stage1.converged {
+        reporter.warn("stage 1 stopped at its iteration cap before converging");
+    }
+    let contacts = (0..scene.num_frames())
+        .map(|f| {
+            let mut fingers = [false; 5];
+            for (_, fi, _) in scene.contact_fingers(&matched, f) {
+                fingers[fi] = f > 0;
+            }
+            fingers
+        })
+        .collect();
+    if !settings.contact_stage {
+        return Ok(Synthesis {
+            hand_params: stage1_params,
+            contacts,
+            stage1,
+            stage2: None,
+        });
+    }
+    let (hand_params, stage2) = contact_stage(&scene, &matched, &stage1_params, settings);
+    if !stage2.converged {
+        reporter.warn("stage 2 stopped at its iteration cap in some round before converging");
+    }
+    Ok(Synthesis {
+        hand_params,
+        contacts,
+        stage1,
+        stage2: Some(stage2),
+    })
+}
+
+/// Stage 1 alone: fits the plan's finger embeddings from the initial hand.
+pub fn fit_plan(
+    scene: &Scene<'_>,
+    matched: &MatchedContacts,
+    settings: &SynthSettings,
+) -> (Vec<HandParams>, StageReport) {
+    let start = Instant::now();
+    let hand = scene.input.hand;
+    let objective = Stage1 {
+        hand,
+        targets: scene.stage1_targets(matched),
+        weights: settings.stage1,
+    };
+    let initial = vars_from_params(hand.anatomical_frames(), scene.input.initial_hand);
+    let mut x = vec![initial; scene.num_frames()];
+    let stats = match settings.method {
+        Method::LevenbergMarquardt => levenberg_marquardt(&objective, &mut x, true, &settings.lm),
+        Method::ReferenceAdam => adam(
+            &objective,
+            &mut x,
+            true,
+            &AdamSettings {
+                steps: 2000,
+                learning_rate: 0.05,
+            },
+        ),
+    };
+    let mut report = StageReport::new();
+    report.add(&stats);
+    report.seconds = start.elapsed().as_secs_f64();
+    (to_params(hand, &x, scene.input.initial_hand), report)
+}
+
+/// Stage 2 alone: contact and penetration from a starting motion (normally stage 1's),
+/// whose wrist path it stays near.
+pub fn contact_stage(
+    scene: &Scene<'_>,
+    matched: &MatchedContacts,
+    start_params: &[HandParams],
+    settings: &SynthSettings,
+) -> (Vec<HandParams>, StageReport) {
+    let clock = Instant::now();
+    let hand = scene.input.hand;
+    let frames = hand.anatomical_frames();
+    let mut x: Vec<Vars> = start_params.iter().map(|p| vars_from_params(frames, p)).collect();
+    let mut objective = Stage2 {
+        hand,
+        targets: Vec::new(),
+        reference: x.clone(),
+        weights: settings.stage2,
+        smooth: 1.0,
+    };
+    let mut report = StageReport::new();
+    for &smooth in &settings.smoothing {
+        objective.targets = scene.stage2_targets(matched, &x, settings);
+        objective.smooth = smooth;
+        let stats = match settings.method {
+            Method::LevenbergMarquardt => levenberg_marquardt(&objective, &mut x, true, &settings.round_lm),
+            Method::ReferenceAdam => adam(
+                &objective,
+                &mut x,
+                true,
+                &AdamSettings {
+                    steps: 500,
+                    learning_rate: 0.01,
+                },
+            ),
+        };
+        report.add(&stats);
+    }
+    report.seconds = clock.elapsed().as_secs_f64();
+    (to_params(hand, &x, &start_params[0]), report)
+}
+
+/// MANO parameters of every frame; frame 0 is the given hand exactly (the variables drop
+/// any twist it has).
+fn to_params(hand: &Hand, x: &[Vars], first: &HandParams) -> Vec<HandParams> {
+    let mut out: Vec<HandParams> = x
+        .iter()
+        .map(|v| params_from_vars(hand.anatomical_frames(), v))
+        .collect();
+    out[0] = *first;
+    out
+}

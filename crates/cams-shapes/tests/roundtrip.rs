@@ -1,0 +1,193 @@
+//! The synthesizer's round trip: a scripted demonstration -> its extracted plan ->
+//! synthesis from the plan reproduces the demonstration, physically plausible by the
+//! paper's metrics; and stage 2 pushes a sunken hand out of the part.
+
+use cams_core::hand::{Finger, Hand, HandParams, Preset};
+use cams_core::object::{ArticulatedObject, Category, GoalSequence, ObjectTrajectory, Rigid};
+use cams_core::plan::CamsPlan;
+use cams_core::request::default_initial_hand;
+use cams_eval::{EvalConfig, Report, evaluate_vertices};
+use cams_optim::{
+    ExtractSettings, MatchedContacts, Scene, Silent, SynthInput, SynthSettings, contact_stage, extract_plan, fit_plan,
+    synthesize,
+};
+use cams_shapes::demo::{Demonstration, demonstrate, grasp_styles};
+use cams_shapes::{Overrides, generate};
+use glam::DVec3;
+
+const FPS: f64 = 30.0;
+
+struct Case {
+    hand: Hand,
+    object: ArticulatedObject,
+    trajectory: ObjectTrajectory,
+    initial: HandParams,
+    demo: Demonstration,
+    plan: CamsPlan,
+}
+
+impl Case {
+    fn new(category: Category, seed: u64) -> Self {
+        let hand = Hand::open();
+        let object = generate(category, seed, &Overrides::default());
+        let goals = GoalSequence::category_default(category, object.rest_state(Rigid::IDENTITY));
+        let trajectory = ObjectTrajectory::new(&goals, FPS).unwrap();
+        let initial = default_initial_hand(
+            &object,
+            &trajectory.states[0],
+            hand.anatomical_frames(),
+            Preset::Relaxed,
+        );
+        let style = &grasp_styles(category)[0];
+        let demo = demonstrate(
+            &hand,
+            &object,
+            &trajectory.states,
+            &trajectory.stage_end_frames,
+            &initial,
+            style,
+        )
+        .unwrap();
+        let plan = extract_plan(
+            &hand,
+            &demo.hand_params,
+            &object,
+            &trajectory.states,
+            &trajectory.stage_end_frames,
+            &ExtractSettings::default(),
+        );
+        Self {
+            hand,
+            object,
+            trajectory,
+            initial,
+            demo,
+            plan,
+        }
+    }
+
+    fn input(&self) -> SynthInput<'_> {
+        SynthInput {
+            hand: &self.hand,
+            object: &self.object,
+            states: &self.trajectory.states,
+            stage_end_frames: &self.trajectory.stage_end_frames,
+            initial_hand: &self.initial,
+            plan: &self.plan,
+        }
+    }
+
+    fn report(&self, params: &[HandParams]) -> Report {
+        let vertices: Vec<Vec<DVec3>> = params.iter().map(|p| self.hand.pose(p).vertices()).collect();
+        evaluate_vertices(
+            &self.object,
+            &self.trajectory.states,
+            FPS,
+            &vertices,
+            &EvalConfig::default(),
+        )
+    }
+
+    /// Mean keypoint distance to the demonstration over all frames and keypoints, metres.
+    fn keypoint_error(&self, params: &[HandParams]) -> f64 {
+        let mut sum = 0.0;
+        for (a, b) in self.demo.hand_params.iter().zip(params) {
+            let (ka, kb) = (self.hand.pose(a).keypoints(), self.hand.pose(b).keypoints());
+            sum += ka.iter().zip(&kb).map(|(p, q)| (*p - *q).length()).sum::<f64>() / ka.len() as f64;
+        }
+        sum / params.len() as f64
+    }
+}
+
+fn round_trip(category: Category, seed: u64) {
+    let case = Case::new(category, seed);
+    let out = synthesize(case.input(), &SynthSettings::default(), &mut Silent).unwrap();
+    let report = case.report(&out.hand_params);
+    let error = case.keypoint_error(&out.hand_params);
+    println!(
+        "{category:?} seed {seed}: Pen {:.3} % Mov {:.3} Art {:.3}, keypoints {:.1} mm from the demonstration",
+        report.penetration_percent,
+        report.contact_movement,
+        report.articulation,
+        error * 1e3
+    );
+    assert!(error < 0.01, "mean keypoint distance {error} m");
+    assert!(report.penetration_percent <= 0.2, "Pen {}", report.penetration_percent);
+    assert!(report.contact_movement >= 0.95, "Mov {}", report.contact_movement);
+    assert!(report.articulation >= 0.95, "Art {}", report.articulation);
+}
+
+#[test]
+fn laptop_round_trip() {
+    round_trip(Category::Laptop, 0);
+}
+
+#[test]
+fn extracted_plan_has_the_styles_fingers() {
+    let case = Case::new(Category::Laptop, 1);
+    let style = &grasp_styles(Category::Laptop)[0];
+    let mut expected = [false; 5];
+    for c in style.contacts {
+        expected[c.finger.index()] = true;
+    }
+    // The grasp closes at the first transition and holds to the end.
+    for transition in 0..case.plan.num_stages() {
+        let fingers: [bool; 5] = std::array::from_fn(|f| case.plan.contacts[transition][style.part][f].is_some());
+        assert_eq!(fingers, expected, "transition {transition}");
+    }
+}
+
+#[test]
+fn contact_stage_pushes_a_sunken_hand_out() {
+    let case = Case::new(Category::Laptop, 0);
+    let scene = Scene::new(case.input()).unwrap();
+    let settings = SynthSettings::default();
+    let matched = MatchedContacts::new(&case.plan, scene.surfaces(), settings.patch_angle, &mut Silent);
+    let (stage1, _) = fit_plan(&scene, &matched, &settings);
+    // Push the hand 1 cm into the lid against the index finger's contact normal, from the
+    // grasp on.
+    let grasp = case.trajectory.stage_end_frames[0];
+    let normal = matched.patches[0][1][Finger::Index.index()]
+        .as_ref()
+        .expect("the index finger touches the lid")
+        .normal;
+    let sunk: Vec<HandParams> = stage1
+        .iter()
+        .enumerate()
+        .map(|(f, p)| {
+            let mut p = *p;
+            if f >= grasp {
+                let lid = case.object.part_poses(&case.trajectory.states[f])[1];
+                p.wrist -= lid.transform_vector(normal) * 0.01;
+            }
+            p
+        })
+        .collect();
+    let before = case.report(&sunk);
+    // The lid is thinner than 1 cm, so no vertex is 1 cm deep; the fingers cut through it.
+    assert!(
+        before.max_penetration_m > 0.005 && before.penetration_percent > 0.0,
+        "the test must start deep: {} m",
+        before.max_penetration_m
+    );
+    let (after, _) = contact_stage(&scene, &matched, &sunk, &settings);
+    let report = case.report(&after);
+    println!(
+        "max depth {:.2} mm before, {:.2} mm after",
+        before.max_penetration_m * 1e3,
+        report.max_penetration_m * 1e3
+    );
+    assert!(
+        report.max_penetration_m <= 0.002,
+        "deepest vertex {} m",
+        report.max_penetration_m
+    );
+}
+
+#[test]
+fn synthesis_is_deterministic() {
+    let case = Case::new(Category::Laptop, 2);
+    let a = synthesize(case.input(), &SynthSettings::default(), &mut Silent).unwrap();
+    let b = synthesize(case.input(), &SynthSettings::default(), &mut Silent).unwrap();
+    assert_eq!(a.hand_params, b.hand_params);
+}
