@@ -19,8 +19,8 @@ use glam::DVec3;
 const FPS: f64 = 30.0;
 
 fn main() {
-    // `cargo bench` passes `--bench`; any other argument filters nothing here.
-    let quick = std::env::args().any(|a| a == "--quick");
+    // `cargo bench` passes `--bench`; `-- --no-reference` skips the slow reference mode.
+    let skip_reference = std::env::args().any(|a| a == "--no-reference");
     let hand = Hand::open();
     let object = generate(Category::Laptop, 0, &Overrides::default());
     let mut goals = GoalSequence::category_default(Category::Laptop, object.rest_state(Rigid::IDENTITY));
@@ -70,7 +70,7 @@ fn main() {
         trajectory.stage_end_frames
     );
 
-    let runs = if quick { 1 } else { 7 };
+    let runs = 7;
     let mut lm: Vec<(f64, Synthesis)> = (0..runs)
         .map(|_| {
             let start = Instant::now();
@@ -79,15 +79,14 @@ fn main() {
         })
         .collect();
     lm.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let (lm_total, lm_out) = &lm[lm.len() / 2];
+    let (lm_total, lm_out) = &lm[runs / 2];
     print_row(
-        "cams (LM), median of runs",
+        &format!("cams (LM), median of {runs} runs (fastest {:.4} s)", lm[0].0),
         *lm_total,
         lm_out,
         &report(&lm_out.hand_params),
     );
-
-    if quick {
+    if skip_reference {
         return;
     }
     let settings = SynthSettings {
@@ -110,8 +109,14 @@ fn print_row(label: &str, total: f64, out: &Synthesis, report: &Report) {
     let stage2 = out.stage2.as_ref().expect("stage 2 runs by default");
     println!("{label}:");
     println!(
-        "  stage 1 {:8.4} s ({} iterations)  stage 2 {:8.4} s ({} iterations, {} rounds)  total {:8.4} s",
-        out.stage1.seconds, out.stage1.iterations, stage2.seconds, stage2.iterations, stage2.rounds, total
+        "  stage 1 {:8.4} s ({} iterations)  stage 2 {:8.4} s ({} iterations, {} rounds, targets {:.4} s)  total {:8.4} s",
+        out.stage1.seconds,
+        out.stage1.iterations,
+        stage2.seconds,
+        stage2.iterations,
+        stage2.rounds,
+        stage2.target_seconds,
+        total
     );
     let costs = |c: &[f64; Term::COUNT]| -> String {
         Term::ALL

@@ -102,59 +102,64 @@ impl BlockBanded {
 
     /// Solves `H x = b` by a block Cholesky factorization `H = L L^T` that keeps the band.
     pub fn solve(&self, b: &[Vars]) -> Result<Vec<Vars>, NotPositiveDefinite> {
+        let mut factor = self.clone();
+        let mut x = b.to_vec();
+        factor.factor_and_solve(&mut x)?;
+        Ok(x)
+    }
+
+    /// Solves `H x = b` in place: the matrix is overwritten by its Cholesky factor `L`
+    /// (same band: `diag` lower triangular, `sub1 = L(f, f-1)`, `sub2 = L(f, f-2)`) and
+    /// `b` by `x`. Allocates nothing, for solvers that solve many systems of one size.
+    pub fn factor_and_solve(&mut self, b: &mut [Vars]) -> Result<(), NotPositiveDefinite> {
         let n = self.len();
-        // L's blocks, same band: l0 (lower triangular), l1 = L(f, f-1), l2 = L(f, f-2).
-        let mut l0 = vec![ZERO_BLOCK; n];
-        let mut l1 = vec![ZERO_BLOCK; n];
-        let mut l2 = vec![ZERO_BLOCK; n];
         for f in 0..n {
             if f >= 2 {
                 // L(f,f-2) L(f-2,f-2)^T = H(f,f-2).
-                l2[f] = self.sub2[f];
-                solve_right_lower_t(&l0[f - 2], &mut l2[f]);
+                solve_right_lower_t(&self.diag[f - 2], &mut self.sub2[f]);
             }
             if f >= 1 {
                 // L(f,f-1) L(f-1,f-1)^T = H(f,f-1) - L(f,f-2) L(f-1,f-2)^T.
-                let mut m = self.sub1[f];
                 if f >= 2 {
-                    sub_mul_t(&l2[f], &l1[f - 1], &mut m);
+                    let (before, from_f) = self.sub1.split_at_mut(f);
+                    sub_mul_t(&self.sub2[f], &before[f - 1], &mut from_f[0]);
                 }
-                solve_right_lower_t(&l0[f - 1], &mut m);
-                l1[f] = m;
+                solve_right_lower_t(&self.diag[f - 1], &mut self.sub1[f]);
             }
-            let mut d = self.diag[f];
-            sub_mul_t_sym(&l1[f], &mut d);
-            sub_mul_t_sym(&l2[f], &mut d);
-            cholesky_in_place(&mut d).map_err(|()| NotPositiveDefinite { block: f })?;
-            l0[f] = d;
-        }
-        // Forward: L y = b.
-        let mut y = b.to_vec();
-        for f in 0..n {
-            let mut r = y[f];
+            let d = &mut self.diag[f];
             if f >= 1 {
-                mat_vec_sub(&l1[f], &y[f - 1], &mut r);
+                sub_mul_t_sym(&self.sub1[f], d);
             }
             if f >= 2 {
-                mat_vec_sub(&l2[f], &y[f - 2], &mut r);
+                sub_mul_t_sym(&self.sub2[f], d);
             }
-            forward_lower(&l0[f], &mut r);
-            y[f] = r;
+            cholesky_in_place(d).map_err(|()| NotPositiveDefinite { block: f })?;
+        }
+        // Forward: L y = b.
+        for f in 0..n {
+            let mut r = b[f];
+            if f >= 1 {
+                mat_vec_sub(&self.sub1[f], &b[f - 1], &mut r);
+            }
+            if f >= 2 {
+                mat_vec_sub(&self.sub2[f], &b[f - 2], &mut r);
+            }
+            forward_lower(&self.diag[f], &mut r);
+            b[f] = r;
         }
         // Backward: L^T x = y.
-        let mut x = y;
         for f in (0..n).rev() {
-            let mut r = x[f];
+            let mut r = b[f];
             if f + 1 < n {
-                mat_t_vec_sub(&l1[f + 1], &x[f + 1], &mut r);
+                mat_t_vec_sub(&self.sub1[f + 1], &b[f + 1], &mut r);
             }
             if f + 2 < n {
-                mat_t_vec_sub(&l2[f + 2], &x[f + 2], &mut r);
+                mat_t_vec_sub(&self.sub2[f + 2], &b[f + 2], &mut r);
             }
-            backward_lower_t(&l0[f], &mut r);
-            x[f] = r;
+            backward_lower_t(&self.diag[f], &mut r);
+            b[f] = r;
         }
-        Ok(x)
+        Ok(())
     }
 }
 
@@ -186,8 +191,23 @@ fn mat_t_vec_sub(m: &Block, x: &Vars, out: &mut Vars) {
     }
 }
 
-fn dot(a: &Vars, b: &Vars) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+/// A dot product with four independent sums, so that it vectorizes (a single running sum
+/// is a dependency chain the compiler may not reorder).
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0; 4];
+    let chunks = n / 4;
+    for c in 0..chunks {
+        for k in 0..4 {
+            acc[k] += a[4 * c + k] * b[4 * c + k];
+        }
+    }
+    let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for k in 4 * chunks..n {
+        sum += a[k] * b[k];
+    }
+    sum
 }
 
 /// `m -= a b^T`.
@@ -211,25 +231,18 @@ fn sub_mul_t_sym(a: &Block, m: &mut Block) {
 /// The lower Cholesky factor of a symmetric block (lower triangle read), in place.
 fn cholesky_in_place(m: &mut Block) -> Result<(), ()> {
     for j in 0..NUM_VARS {
-        let mut d = m[j][j];
-        for k in 0..j {
-            d -= m[j][k] * m[j][k];
-        }
+        let d = m[j][j] - dot(&m[j][..j], &m[j][..j]);
         if d <= 0.0 || !d.is_finite() {
             return Err(());
         }
         let d = d.sqrt();
         m[j][j] = d;
-        for i in j + 1..NUM_VARS {
-            let mut s = m[i][j];
-            for k in 0..j {
-                s -= m[i][k] * m[j][k];
-            }
-            m[i][j] = s / d;
+        let (upper, lower) = m.split_at_mut(j + 1);
+        let row_j = &upper[j];
+        for row_i in lower.iter_mut() {
+            row_i[j] = (row_i[j] - dot(&row_i[..j], &row_j[..j])) / d;
         }
-        for k in j + 1..NUM_VARS {
-            m[j][k] = 0.0;
-        }
+        upper[j][j + 1..].fill(0.0);
     }
     Ok(())
 }
@@ -244,11 +257,7 @@ fn solve_right_lower_t(l: &Block, x: &mut Block) {
 /// `r <- L^{-1} r`.
 fn forward_lower(l: &Block, r: &mut Vars) {
     for i in 0..NUM_VARS {
-        let mut s = r[i];
-        for k in 0..i {
-            s -= l[i][k] * r[k];
-        }
-        r[i] = s / l[i][i];
+        r[i] = (r[i] - dot(&l[i][..i], &r[..i])) / l[i][i];
     }
 }
 

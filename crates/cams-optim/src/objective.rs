@@ -107,6 +107,17 @@ impl NormalSink {
         }
     }
 
+    /// Empties the sink for another evaluation, keeping its buffers.
+    pub fn reset(&mut self) {
+        self.costs = [0.0; Term::COUNT];
+        for g in &mut self.grad {
+            *g = [0.0; NUM_VARS];
+        }
+        if let Some(h) = &mut self.hess {
+            h.clear();
+        }
+    }
+
     /// The total cost.
     pub fn cost(&self) -> f64 {
         self.costs.iter().sum()

@@ -3,6 +3,7 @@
 
 use cams_core::hand::DOF_LIMITS;
 
+use crate::banded::BlockBanded;
 use crate::objective::{NormalSink, Objective, Term};
 use crate::vars::{FIRST_DOF, NUM_VARS, Vars, clamp_to_limits};
 
@@ -73,6 +74,27 @@ fn blocked(x: &Vars, g: &Vars, v: usize) -> bool {
     (x[v] <= lo && g[v] > 0.0) || (x[v] >= hi && g[v] < 0.0)
 }
 
+/// Pins variable `v` of frame `f`: identity row and column in the (lower-stored) matrix.
+fn pin(h: &mut BlockBanded, f: usize, v: usize) {
+    let n = h.len();
+    let diag = h.block_mut(f, f);
+    diag[v] = [0.0; NUM_VARS];
+    for row in diag.iter_mut() {
+        row[v] = 0.0;
+    }
+    diag[v][v] = 1.0;
+    for below in [f + 1, f + 2] {
+        if below < n {
+            for row in h.block_mut(below, f).iter_mut() {
+                row[v] = 0.0;
+            }
+        }
+    }
+    for above in [f.checked_sub(1), f.checked_sub(2)].into_iter().flatten() {
+        h.block_mut(f, above)[v] = [0.0; NUM_VARS];
+    }
+}
+
 /// Minimizes `objective` from `x` (updated in place) by Levenberg-Marquardt. Frame 0 stays
 /// fixed when `fix_first`; finger DOFs stay within their limits (projected steps, with
 /// variables held at a limit they are pushed against).
@@ -96,38 +118,22 @@ pub fn levenberg_marquardt<O: Objective>(
         costs: current.costs,
         converged: false,
     };
+    // Buffers reused by every step: the damped matrix (factored in place), the step, the
+    // trial point and its evaluation.
+    let mut h = current.hess.clone().expect("asked for the matrix");
+    let mut step: Vec<Vars> = vec![[0.0; NUM_VARS]; n];
+    let mut trial: Vec<Vars> = x.to_vec();
+    let mut candidate = NormalSink::new(n, true);
     while stats.iterations < settings.max_iterations {
         stats.iterations += 1;
-        let mut h = current.hess.clone().expect("asked for the matrix");
-        let mut rhs: Vec<Vars> = current.grad.iter().map(|g| g.map(|v| -v)).collect();
+        h.clone_from(current.hess.as_ref().expect("asked for the matrix"));
         for f in 0..n {
+            step[f] = current.grad[f].map(|v| -v);
             let frozen = fix_first && f == 0;
             for v in 0..NUM_VARS {
                 if frozen || blocked(&x[f], &current.grad[f], v) {
-                    // Pin the variable: identity row and column, zero right-hand side.
-                    for (row_block, k) in [(f, 0usize), (f + 1, 1), (f + 2, 2)] {
-                        if row_block < n {
-                            let block = h.block_mut(row_block, f);
-                            if k == 0 {
-                                block[v] = [0.0; NUM_VARS];
-                                for row in block.iter_mut() {
-                                    row[v] = 0.0;
-                                }
-                            } else {
-                                for row in block.iter_mut() {
-                                    row[v] = 0.0;
-                                }
-                            }
-                        }
-                    }
-                    if f >= 1 {
-                        h.block_mut(f, f - 1)[v] = [0.0; NUM_VARS];
-                    }
-                    if f >= 2 {
-                        h.block_mut(f, f - 2)[v] = [0.0; NUM_VARS];
-                    }
-                    h.diag[f][v][v] = 1.0;
-                    rhs[f][v] = 0.0;
+                    pin(&mut h, f, v);
+                    step[f][v] = 0.0;
                 }
             }
             for v in 0..NUM_VARS {
@@ -135,25 +141,21 @@ pub fn levenberg_marquardt<O: Objective>(
                 h.diag[f][v][v] = d + lambda * d.max(1e-6);
             }
         }
-        let Ok(step) = h.solve(&rhs) else {
+        if h.factor_and_solve(&mut step).is_err() {
             lambda *= 10.0;
             continue;
-        };
-        let trial: Vec<Vars> = x
-            .iter()
-            .zip(&step)
-            .map(|(xf, df)| {
-                let mut v: Vars = std::array::from_fn(|k| xf[k] + df[k]);
-                clamp_to_limits(&mut v);
-                v
-            })
-            .collect();
-        let candidate = evaluate(objective, &trial, true);
+        }
+        for ((t, xf), df) in trial.iter_mut().zip(x.iter()).zip(&step) {
+            *t = std::array::from_fn(|k| xf[k] + df[k]);
+            clamp_to_limits(t);
+        }
+        candidate.reset();
+        objective.residuals(&trial, &mut candidate);
         stats.evaluations += 1;
         let (old, new) = (current.cost(), candidate.cost());
         if new < old {
             x.copy_from_slice(&trial);
-            current = candidate;
+            std::mem::swap(&mut current, &mut candidate);
             lambda = (lambda * 0.3).max(1e-9);
             if old - new <= settings.relative_tolerance * old {
                 stats.converged = true;

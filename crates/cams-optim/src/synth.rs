@@ -6,7 +6,7 @@ use std::time::Instant;
 use cams_core::hand::{Finger, Hand, HandParams};
 use cams_core::object::{ArticulatedObject, ObjectState, Rigid, stage_of_frame};
 use cams_core::plan::{CamsPlan, PlanError};
-use glam::DVec3;
+use glam::{DAffine3, DVec3};
 
 use crate::contact::{ContactPatch, HandRegions, PartSurface};
 use crate::objective::Term;
@@ -33,7 +33,10 @@ pub struct SynthSettings {
     pub stage1: Stage1Weights,
     /// Stage 2's weights.
     pub stage2: Stage2Weights,
-    /// Stage 2's rounds: the smoothing multiplier of each (targets are recomputed per round).
+    /// Stage 2's rounds with Levenberg-Marquardt: the smoothing multiplier of each (targets
+    /// are recomputed per round). The reference's six rounds (1, 1, 10, 10, 500, 500) give
+    /// the same metrics as these three on the laptop benchmark at half the time;
+    /// [`Method::ReferenceAdam`] always runs the reference's six.
     pub smoothing: Vec<f64>,
     /// Run stage 2 at all (`false`: the plan's fit only, "without contact optimization").
     pub contact_stage: bool,
@@ -58,7 +61,7 @@ impl Default for SynthSettings {
             method: Method::LevenbergMarquardt,
             stage1: Stage1Weights::default(),
             stage2: Stage2Weights::default(),
-            smoothing: vec![1.0, 1.0, 10.0, 10.0, 500.0, 500.0],
+            smoothing: vec![1.0, 10.0, 500.0],
             contact_stage: true,
             lm: LmSettings::default(),
             round_lm: LmSettings {
@@ -102,6 +105,8 @@ pub struct StageReport {
     pub rounds: usize,
     /// Wall time, seconds.
     pub seconds: f64,
+    /// Of which recomputing targets (closest points, inside tests), seconds.
+    pub target_seconds: f64,
     /// Cost per term at the end ([`Term::ALL`] order; terms the stage lacks are zero).
     pub costs: [f64; Term::COUNT],
     /// Whether every solve stopped by its convergence test.
@@ -123,6 +128,7 @@ impl StageReport {
             evaluations: 0,
             rounds: 0,
             seconds: 0.0,
+            target_seconds: 0.0,
             costs: [0.0; Term::COUNT],
             converged: true,
         }
@@ -235,7 +241,17 @@ pub struct Scene<'a> {
     surfaces: Vec<PartSurface>,
     regions: HandRegions,
     world_from_part: Vec<Vec<Rigid>>,
+    /// The inverses, as matrices (the hot loops transform many points).
+    part_from_world: Vec<Vec<DAffine3>>,
+    /// Each part's world bounding box per frame.
+    world_bounds: Vec<Vec<(DVec3, DVec3)>>,
 }
+
+/// The reference implementation's stage-2 rounds.
+const REFERENCE_SMOOTHING: [f64; 6] = [1.0, 1.0, 10.0, 10.0, 500.0, 500.0];
+
+/// Contact vertices are first looked for within this of their patch, metres.
+const CONTACT_SEARCH_M: f64 = 0.015;
 
 impl<'a> Scene<'a> {
     /// Checks the input and prepares the parts.
@@ -250,10 +266,44 @@ impl<'a> Scene<'a> {
                 last,
             });
         }
+        let surfaces: Vec<PartSurface> = input.object.parts.iter().map(|p| PartSurface::new(&p.mesh)).collect();
+        let world_from_part: Vec<Vec<Rigid>> = input.states.iter().map(|s| input.object.part_poses(s)).collect();
+        let part_from_world = world_from_part
+            .iter()
+            .map(|poses| {
+                poses
+                    .iter()
+                    .map(|p| DAffine3::from_rotation_translation(p.rotation, p.translation).inverse())
+                    .collect()
+            })
+            .collect();
+        let world_bounds = world_from_part
+            .iter()
+            .map(|poses| {
+                poses
+                    .iter()
+                    .zip(&surfaces)
+                    .map(|(pose, surface)| {
+                        let (lo, hi) = surface.bounds;
+                        (0..8).fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(a, b), corner| {
+                            let c = DVec3::new(
+                                if corner & 1 == 0 { lo.x } else { hi.x },
+                                if corner & 2 == 0 { lo.y } else { hi.y },
+                                if corner & 4 == 0 { lo.z } else { hi.z },
+                            );
+                            let w = pose.transform_point(c);
+                            (a.min(w), b.max(w))
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
         Ok(Self {
-            surfaces: input.object.parts.iter().map(|p| PartSurface::new(&p.mesh)).collect(),
+            surfaces,
             regions: HandRegions::new(input.hand),
-            world_from_part: input.states.iter().map(|s| input.object.part_poses(s)).collect(),
+            world_from_part,
+            part_from_world,
+            world_bounds,
             input,
         })
     }
@@ -352,17 +402,28 @@ impl<'a> Scene<'a> {
                 let vertices = posed.vertices();
                 for (p, fi, patch) in self.contact_fingers(matched, f) {
                     let pose = &self.world_from_part[f][p];
-                    let to_part = pose.inverse();
-                    let hits: Vec<(u32, DVec3, DVec3, f64)> = self
-                        .regions
-                        .distal(Finger::ALL[fi])
+                    let to_part = self.part_from_world[f][p];
+                    let distal = self.regions.distal(Finger::ALL[fi]);
+                    let local: Vec<DVec3> = distal
                         .iter()
-                        .filter_map(|&i| {
-                            let local = to_part.transform_point(vertices[i as usize]);
-                            let c = patch.bvh.closest_point(local)?;
-                            Some((i, c.point, c.normal, c.normal.dot(local - c.point)))
-                        })
+                        .map(|&i| to_part.transform_point3(vertices[i as usize]))
                         .collect();
+                    // Vertices far beyond the nearest one get no weight: search within a
+                    // cap first, and everywhere only when the whole finger is farther.
+                    let search = |cap: f64| -> Vec<(u32, DVec3, DVec3, f64)> {
+                        distal
+                            .iter()
+                            .zip(&local)
+                            .filter_map(|(&i, l)| {
+                                let c = patch.bvh.closest_point_within(*l, cap)?;
+                                Some((i, c.point, c.normal, c.normal.dot(*l - c.point)))
+                            })
+                            .collect()
+                    };
+                    let mut hits = search(CONTACT_SEARCH_M);
+                    if hits.is_empty() {
+                        hits = search(f64::INFINITY);
+                    }
                     let d_min = hits.iter().map(|h| h.3).fold(f64::INFINITY, f64::min);
                     for (i, q, n, d) in hits {
                         let w = (-((d - d_min) / settings.contact_falloff_m).powi(2)).exp();
@@ -379,18 +440,29 @@ impl<'a> Scene<'a> {
                         }
                     }
                 }
-                for (surface, pose) in self.surfaces.iter().zip(&self.world_from_part[f]) {
-                    let to_part = pose.inverse();
+                for (p, surface) in self.surfaces.iter().enumerate() {
+                    let pose = &self.world_from_part[f][p];
+                    let (lo, hi) = self.world_bounds[f][p];
+                    let (lo, hi) = (lo - settings.guard_m, hi + settings.guard_m);
+                    let to_part = self.part_from_world[f][p];
                     for (i, v) in vertices.iter().enumerate() {
-                        let local = to_part.transform_point(*v);
+                        // The world box first: most of the hand is nowhere near a part.
+                        if !(v.cmpge(lo).all() && v.cmple(hi).all()) {
+                            continue;
+                        }
+                        let local = to_part.transform_point3(*v);
                         if !surface.near_bounds(local, settings.guard_m) {
                             continue;
                         }
-                        let hit = if surface.bvh.contains_point(local) {
-                            surface.bvh.closest_point(local)
-                        } else {
-                            surface.bvh.closest_point_within(local, settings.guard_m)
-                        };
+                        // Near the surface (inside or out) the nearest point is the target;
+                        // farther in, only a vertex inside needs one.
+                        let hit = surface.bvh.closest_point_within(local, settings.guard_m).or_else(|| {
+                            if surface.bvh.contains_point(local) {
+                                surface.bvh.closest_point(local)
+                            } else {
+                                None
+                            }
+                        });
                         if let Some(c) = hit {
                             targets.push(PlaneTarget {
                                 vertex: i as u32,
@@ -502,8 +574,14 @@ pub fn contact_stage(
         smooth: 1.0,
     };
     let mut report = StageReport::new();
-    for &smooth in &settings.smoothing {
+    let rounds: &[f64] = match settings.method {
+        Method::LevenbergMarquardt => &settings.smoothing,
+        Method::ReferenceAdam => &REFERENCE_SMOOTHING,
+    };
+    for &smooth in rounds {
+        let targets_clock = Instant::now();
         objective.targets = scene.stage2_targets(matched, &x, settings);
+        report.target_seconds += targets_clock.elapsed().as_secs_f64();
         objective.smooth = smooth;
         let stats = match settings.method {
             Method::LevenbergMarquardt => levenberg_marquardt(&objective, &mut x, true, &settings.round_lm),
