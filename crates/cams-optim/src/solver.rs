@@ -130,10 +130,10 @@ pub fn levenberg_marquardt<O: Objective>(
         for f in 0..n {
             step[f] = current.grad[f].map(|v| -v);
             let frozen = fix_first && f == 0;
-            for v in 0..NUM_VARS {
+            for (v, s) in step[f].iter_mut().enumerate() {
                 if frozen || blocked(&x[f], &current.grad[f], v) {
                     pin(&mut h, f, v);
-                    step[f][v] = 0.0;
+                    *s = 0.0;
                 }
             }
             for v in 0..NUM_VARS {
