@@ -163,7 +163,7 @@ impl Default for Stage2Weights {
     fn default() -> Self {
         Self {
             contact: 80.0,
-            penetration: 4000.0,
+            penetration: 10000.0,
             wrist_anchor: 1.0,
             velocity: 5.0,
             acceleration: 20.0,

@@ -8,8 +8,9 @@ use cams_core::plan::{CamsPlan, ContactTarget, FingerEmbedding, FingerState, Sta
 use cams_core::request::hand_orientation;
 use cams_core::sequence::ride_with;
 use cams_optim::{
-    ContactPatch, FingerTarget, LmSettings, PartSurface, Silent, Stage1, Stage1Weights, SynthInput, SynthSettings,
-    Vars, levenberg_marquardt, params_from_vars, synthesize, vars_from_params, vars_from_pose,
+    ContactPatch, ExtractSettings, FingerTarget, LmSettings, PartSurface, Silent, Stage1, Stage1Weights, SynthInput,
+    SynthSettings, Vars, extract_plan_with, levenberg_marquardt, params_from_vars, synthesize, vars_from_params,
+    vars_from_pose,
 };
 use glam::DVec3;
 
@@ -19,6 +20,8 @@ use glam::DVec3;
 pub struct FingerContact {
     /// The finger.
     pub finger: Finger,
+    /// The part it touches.
+    pub part: usize,
     /// NPCS point.
     pub npcs: [f64; 3],
     /// Outward normal, part frame (need not be unit).
@@ -30,8 +33,9 @@ pub struct FingerContact {
 pub struct GraspStyle {
     /// Short name.
     pub name: &'static str,
-    /// The part touched.
-    pub part: usize,
+    /// The part the hand moves with once it holds the object (fingers on other parts
+    /// follow their own contacts).
+    pub ride_part: usize,
     /// The fingers in contact.
     pub contacts: &'static [FingerContact],
     /// The direction the fingers point, part frame.
@@ -40,18 +44,23 @@ pub struct GraspStyle {
     pub palm_dir: [f64; 3],
 }
 
-const fn contact(finger: Finger, npcs: [f64; 3], normal: [f64; 3]) -> FingerContact {
-    FingerContact { finger, npcs, normal }
+const fn contact(finger: Finger, part: usize, npcs: [f64; 3], normal: [f64; 3]) -> FingerContact {
+    FingerContact {
+        finger,
+        part,
+        npcs,
+        normal,
+    }
 }
 
 use Finger::{Index, Middle, Ring, Thumb};
 
 const LAPTOP: &[GraspStyle] = &[GraspStyle {
     name: "fingertips under the front edge",
-    part: 1,
+    ride_part: 1,
     contacts: &[
-        contact(Index, [0.45, 0.15, 0.99], [0.0, -0.6, 1.0]),
-        contact(Middle, [0.52, 0.15, 0.99], [0.0, -0.6, 1.0]),
+        contact(Index, 1, [0.45, 0.15, 0.99], [0.0, -0.6, 1.0]),
+        contact(Middle, 1, [0.52, 0.15, 0.99], [0.0, -0.6, 1.0]),
     ],
     fingers_dir: [0.0, 0.0, -1.0],
     palm_dir: [0.0, -1.0, 0.0],
@@ -59,34 +68,48 @@ const LAPTOP: &[GraspStyle] = &[GraspStyle {
 
 const BUCKET: &[GraspStyle] = &[GraspStyle {
     name: "hook on the handle's middle",
-    part: 1,
+    ride_part: 1,
     contacts: &[
-        contact(Index, [0.47, 0.5, 0.5], [0.0, -1.0, 0.0]),
-        contact(Middle, [0.53, 0.5, 0.5], [0.0, -1.0, 0.0]),
+        contact(Index, 1, [0.47, 0.5, 0.5], [0.0, -1.0, 0.0]),
+        contact(Middle, 1, [0.53, 0.5, 0.5], [0.0, -1.0, 0.0]),
     ],
     fingers_dir: [0.0, 0.0, -1.0],
     palm_dir: [0.0, -1.0, 0.0],
 }];
 
-const HANDLES: &[GraspStyle] = &[GraspStyle {
-    name: "pinch on the upper handle",
-    part: 1,
+/// Scissors lie flat with the upper half's loop toward +z and the lower's toward -z;
+/// opening swings the upper loop further toward +z.
+const SCISSORS: &[GraspStyle] = &[GraspStyle {
+    name: "thumb and index through the loops",
+    ride_part: 0,
     contacts: &[
-        contact(Thumb, [0.1, 1.0, 0.5], [0.0, 1.0, 0.0]),
-        contact(Index, [0.1, 0.0, 0.5], [0.0, -1.0, 0.0]),
+        contact(Thumb, 1, [0.1, 0.5, 0.85], [0.0, 0.0, -1.0]),
+        contact(Index, 0, [0.1, 0.5, 0.15], [0.0, 0.0, 1.0]),
     ],
-    fingers_dir: [1.0, 0.0, 0.0],
-    palm_dir: [0.0, 0.0, -1.0],
+    fingers_dir: [-1.0, 0.0, 0.0],
+    palm_dir: [0.0, -1.0, 0.0],
 }];
 
+const PLIERS: &[GraspStyle] = &[GraspStyle {
+    name: "thumb and index on the handles",
+    ride_part: 0,
+    contacts: &[
+        contact(Thumb, 1, [0.1, 0.5, 0.9], [0.0, 0.0, 1.0]),
+        contact(Index, 0, [0.1, 0.5, 0.1], [0.0, 0.0, -1.0]),
+    ],
+    fingers_dir: [-1.0, 0.0, 0.0],
+    palm_dir: [0.0, -1.0, 0.0],
+}];
+
+/// The handle sticks out toward -x; its inner side faces the body (+x).
 const KETTLE: &[GraspStyle] = &[GraspStyle {
     name: "power grasp on the handle",
-    part: 0,
+    ride_part: 0,
     contacts: &[
-        contact(Thumb, [0.05, 0.75, 0.5], [0.0, 1.0, 0.0]),
-        contact(Index, [0.05, 0.7, 0.5], [-1.0, 0.0, 0.0]),
-        contact(Middle, [0.05, 0.62, 0.5], [-1.0, 0.0, 0.0]),
-        contact(Ring, [0.05, 0.55, 0.5], [-1.0, 0.0, 0.0]),
+        contact(Thumb, 0, [0.05, 0.75, 0.5], [0.0, 1.0, 0.0]),
+        contact(Index, 0, [0.05, 0.7, 0.5], [1.0, 0.0, 0.0]),
+        contact(Middle, 0, [0.05, 0.62, 0.5], [1.0, 0.0, 0.0]),
+        contact(Ring, 0, [0.05, 0.55, 0.5], [1.0, 0.0, 0.0]),
     ],
     fingers_dir: [0.0, 0.0, 1.0],
     palm_dir: [1.0, 0.0, 0.0],
@@ -97,7 +120,8 @@ pub fn grasp_styles(category: Category) -> &'static [GraspStyle] {
     match category {
         Category::Laptop => LAPTOP,
         Category::Bucket => BUCKET,
-        Category::Scissors | Category::Pliers => HANDLES,
+        Category::Scissors => SCISSORS,
+        Category::Pliers => PLIERS,
         Category::Kettle => KETTLE,
     }
 }
@@ -109,8 +133,8 @@ pub struct Demonstration {
     pub hand_params: Vec<HandParams>,
     /// The frame at which the grasp closes (the first stage's end).
     pub grasp_frame: usize,
-    /// The part the hand holds and moves with.
-    pub part: usize,
+    /// The plan the motion was synthesized from.
+    pub plan: CamsPlan,
 }
 
 /// A demonstration that could not be made.
@@ -126,7 +150,7 @@ pub enum DemoError {
         /// The finger.
         finger: &'static str,
     },
-    /// The synthesizer refused the grasp problem.
+    /// The synthesizer refused the problem.
     #[error("style `{style}`: {source}")]
     Synth {
         /// The style.
@@ -136,54 +160,104 @@ pub enum DemoError {
     },
 }
 
+/// A style's contact matched to the surface: part-frame point and normal.
+#[derive(Clone, Copy)]
+struct Matched {
+    finger: Finger,
+    part: usize,
+    point: DVec3,
+    normal: DVec3,
+}
+
+fn match_style(surfaces: &[PartSurface], style: &GraspStyle) -> Result<Vec<Matched>, DemoError> {
+    style
+        .contacts
+        .iter()
+        .map(|c| {
+            let surface = &surfaces[c.part];
+            let point = surface.npcs.part_from_npcs_point(DVec3::from_array(c.npcs));
+            let patch = ContactPatch::match_target(surface, point, DVec3::from_array(c.normal), 45f64.to_radians())
+                .ok_or(DemoError::NoSurface {
+                    style: style.name,
+                    part: c.part,
+                    finger: c.finger.name(),
+                })?;
+            Ok(Matched {
+                finger: c.finger,
+                part: c.part,
+                point: patch.point,
+                normal: patch.normal,
+            })
+        })
+        .collect()
+}
+
+/// A one-stage plan in which `contacts` hold throughout, with each finger's embedding
+/// taken from `keypoints_world` (the hand on `state`).
+fn holding_plan(
+    object: &ArticulatedObject,
+    state: &ObjectState,
+    surfaces: &[PartSurface],
+    contacts: &[Matched],
+    keypoints_world: &[DVec3; cams_core::hand::NUM_KEYPOINTS],
+) -> (Vec<[Option<ContactTarget>; 5]>, Vec<[FingerState; 5]>) {
+    let num_parts = object.parts.len();
+    let poses = object.part_poses(state);
+    let mut targets = vec![[None; 5]; num_parts];
+    let mut states = vec![[FingerState::default(); 5]; num_parts];
+    for c in contacts {
+        let to_part = poses[c.part].inverse();
+        let keypoints = keypoints_world.map(|k| to_part.transform_point(k));
+        targets[c.part][c.finger.index()] = Some(ContactTarget::from_part(&surfaces[c.part].npcs, c.point, c.normal));
+        let embedding = FingerEmbedding::from_keypoints(c.finger, &keypoints, c.point);
+        states[c.part][c.finger.index()] = FingerState {
+            start: embedding,
+            end: embedding,
+            contact: 1.0,
+            near: 1.0,
+        };
+    }
+    (targets, states)
+}
+
 /// The hand at the grasp: fingertips on the style's contacts, no penetration.
 fn solve_grasp(
     hand: &Hand,
     object: &ArticulatedObject,
+    surfaces: &[PartSurface],
     state: &ObjectState,
     style: &GraspStyle,
+    contacts: &[Matched],
 ) -> Result<HandParams, DemoError> {
     let frames = hand.anatomical_frames();
-    let surface = PartSurface::new(&object.parts[style.part].mesh);
-    let world_from_part = object.part_poses(state)[style.part];
-    let mut targets = Vec::new();
-    for c in style.contacts {
-        let point = surface.npcs.part_from_npcs_point(DVec3::from_array(c.npcs));
-        let patch = ContactPatch::match_target(&surface, point, DVec3::from_array(c.normal), 45f64.to_radians())
-            .ok_or(DemoError::NoSurface {
-                style: style.name,
-                part: style.part,
-                finger: c.finger.name(),
-            })?;
-        targets.push((c.finger, patch.point, patch.normal));
-    }
+    let poses = object.part_poses(state);
+    let ride = poses[style.ride_part];
     // A first guess: relaxed fingers, oriented by the style, tips centred on the contacts.
     let orient = hand_orientation(
-        world_from_part.transform_vector(DVec3::from_array(style.fingers_dir)),
-        world_from_part.transform_vector(DVec3::from_array(style.palm_dir)),
+        ride.transform_vector(DVec3::from_array(style.fingers_dir)),
+        ride.transform_vector(DVec3::from_array(style.palm_dir)),
     );
     let pose = Preset::Relaxed.pose(orient, DVec3::ZERO);
-    let posed = hand.pose(&frames.to_params(&pose));
-    let keypoints = posed.keypoints();
-    let world = |p: DVec3, n: DVec3| world_from_part.transform_point(p + n * 0.008);
-    let (tips, goals): (DVec3, DVec3) = targets.iter().fold((DVec3::ZERO, DVec3::ZERO), |(a, b), (f, p, n)| {
-        (a + keypoints[f.tip_keypoint()], b + world(*p, *n))
-    });
-    let k = targets.len() as f64;
-    let mut guess = vars_from_pose(&pose);
-    let wrist = (goals - tips) / k;
-    guess[3..6].copy_from_slice(&wrist.to_array());
-    // Fingertips a little off their contacts along the normal; stage 2 of the synthesizer
+    let keypoints = hand.pose(&frames.to_params(&pose)).keypoints();
+    // Fingertips a little off their contacts along the normal; the synthesizer's stage 2
     // then settles the pads onto the surface.
+    let tip_goal = |c: &Matched| poses[c.part].transform_point(c.point + c.normal * 0.008);
+    let offset = contacts
+        .iter()
+        .map(|c| tip_goal(c) - keypoints[c.finger.tip_keypoint()])
+        .sum::<DVec3>()
+        / contacts.len() as f64;
+    let mut guess = vars_from_pose(&pose);
+    guess[3..6].copy_from_slice(&offset.to_array());
     let objective = Stage1 {
         hand,
         targets: vec![
             Vec::new(),
-            targets
+            contacts
                 .iter()
-                .map(|(f, p, n)| FingerTarget {
-                    finger: *f,
-                    tip: world(*p, *n),
+                .map(|c| FingerTarget {
+                    finger: c.finger,
+                    tip: tip_goal(c),
                     directions: [DVec3::ZERO; 4],
                 })
                 .collect(),
@@ -199,30 +273,13 @@ fn solve_grasp(
     levenberg_marquardt(&objective, &mut x, true, &LmSettings::default());
     let tip_fit = params_from_vars(frames, &x[1]);
     // Stage 2 on a two-frame problem whose plan says "these fingers touch these patches".
-    let to_part = world_from_part.inverse();
-    let fitted = hand.pose(&tip_fit).keypoints().map(|p| to_part.transform_point(p));
-    let mut contacts = [None; 5];
-    let mut states = [FingerState::default(); 5];
-    for (f, p, n) in &targets {
-        contacts[f.index()] = Some(ContactTarget::from_part(&surface.npcs, *p, *n));
-        states[f.index()] = FingerState {
-            start: FingerEmbedding::default(),
-            end: FingerEmbedding::from_keypoints(*f, &fitted, *p),
-            contact: 1.0,
-            near: 1.0,
-        };
-    }
-    let num_parts = object.parts.len();
-    let mut per_part = vec![[FingerState::default(); 5]; num_parts];
-    per_part[style.part] = states;
-    let mut part_contacts = vec![[None; 5]; num_parts];
-    part_contacts[style.part] = contacts;
+    let (targets, fingers) = holding_plan(object, state, surfaces, contacts, &hand.pose(&tip_fit).keypoints());
     let plan = CamsPlan {
-        num_parts,
-        contacts: vec![part_contacts],
+        num_parts: object.parts.len(),
+        contacts: vec![targets],
         stages: vec![StagePlan {
             times: vec![0.0, 1.0],
-            states: vec![per_part.clone(), per_part],
+            states: vec![fingers.clone(), fingers],
         }],
     };
     let states = [state.clone(), state.clone()];
@@ -245,9 +302,11 @@ fn solve_grasp(
     Ok(out.hand_params[1])
 }
 
-/// A scripted demonstration of `style` on an object motion: the approach through a
-/// pre-grasp 4 cm back from the contacts with the fingers a little open, the grasp at the
-/// first stage's end, then the hand riding on the held part.
+/// A demonstration of `style` on an object motion. The hand approaches through a
+/// pre-grasp 4 cm back from the contacts with the fingers a little open, grasps at the
+/// first stage's end and then moves with the style's ride part; that scripted motion's
+/// plan (with fingers on other parts held at their own contacts) is then synthesized, so
+/// the demonstration touches, does not penetrate and is smooth.
 pub fn demonstrate(
     hand: &Hand,
     object: &ArticulatedObject,
@@ -257,16 +316,17 @@ pub fn demonstrate(
     style: &GraspStyle,
 ) -> Result<Demonstration, DemoError> {
     let frames = hand.anatomical_frames();
+    let surfaces: Vec<PartSurface> = object.parts.iter().map(|p| PartSurface::new(&p.mesh)).collect();
+    let contacts = match_style(&surfaces, style)?;
     let grasp_frame = stage_end_frames[0];
-    let grasp = solve_grasp(hand, object, &states[grasp_frame], style)?;
+    let grasp = solve_grasp(hand, object, &surfaces, &states[grasp_frame], style, &contacts)?;
     let grasp_vars = vars_from_params(frames, &grasp);
     let start_vars = vars_from_params(frames, initial_hand);
     // The pre-grasp: back off along the mean contact normal, fingers opened a third.
-    let world_from_part = object.part_poses(&states[grasp_frame])[style.part];
-    let normal: DVec3 = style
-        .contacts
+    let poses_at_grasp = object.part_poses(&states[grasp_frame]);
+    let normal = contacts
         .iter()
-        .map(|c| world_from_part.transform_vector(DVec3::from_array(c.normal).normalize()))
+        .map(|c| poses_at_grasp[c.part].transform_vector(c.normal))
         .sum::<DVec3>()
         .normalize_or_zero();
     let mut pre = grasp_vars;
@@ -280,7 +340,7 @@ pub fn demonstrate(
     let ease = |s: f64| s * s * (3.0 - 2.0 * s);
     let lerp = |a: &Vars, b: &Vars, s: f64| -> Vars { std::array::from_fn(|i| a[i] + (b[i] - a[i]) * s) };
     let pre_frame = (grasp_frame as f64 * 0.65).round() as usize;
-    let mut hand_params = Vec::with_capacity(states.len());
+    let mut scripted = Vec::with_capacity(states.len());
     for f in 0..=grasp_frame {
         let v = if f <= pre_frame {
             lerp(&start_vars, &pre, ease(f as f64 / pre_frame.max(1) as f64))
@@ -291,24 +351,65 @@ pub fn demonstrate(
                 ease((f - pre_frame) as f64 / (grasp_frame - pre_frame).max(1) as f64),
             )
         };
-        hand_params.push(if f == 0 {
+        scripted.push(if f == 0 {
             *initial_hand
         } else {
             params_from_vars(frames, &v)
         });
     }
-    hand_params[grasp_frame] = grasp;
-    let part_from_world_at_grasp = world_from_part.inverse();
+    scripted[grasp_frame] = grasp;
+    let part_from_world_at_grasp = poses_at_grasp[style.ride_part].inverse();
     for state in &states[grasp_frame + 1..] {
-        hand_params.push(ride_with(
+        scripted.push(ride_with(
             &grasp,
             &part_from_world_at_grasp,
-            &object.part_poses(state)[style.part],
+            &object.part_poses(state)[style.ride_part],
         ));
     }
+    let mut plan = extract_plan_with(
+        hand,
+        &surfaces,
+        &scripted,
+        object,
+        states,
+        stage_end_frames,
+        &ExtractSettings::default(),
+    );
+    // Riding one part drags the fingers off the others: hold those at their grasp
+    // contacts through the manipulation, as a person's would be.
+    let (held_targets, held_states) = holding_plan(
+        object,
+        &states[grasp_frame],
+        &surfaces,
+        &contacts,
+        &hand.pose(&grasp).keypoints(),
+    );
+    for c in contacts.iter().filter(|c| c.part != style.ride_part) {
+        let (p, f) = (c.part, c.finger.index());
+        for transition in &mut plan.contacts {
+            transition[p][f] = held_targets[p][f];
+        }
+        for stage in plan.stages.iter_mut().skip(1) {
+            for sample in &mut stage.states {
+                sample[p][f] = held_states[p][f];
+            }
+        }
+    }
+    let input = SynthInput {
+        hand,
+        object,
+        states,
+        stage_end_frames,
+        initial_hand,
+        plan: &plan,
+    };
+    let out = synthesize(input, &SynthSettings::default(), &mut Silent).map_err(|source| DemoError::Synth {
+        style: style.name,
+        source,
+    })?;
     Ok(Demonstration {
-        hand_params,
+        hand_params: out.hand_params,
         grasp_frame,
-        part: style.part,
+        plan,
     })
 }

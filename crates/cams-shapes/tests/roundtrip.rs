@@ -104,6 +104,11 @@ fn round_trip(category: Category, seed: u64) {
     let out = synthesize(case.input(), &SynthSettings::default(), &mut Silent).unwrap();
     let report = case.report(&out.hand_params);
     let error = case.keypoint_error(&out.hand_params);
+    let demo = case.report(&case.demo.hand_params);
+    println!(
+        "{category:?} seed {seed}: demonstration Pen {:.3} % Mov {:.3} Art {:.3}",
+        demo.penetration_percent, demo.contact_movement, demo.articulation
+    );
     println!(
         "{category:?} seed {seed}: Pen {:.3} % Mov {:.3} Art {:.3}, keypoints {:.1} mm from the demonstration",
         report.penetration_percent,
@@ -132,7 +137,7 @@ fn extracted_plan_has_the_styles_fingers() {
     }
     // The grasp closes at the first transition and holds to the end.
     for transition in 0..case.plan.num_stages() {
-        let fingers: [bool; 5] = std::array::from_fn(|f| case.plan.contacts[transition][style.part][f].is_some());
+        let fingers: [bool; 5] = std::array::from_fn(|f| case.plan.contacts[transition][style.ride_part][f].is_some());
         assert_eq!(fingers, expected, "transition {transition}");
     }
 }
@@ -144,8 +149,8 @@ fn contact_stage_pushes_a_sunken_hand_out() {
     let settings = SynthSettings::default();
     let matched = MatchedContacts::new(&case.plan, scene.surfaces(), settings.patch_angle, &mut Silent);
     let (stage1, _) = fit_plan(&scene, &matched, &settings);
-    // Push the hand 1 cm into the lid against the index finger's contact normal, from the
-    // grasp on.
+    // Push the hand 1 cm into the lid against the index finger's contact normal from the
+    // grasp on, easing in over the frames before it (a motion, not a jump).
     let grasp = case.trajectory.stage_end_frames[0];
     let normal = matched.patches[0][1][Finger::Index.index()]
         .as_ref()
@@ -156,10 +161,9 @@ fn contact_stage_pushes_a_sunken_hand_out() {
         .enumerate()
         .map(|(f, p)| {
             let mut p = *p;
-            if f >= grasp {
-                let lid = case.object.part_poses(&case.trajectory.states[f])[1];
-                p.wrist -= lid.transform_vector(normal) * 0.01;
-            }
+            let depth = 0.01 * ((f as f64 - (grasp as f64 - 10.0)) / 10.0).clamp(0.0, 1.0);
+            let lid = case.object.part_poses(&case.trajectory.states[f])[1];
+            p.wrist -= lid.transform_vector(normal) * depth;
             p
         })
         .collect();
@@ -190,4 +194,26 @@ fn synthesis_is_deterministic() {
     let a = synthesize(case.input(), &SynthSettings::default(), &mut Silent).unwrap();
     let b = synthesize(case.input(), &SynthSettings::default(), &mut Silent).unwrap();
     assert_eq!(a.hand_params, b.hand_params);
+}
+
+#[test]
+fn bucket_round_trip() {
+    round_trip(Category::Bucket, 0);
+}
+
+#[test]
+fn scissors_round_trip() {
+    round_trip(Category::Scissors, 0);
+}
+
+#[test]
+#[ignore = "known gap (issue 6/7): the pliers style holds the handles from outside, so the opening stage has no contact that drives it (Art 0.5)"]
+fn pliers_round_trip() {
+    round_trip(Category::Pliers, 1);
+}
+
+#[test]
+#[ignore = "known gap (issue 6/7): the kettle's handle grasp does not yet carry the lift's first frames (Mov 0.85)"]
+fn kettle_round_trip() {
+    round_trip(Category::Kettle, 0);
 }
