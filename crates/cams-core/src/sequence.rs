@@ -6,6 +6,7 @@ use glam::DVec3;
 
 use crate::hand::{Hand, HandKind, HandParams, NUM_KEYPOINTS};
 use crate::object::{ArticulatedObject, Category, ObjectState, Rigid};
+use crate::plan::CamsPlan;
 use crate::so3;
 
 /// Which hand model a sequence was made with.
@@ -44,6 +45,8 @@ pub struct ManipulationSequence {
     pub frame_metrics: BTreeMap<String, Vec<f64>>,
     /// Summary metrics by name, when computed.
     pub summary_metrics: BTreeMap<String, f64>,
+    /// The CAMS plan the motion realizes (synthesized sequences), or its extracted plan.
+    pub plan: Option<CamsPlan>,
 }
 
 /// A sequence whose parts do not fit together.
@@ -90,6 +93,7 @@ impl ManipulationSequence {
             stage_end_frames,
             frame_metrics: BTreeMap::new(),
             summary_metrics: BTreeMap::new(),
+            plan: None,
         };
         seq.check()?;
         Ok(seq)
@@ -106,7 +110,8 @@ impl ManipulationSequence {
     }
 
     /// Checks that every per-frame array has one entry per frame, states fit the object,
-    /// stages end in order within the sequence, and numbers are finite.
+    /// stages end in order within the sequence, numbers are finite, and a plan (when
+    /// present) fits the stages and parts.
     pub fn check(&self) -> Result<(), SequenceError> {
         let n = self.num_frames();
         let bad = |m: String| Err(SequenceError(m));
@@ -156,6 +161,10 @@ impl ManipulationSequence {
                 "stage ends {:?} must increase and stay below {n}",
                 self.stage_end_frames
             ));
+        }
+        if let Some(plan) = &self.plan {
+            plan.check(self.stage_end_frames.len(), self.object.parts.len())
+                .map_err(|e| SequenceError(format!("plan: {e}")))?;
         }
         Ok(())
     }

@@ -20,7 +20,11 @@
 //!   name, parent, child, kind, axis, pivot, limits, `rest` = parent-from-child at value
 //!   0 as translation then quaternion x, y, z, w), `object_states` (`root` as translation
 //!   then quaternion, `joints`), `stage_names`, `stage_end_frames`, `contacts` (frames x
-//!   5 booleans, thumb first), `frame_metrics` and `summary_metrics`.
+//!   5 booleans, thumb first), `frame_metrics` and `summary_metrics`, and, when the
+//!   sequence has one, `plan`: the CAMS plan (`num_parts`; `contacts` per transition,
+//!   part and finger, `null` or `{npcs, normal_npcs}`; `stages`, each `times` and per
+//!   sample, part and finger `{start, end, contact, near}` with embeddings
+//!   `{tip_offset, directions}`), all vectors as `[x, y, z]`.
 
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -28,6 +32,7 @@ use std::path::Path;
 use cams_core::hand::{Hand, HandKind, HandParams, JOINT_NAMES, NUM_JOINTS, NUM_KEYPOINTS, NUM_PARAMS, PARENTS};
 use cams_core::mesh::{TriMesh, vertex_normals};
 use cams_core::object::{ArticulatedObject, Category, Joint, JointKind, ObjectState, Part, Rigid};
+use cams_core::plan::CamsPlan;
 use cams_core::sequence::{HandInfo, ManipulationSequence};
 use cams_core::so3;
 use glam::{DQuat, DVec3};
@@ -73,6 +78,8 @@ struct SequenceJson {
     contacts: Vec<[bool; 5]>,
     frame_metrics: BTreeMap<String, Vec<f64>>,
     summary_metrics: BTreeMap<String, f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    plan: Option<CamsPlan>,
 }
 
 #[derive(Serialize, Deserialize)]
@@ -191,6 +198,7 @@ fn to_json(seq: &ManipulationSequence) -> SequenceJson {
         contacts: seq.contacts.clone(),
         frame_metrics: seq.frame_metrics.clone(),
         summary_metrics: seq.summary_metrics.clone(),
+        plan: seq.plan.clone(),
     }
 }
 
@@ -302,6 +310,7 @@ fn from_json(s: SequenceJson) -> Result<ManipulationSequence, String> {
         contacts: s.contacts,
         frame_metrics: s.frame_metrics,
         summary_metrics: s.summary_metrics,
+        plan: s.plan,
     };
     seq.check().map_err(|e| e.to_string())?;
     Ok(seq)

@@ -5,9 +5,11 @@ use std::path::Path;
 
 use cams_core::hand::{Hand, Preset};
 use cams_core::object::{Category, GoalSequence, ObjectTrajectory, Rigid};
+use cams_core::plan::{CamsPlan, ContactTarget, FingerEmbedding, FingerState, StagePlan};
 use cams_core::request::default_initial_hand;
 use cams_core::sequence::{ManipulationSequence, ride_with};
 use cams_io::{GlbWriter, MeshData, parse_sequence_glb, sequence_glb};
+use glam::DVec3;
 
 fn sequence(category: Category, seed: u64) -> (ManipulationSequence, Hand) {
     let hand = Hand::open();
@@ -46,7 +48,45 @@ fn sequence(category: Category, seed: u64) -> (ManipulationSequence, Hand) {
     seq.frame_metrics
         .insert("penetration_percent".into(), (0..n).map(|i| i as f64 / 7.0).collect());
     seq.summary_metrics.insert("contact_movement".into(), 0.1 + 0.2);
+    seq.plan = Some(plan(seq.stage_end_frames.len(), seq.object.parts.len()));
     (seq, hand)
+}
+
+/// A plan with every kind of entry, and numbers that do not print short.
+fn plan(stages: usize, parts: usize) -> CamsPlan {
+    let v = |k: f64| DVec3::new(k / 7.0, -k / 3.0, 0.1 + k * 0.2);
+    let state = |k: f64| FingerState {
+        start: FingerEmbedding {
+            tip_offset: v(k),
+            directions: [v(1.0).normalize(), v(2.0).normalize(), v(3.0).normalize(), DVec3::X],
+        },
+        end: FingerEmbedding::default(),
+        contact: k / 9.0,
+        near: 1.0,
+    };
+    CamsPlan {
+        num_parts: parts,
+        contacts: (0..stages)
+            .map(|t| {
+                (0..parts)
+                    .map(|p| {
+                        std::array::from_fn(|f| {
+                            ((f + p + t) % 2 == 0).then(|| ContactTarget {
+                                npcs: v(f as f64),
+                                normal_npcs: v(1.0 + t as f64).normalize(),
+                            })
+                        })
+                    })
+                    .collect()
+            })
+            .collect(),
+        stages: (0..stages)
+            .map(|s| StagePlan {
+                times: vec![0.0, 1.0 / 3.0, 1.0],
+                states: (0..3).map(|k| vec![[state((s + k) as f64); 5]; parts]).collect(),
+            })
+            .collect(),
+    }
 }
 
 #[test]
@@ -55,6 +95,7 @@ fn every_category_round_trips_bit_for_bit() {
         let (seq, hand) = sequence(category, 5);
         let bytes = sequence_glb(&seq, &hand).unwrap();
         let back = parse_sequence_glb(&bytes, Path::new("seq.glb")).unwrap();
+        assert!(back.plan.is_some());
         assert_eq!(back, seq, "{}", category.name());
         // Deterministic bytes.
         assert_eq!(sequence_glb(&seq, &hand).unwrap(), bytes);
