@@ -90,29 +90,35 @@ const SCISSORS: &[GraspStyle] = &[GraspStyle {
     palm_dir: [0.0, -1.0, 0.0],
 }];
 
+/// Pliers lie flat like scissors (upper handle toward +z); thumb and index pinch the
+/// upper handle and middle and ring the lower one, so the hand can both spread and
+/// squeeze them.
 const PLIERS: &[GraspStyle] = &[GraspStyle {
-    name: "thumb and index on the handles",
+    name: "each handle pinched from both sides",
     ride_part: 0,
     contacts: &[
-        contact(Thumb, 1, [0.1, 0.5, 0.9], [0.0, 0.0, 1.0]),
-        contact(Index, 0, [0.1, 0.5, 0.1], [0.0, 0.0, -1.0]),
+        contact(Thumb, 1, [0.1, 0.5, 1.0], [0.0, 0.0, 1.0]),
+        contact(Index, 1, [0.1, 0.5, 0.75], [0.0, 0.0, -1.0]),
+        contact(Middle, 0, [0.1, 0.5, 0.25], [0.0, 0.0, 1.0]),
+        contact(Ring, 0, [0.1, 0.5, 0.0], [0.0, 0.0, -1.0]),
     ],
-    fingers_dir: [-1.0, 0.0, 0.0],
-    palm_dir: [0.0, -1.0, 0.0],
+    fingers_dir: [0.0, 0.0, -1.0],
+    palm_dir: [-1.0, 0.0, 0.0],
 }];
 
-/// The handle sticks out toward -x; its inner side faces the body (+x).
+/// The handle sticks out toward -x; its outer side faces away from the body (-x), its
+/// inner side toward it (+x). Thumb outside and fingers inside squeeze it, and friction
+/// carries the kettle.
 const KETTLE: &[GraspStyle] = &[GraspStyle {
-    name: "power grasp on the handle",
+    name: "fingers through the handle, thumb outside",
     ride_part: 0,
     contacts: &[
-        contact(Thumb, 0, [0.05, 0.75, 0.5], [0.0, 1.0, 0.0]),
-        contact(Index, 0, [0.05, 0.7, 0.5], [1.0, 0.0, 0.0]),
-        contact(Middle, 0, [0.05, 0.62, 0.5], [1.0, 0.0, 0.0]),
-        contact(Ring, 0, [0.05, 0.55, 0.5], [1.0, 0.0, 0.0]),
+        contact(Thumb, 0, [0.0, 0.7, 0.5], [-1.0, 0.0, 0.0]),
+        contact(Index, 0, [0.05, 0.72, 0.5], [1.0, 0.0, 0.0]),
+        contact(Middle, 0, [0.05, 0.64, 0.5], [1.0, 0.0, 0.0]),
     ],
-    fingers_dir: [0.0, 0.0, 1.0],
-    palm_dir: [1.0, 0.0, 0.0],
+    fingers_dir: [1.0, 0.0, 0.0],
+    palm_dir: [0.0, 0.0, -1.0],
 }];
 
 /// The grasp styles of a category.

@@ -207,13 +207,11 @@ fn scissors_round_trip() {
 }
 
 #[test]
-#[ignore = "known gap (issue 6/7): the pliers style holds the handles from outside, so the opening stage has no contact that drives it (Art 0.5)"]
 fn pliers_round_trip() {
-    round_trip(Category::Pliers, 1);
+    round_trip(Category::Pliers, 3);
 }
 
 #[test]
-#[ignore = "known gap (issue 6/7): the kettle's handle grasp does not yet carry the lift's first frames (Mov 0.85)"]
 fn kettle_round_trip() {
     round_trip(Category::Kettle, 0);
 }
