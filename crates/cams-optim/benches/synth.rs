@@ -42,6 +42,7 @@ fn main() {
         &trajectory.stage_end_frames,
         &initial,
         style,
+        &[],
     )
     .expect("the laptop's style has a surface to touch");
     let plan = extract_plan(

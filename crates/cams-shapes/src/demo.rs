@@ -3,16 +3,20 @@
 //! contacts at the end of the first stage, then moves rigidly with the part it holds.
 
 use cams_core::hand::{Finger, Hand, HandParams, Preset};
-use cams_core::object::{ArticulatedObject, Category, ObjectState};
+use cams_core::object::{ArticulatedObject, Category, DefaultGoal, GoalSequence, ObjectState, ObjectTrajectory, Rigid};
 use cams_core::plan::{CamsPlan, ContactTarget, FingerEmbedding, FingerState, StagePlan};
+use cams_core::request::default_initial_hand;
 use cams_core::request::hand_orientation;
 use cams_core::sequence::ride_with;
+use cams_eval::{EvalConfig, Report, evaluate_vertices};
 use cams_optim::{
     ContactPatch, ExtractSettings, FingerTarget, LmSettings, PartSurface, Silent, Stage1, Stage1Weights, SynthInput,
     SynthSettings, Vars, extract_plan_with, levenberg_marquardt, params_from_vars, synthesize, vars_from_params,
     vars_from_pose,
 };
-use glam::DVec3;
+use glam::{DQuat, DVec3};
+
+use crate::rng::Rng;
 
 /// Where one finger goes in a grasp style: a point in the part's NPCS and the outward
 /// surface normal expected there (part frame).
@@ -175,13 +179,15 @@ struct Matched {
     normal: DVec3,
 }
 
-fn match_style(surfaces: &[PartSurface], style: &GraspStyle) -> Result<Vec<Matched>, DemoError> {
+fn match_style(surfaces: &[PartSurface], style: &GraspStyle, jitter: &[DVec3]) -> Result<Vec<Matched>, DemoError> {
     style
         .contacts
         .iter()
-        .map(|c| {
+        .enumerate()
+        .map(|(k, c)| {
             let surface = &surfaces[c.part];
-            let point = surface.npcs.part_from_npcs_point(DVec3::from_array(c.npcs));
+            let npcs = DVec3::from_array(c.npcs) + jitter.get(k).copied().unwrap_or(DVec3::ZERO);
+            let point = surface.npcs.part_from_npcs_point(npcs);
             let patch = ContactPatch::match_target(surface, point, DVec3::from_array(c.normal), 45f64.to_radians())
                 .ok_or(DemoError::NoSurface {
                     style: style.name,
@@ -308,7 +314,8 @@ fn solve_grasp(
     Ok(out.hand_params[1])
 }
 
-/// A demonstration of `style` on an object motion. The hand approaches through a
+/// A demonstration of `style` on an object motion, its contacts moved by `jitter` (NPCS
+/// offsets, one per contact of the style; missing entries are zero). The hand approaches through a
 /// pre-grasp 4 cm back from the contacts with the fingers a little open, grasps at the
 /// first stage's end and then moves with the style's ride part; that scripted motion's
 /// plan (with fingers on other parts held at their own contacts) is then synthesized, so
@@ -320,10 +327,11 @@ pub fn demonstrate(
     stage_end_frames: &[usize],
     initial_hand: &HandParams,
     style: &GraspStyle,
+    jitter: &[DVec3],
 ) -> Result<Demonstration, DemoError> {
     let frames = hand.anatomical_frames();
     let surfaces: Vec<PartSurface> = object.parts.iter().map(|p| PartSurface::new(&p.mesh)).collect();
-    let contacts = match_style(&surfaces, style)?;
+    let contacts = match_style(&surfaces, style, jitter)?;
     let grasp_frame = stage_end_frames[0];
     let grasp = solve_grasp(hand, object, &surfaces, &states[grasp_frame], style, &contacts)?;
     let grasp_vars = vars_from_params(frames, &grasp);
@@ -418,4 +426,182 @@ pub fn demonstrate(
         grasp_frame,
         plan,
     })
+}
+
+/// Frames per second of generated demonstrations.
+pub const DEMO_FPS: f64 = 30.0;
+
+/// A sampled demonstration task: an instance, its goals, an initial hand, a grasp style
+/// and the jitter of its contacts. Everything follows from the two seeds.
+#[derive(Clone, Debug)]
+pub struct Task {
+    /// The category.
+    pub category: Category,
+    /// The instance's seed (what the held-out split is drawn by).
+    pub instance_seed: u64,
+    /// The seed of everything else (goals, initial hand, style, jitter).
+    pub variation_seed: u64,
+    /// The instance.
+    pub object: ArticulatedObject,
+    /// Its goals.
+    pub goals: GoalSequence,
+    /// The sampled object motion at [`DEMO_FPS`].
+    pub trajectory: ObjectTrajectory,
+    /// The hand at frame 0.
+    pub initial_hand: HandParams,
+    /// Index into [`grasp_styles`].
+    pub style: usize,
+    /// NPCS offsets of the style's contacts.
+    pub jitter: Vec<DVec3>,
+}
+
+/// Samples a task: the instance from `instance_seed`; from `variation_seed` the stage
+/// durations (x0.8-1.25), the joint goal (85-100 % of the default) or the carried
+/// object's offsets (x0.8-1.2), the initial hand (a relaxed or flat hand up to 5 cm and
+/// 20 degrees off the default start), the style (uniform) and contact jitter (up to 0.03
+/// of the part's NPCS box along the surface).
+pub fn sample_task(hand: &Hand, category: Category, instance_seed: u64, variation_seed: u64) -> Task {
+    let object = crate::generate(category, instance_seed, &crate::Overrides::default());
+    let mut rng = Rng::new(variation_seed ^ 0x5EED_DE30_0000_0000);
+    let start = object.rest_state(Rigid::IDENTITY);
+    let mut goals = GoalSequence::category_default(category, start.clone());
+    let limits = category.info().joint_limits;
+    let joint_scale = rng.range(0.85, 1.0);
+    let move_scale = rng.range(0.8, 1.2);
+    let mut previous = start.clone();
+    for (stage, info) in goals.stages.iter_mut().zip(category.info().stages) {
+        stage.duration_secs = info.default_duration_secs * rng.range(0.8, 1.25);
+        match info.default_goal {
+            DefaultGoal::Stay => stage.end = previous.clone(),
+            DefaultGoal::Joint(value) => {
+                let [lo, hi] = limits.unwrap_or([value, value]);
+                stage.end = previous.clone();
+                if let Some(v) = stage.end.joint_values.first_mut() {
+                    *v = (value * joint_scale).clamp(lo, hi);
+                }
+            }
+            DefaultGoal::MoveRoot(offset) => {
+                stage.end = previous.clone();
+                stage.end.world_from_root.translation += DVec3::from_array(offset) * move_scale;
+            }
+        }
+        previous = stage.end.clone();
+    }
+    let trajectory = ObjectTrajectory::new(&goals, DEMO_FPS).expect("sampled durations span many frames");
+    let preset = if rng.chance(0.5) { Preset::Relaxed } else { Preset::Flat };
+    let mut initial = default_initial_hand(&object, &start, hand.anatomical_frames(), preset);
+    let yaw = rng.range(-20.0, 20.0).to_radians();
+    let turn = DQuat::from_rotation_y(yaw);
+    initial.set_joint(
+        0,
+        (turn * DQuat::from_scaled_axis(initial.global_orient())).to_scaled_axis(),
+    );
+    initial.wrist += DVec3::new(rng.range(-0.05, 0.05), rng.range(-0.02, 0.05), rng.range(-0.05, 0.05));
+    let styles = grasp_styles(category);
+    let style = (rng.next_u64() % styles.len() as u64) as usize;
+    let jitter = styles[style]
+        .contacts
+        .iter()
+        .map(|c| {
+            // Along the surface only: no jitter on the normal's dominant axis.
+            let n = DVec3::from_array(c.normal).abs();
+            let keep = DVec3::new(
+                f64::from(u8::from(n.x < n.max_element())),
+                f64::from(u8::from(n.y < n.max_element())),
+                f64::from(u8::from(n.z < n.max_element())),
+            );
+            DVec3::new(rng.range(-0.03, 0.03), rng.range(-0.03, 0.03), rng.range(-0.03, 0.03)) * keep
+        })
+        .collect();
+    Task {
+        category,
+        instance_seed,
+        variation_seed,
+        object,
+        goals,
+        trajectory,
+        initial_hand: initial,
+        style,
+        jitter,
+    }
+}
+
+/// The demonstration of a sampled task.
+pub fn demonstrate_task(hand: &Hand, task: &Task) -> Result<Demonstration, DemoError> {
+    demonstrate(
+        hand,
+        &task.object,
+        &task.trajectory.states,
+        &task.trajectory.stage_end_frames,
+        &task.initial_hand,
+        &grasp_styles(task.category)[task.style],
+        &task.jitter,
+    )
+}
+
+/// The acceptance thresholds of a demonstration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Acceptance {
+    /// Pen at most this, percent (0.5).
+    pub max_penetration_percent: f64,
+    /// Mov at least this (0.95).
+    pub min_contact_movement: f64,
+    /// Art at least this (0.95).
+    pub min_articulation: f64,
+}
+
+impl Default for Acceptance {
+    fn default() -> Self {
+        Self {
+            max_penetration_percent: 0.5,
+            min_contact_movement: 0.95,
+            min_articulation: 0.95,
+        }
+    }
+}
+
+/// A demonstration's score.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Verdict {
+    /// The paper's metrics.
+    pub report: Report,
+    /// Whether every frame's finger DOFs lie within their limits.
+    pub within_limits: bool,
+    /// Why it was rejected (`None`: accepted).
+    pub rejection: Option<String>,
+}
+
+/// Scores a demonstration with the paper's metrics and the joint limits.
+pub fn score(hand: &Hand, task: &Task, demo: &Demonstration, acceptance: &Acceptance) -> Verdict {
+    let vertices: Vec<Vec<DVec3>> = demo.hand_params.iter().map(|p| hand.pose(p).vertices()).collect();
+    let report = evaluate_vertices(
+        &task.object,
+        &task.trajectory.states,
+        task.trajectory.fps,
+        &vertices,
+        &EvalConfig::default(),
+    );
+    let frames = hand.anatomical_frames();
+    let within_limits = demo
+        .hand_params
+        .iter()
+        .all(|p| frames.to_anatomical(p).within_limits(1e-9));
+    let mut reasons = Vec::new();
+    if report.penetration_percent > acceptance.max_penetration_percent {
+        reasons.push(format!("Pen {:.3} %", report.penetration_percent));
+    }
+    if report.contact_movement < acceptance.min_contact_movement {
+        reasons.push(format!("Mov {:.3}", report.contact_movement));
+    }
+    if report.articulation < acceptance.min_articulation {
+        reasons.push(format!("Art {:.3}", report.articulation));
+    }
+    if !within_limits {
+        reasons.push("a joint beyond its limit".to_string());
+    }
+    Verdict {
+        report,
+        within_limits,
+        rejection: (!reasons.is_empty()).then(|| reasons.join(", ")),
+    }
 }

@@ -46,6 +46,7 @@ impl Case {
             &trajectory.stage_end_frames,
             &initial,
             style,
+            &[],
         )
         .unwrap();
         let plan = extract_plan(
