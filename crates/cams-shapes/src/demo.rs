@@ -57,73 +57,193 @@ const fn contact(finger: Finger, part: usize, npcs: [f64; 3], normal: [f64; 3]) 
     }
 }
 
-use Finger::{Index, Middle, Ring, Thumb};
+use Finger::{Index, Little, Middle, Ring, Thumb};
 
-const LAPTOP: &[GraspStyle] = &[GraspStyle {
-    name: "fingertips under the front edge",
-    ride_part: 1,
-    contacts: &[
-        contact(Index, 1, [0.45, 0.15, 0.99], [0.0, -0.6, 1.0]),
-        contact(Middle, 1, [0.52, 0.15, 0.99], [0.0, -0.6, 1.0]),
-    ],
-    fingers_dir: [0.0, 0.0, -1.0],
-    palm_dir: [0.0, -1.0, 0.0],
-}];
+const LAPTOP: &[GraspStyle] = &[
+    GraspStyle {
+        name: "fingertips under the front edge",
+        ride_part: 1,
+        contacts: &[
+            contact(Index, 1, [0.45, 0.15, 0.99], [0.0, -0.6, 1.0]),
+            contact(Middle, 1, [0.52, 0.15, 0.99], [0.0, -0.6, 1.0]),
+        ],
+        fingers_dir: [0.0, 0.0, -1.0],
+        palm_dir: [0.0, -1.0, 0.0],
+    },
+    GraspStyle {
+        name: "thumb under the front edge, index on top",
+        ride_part: 1,
+        contacts: &[
+            contact(Thumb, 1, [0.5, 0.15, 0.99], [0.0, -0.6, 1.0]),
+            contact(Index, 1, [0.5, 1.0, 0.93], [0.0, 1.0, 0.0]),
+        ],
+        fingers_dir: [0.0, 0.0, -1.0],
+        palm_dir: [0.0, -1.0, 0.0],
+    },
+    GraspStyle {
+        name: "pinch at a front corner",
+        ride_part: 1,
+        contacts: &[
+            contact(Thumb, 1, [0.88, 0.15, 0.99], [0.0, -0.6, 1.0]),
+            contact(Index, 1, [0.88, 1.0, 0.93], [0.0, 1.0, 0.0]),
+            contact(Middle, 1, [0.8, 1.0, 0.92], [0.0, 1.0, 0.0]),
+        ],
+        fingers_dir: [0.0, 0.0, -1.0],
+        palm_dir: [0.0, -1.0, 0.0],
+    },
+];
 
-const BUCKET: &[GraspStyle] = &[GraspStyle {
-    name: "hook on the handle's middle",
-    ride_part: 1,
-    contacts: &[
-        contact(Index, 1, [0.47, 0.5, 0.5], [0.0, -1.0, 0.0]),
-        contact(Middle, 1, [0.53, 0.5, 0.5], [0.0, -1.0, 0.0]),
-    ],
-    fingers_dir: [0.0, 0.0, -1.0],
-    palm_dir: [0.0, -1.0, 0.0],
-}];
+const BUCKET: &[GraspStyle] = &[
+    GraspStyle {
+        name: "hook on the handle's middle",
+        ride_part: 1,
+        contacts: &[
+            contact(Index, 1, [0.47, 0.5, 0.5], [0.0, -1.0, 0.0]),
+            contact(Middle, 1, [0.53, 0.5, 0.5], [0.0, -1.0, 0.0]),
+        ],
+        fingers_dir: [0.0, 0.0, -1.0],
+        palm_dir: [0.0, -1.0, 0.0],
+    },
+    GraspStyle {
+        name: "pinch on the handle's middle",
+        ride_part: 1,
+        contacts: &[
+            contact(Thumb, 1, [0.5, 1.0, 0.5], [0.0, 1.0, 0.0]),
+            contact(Index, 1, [0.5, 0.0, 0.5], [0.0, -1.0, 0.0]),
+        ],
+        fingers_dir: [0.0, 0.0, -1.0],
+        palm_dir: [0.0, -1.0, 0.0],
+    },
+    GraspStyle {
+        name: "four-finger hook",
+        ride_part: 1,
+        contacts: &[
+            contact(Index, 1, [0.42, 0.5, 0.5], [0.0, -1.0, 0.0]),
+            contact(Middle, 1, [0.48, 0.5, 0.5], [0.0, -1.0, 0.0]),
+            contact(Ring, 1, [0.54, 0.5, 0.5], [0.0, -1.0, 0.0]),
+            contact(Little, 1, [0.6, 0.5, 0.5], [0.0, -1.0, 0.0]),
+        ],
+        fingers_dir: [0.0, 0.0, -1.0],
+        palm_dir: [0.0, -1.0, 0.0],
+    },
+];
 
 /// Scissors lie flat with the upper half's loop toward +z and the lower's toward -z;
-/// opening swings the upper loop further toward +z.
-const SCISSORS: &[GraspStyle] = &[GraspStyle {
-    name: "thumb and index through the loops",
-    ride_part: 0,
-    contacts: &[
-        contact(Thumb, 1, [0.1, 0.5, 0.85], [0.0, 0.0, -1.0]),
-        contact(Index, 0, [0.1, 0.5, 0.15], [0.0, 0.0, 1.0]),
-    ],
-    fingers_dir: [-1.0, 0.0, 0.0],
-    palm_dir: [0.0, -1.0, 0.0],
-}];
+/// opening swings the upper loop further toward +z. Contacts sit on the inner walls of
+/// the loops, looked up from near the holes' centres.
+const SCISSORS: &[GraspStyle] = &[
+    GraspStyle {
+        name: "thumb and index through the loops",
+        ride_part: 0,
+        contacts: &[
+            contact(Thumb, 1, [0.1, 0.5, 0.65], [0.0, 0.0, -1.0]),
+            contact(Index, 0, [0.1, 0.5, 0.35], [0.0, 0.0, 1.0]),
+        ],
+        fingers_dir: [0.0, 1.0, 0.0],
+        palm_dir: [0.0, 0.0, -1.0],
+    },
+    GraspStyle {
+        name: "thumb and middle through the loops",
+        ride_part: 0,
+        contacts: &[
+            contact(Thumb, 1, [0.1, 0.5, 0.65], [0.0, 0.0, -1.0]),
+            contact(Middle, 0, [0.1, 0.5, 0.35], [0.0, 0.0, 1.0]),
+        ],
+        fingers_dir: [0.0, 0.0, -1.0],
+        palm_dir: [-1.0, 0.0, 0.0],
+    },
+    GraspStyle {
+        name: "thumb in one loop, index and middle in the other",
+        ride_part: 0,
+        contacts: &[
+            contact(Thumb, 1, [0.1, 0.5, 0.65], [0.0, 0.0, -1.0]),
+            contact(Index, 0, [0.08, 0.5, 0.35], [0.0, 0.0, 1.0]),
+            contact(Middle, 0, [0.12, 0.5, 0.35], [0.0, 0.0, 1.0]),
+        ],
+        fingers_dir: [-1.0, 0.0, 0.0],
+        palm_dir: [0.0, 0.0, -1.0],
+    },
+];
 
-/// Pliers lie flat like scissors (upper handle toward +z); thumb and index pinch the
-/// upper handle and middle and ring the lower one, so the hand can both spread and
-/// squeeze them.
-const PLIERS: &[GraspStyle] = &[GraspStyle {
-    name: "each handle pinched from both sides",
-    ride_part: 0,
-    contacts: &[
-        contact(Thumb, 1, [0.1, 0.5, 1.0], [0.0, 0.0, 1.0]),
-        contact(Index, 1, [0.1, 0.5, 0.75], [0.0, 0.0, -1.0]),
-        contact(Middle, 0, [0.1, 0.5, 0.25], [0.0, 0.0, 1.0]),
-        contact(Ring, 0, [0.1, 0.5, 0.0], [0.0, 0.0, -1.0]),
-    ],
-    fingers_dir: [0.0, 0.0, -1.0],
-    palm_dir: [-1.0, 0.0, 0.0],
-}];
+/// Pliers lie flat like scissors (upper handle toward +z); the fingers pinch each handle
+/// from both sides, so the hand can both spread and squeeze them.
+const PLIERS: &[GraspStyle] = &[
+    GraspStyle {
+        name: "thumb and index on the upper handle, middle and ring on the lower",
+        ride_part: 0,
+        contacts: &[
+            contact(Thumb, 1, [0.1, 0.5, 1.0], [0.0, 0.0, 1.0]),
+            contact(Index, 1, [0.1, 0.5, 0.75], [0.0, 0.0, -1.0]),
+            contact(Middle, 0, [0.1, 0.5, 0.25], [0.0, 0.0, 1.0]),
+            contact(Ring, 0, [0.1, 0.5, 0.0], [0.0, 0.0, -1.0]),
+        ],
+        fingers_dir: [0.0, 0.0, -1.0],
+        palm_dir: [-1.0, 0.0, 0.0],
+    },
+    GraspStyle {
+        name: "thumb and index on the upper handle, ring and little on the lower",
+        ride_part: 0,
+        contacts: &[
+            contact(Thumb, 1, [0.15, 0.5, 1.0], [0.0, 0.0, 1.0]),
+            contact(Index, 1, [0.15, 0.5, 0.75], [0.0, 0.0, -1.0]),
+            contact(Ring, 0, [0.1, 0.5, 0.25], [0.0, 0.0, 1.0]),
+            contact(Little, 0, [0.05, 0.5, 0.0], [0.0, 0.0, -1.0]),
+        ],
+        fingers_dir: [0.0, 0.0, -1.0],
+        palm_dir: [-1.0, 0.0, 0.0],
+    },
+    GraspStyle {
+        name: "thumb and middle on the upper handle, index and ring on the lower",
+        ride_part: 0,
+        contacts: &[
+            contact(Thumb, 1, [0.1, 0.5, 1.0], [0.0, 0.0, 1.0]),
+            contact(Middle, 1, [0.1, 0.5, 0.75], [0.0, 0.0, -1.0]),
+            contact(Index, 0, [0.12, 0.5, 0.25], [0.0, 0.0, 1.0]),
+            contact(Ring, 0, [0.08, 0.5, 0.0], [0.0, 0.0, -1.0]),
+        ],
+        fingers_dir: [0.0, 1.0, 0.0],
+        palm_dir: [0.0, 0.0, -1.0],
+    },
+];
 
 /// The handle sticks out toward -x; its outer side faces away from the body (-x), its
-/// inner side toward it (+x). Thumb outside and fingers inside squeeze it, and friction
-/// carries the kettle.
-const KETTLE: &[GraspStyle] = &[GraspStyle {
-    name: "fingers through the handle, thumb outside",
-    ride_part: 0,
-    contacts: &[
-        contact(Thumb, 0, [0.0, 0.7, 0.5], [-1.0, 0.0, 0.0]),
-        contact(Index, 0, [0.05, 0.72, 0.5], [1.0, 0.0, 0.0]),
-        contact(Middle, 0, [0.05, 0.64, 0.5], [1.0, 0.0, 0.0]),
-    ],
-    fingers_dir: [1.0, 0.0, 0.0],
-    palm_dir: [0.0, 0.0, -1.0],
-}];
+/// inner side toward it (+x). Fingers inside and the thumb outside squeeze it, and
+/// friction carries the kettle.
+const KETTLE: &[GraspStyle] = &[
+    GraspStyle {
+        name: "fingers through the handle, thumb outside",
+        ride_part: 0,
+        contacts: &[
+            contact(Thumb, 0, [0.0, 0.7, 0.5], [-1.0, 0.0, 0.0]),
+            contact(Index, 0, [0.05, 0.72, 0.5], [1.0, 0.0, 0.0]),
+            contact(Middle, 0, [0.05, 0.64, 0.5], [1.0, 0.0, 0.0]),
+        ],
+        fingers_dir: [1.0, 0.0, 0.0],
+        palm_dir: [0.0, 0.0, -1.0],
+    },
+    GraspStyle {
+        name: "pinch across the handle",
+        ride_part: 0,
+        contacts: &[
+            contact(Thumb, 0, [0.0, 0.7, 0.5], [-1.0, 0.0, 0.0]),
+            contact(Index, 0, [0.05, 0.72, 0.5], [1.0, 0.0, 0.0]),
+        ],
+        fingers_dir: [0.0, -1.0, 0.0],
+        palm_dir: [-1.0, 0.0, 0.0],
+    },
+    GraspStyle {
+        name: "three fingers through the handle, thumb outside",
+        ride_part: 0,
+        contacts: &[
+            contact(Thumb, 0, [0.0, 0.66, 0.5], [-1.0, 0.0, 0.0]),
+            contact(Index, 0, [0.05, 0.74, 0.5], [1.0, 0.0, 0.0]),
+            contact(Middle, 0, [0.05, 0.66, 0.5], [1.0, 0.0, 0.0]),
+            contact(Ring, 0, [0.05, 0.58, 0.5], [1.0, 0.0, 0.0]),
+        ],
+        fingers_dir: [1.0, 0.0, 0.0],
+        palm_dir: [0.0, 0.0, -1.0],
+    },
+];
 
 /// The grasp styles of a category.
 pub fn grasp_styles(category: Category) -> &'static [GraspStyle] {
