@@ -181,28 +181,28 @@ const PLIERS: &[GraspStyle] = &[
         palm_dir: [-1.0, 0.0, 0.0],
     },
     GraspStyle {
-        name: "thumb and index on the upper handle, ring and little on the lower",
+        name: "both handles pinched near the pivot",
         ride_part: 0,
         contacts: &[
-            contact(Thumb, 1, [0.15, 0.5, 1.0], [0.0, 0.0, 1.0]),
-            contact(Index, 1, [0.15, 0.5, 0.75], [0.0, 0.0, -1.0]),
-            contact(Ring, 0, [0.1, 0.5, 0.25], [0.0, 0.0, 1.0]),
-            contact(Little, 0, [0.05, 0.5, 0.0], [0.0, 0.0, -1.0]),
+            contact(Thumb, 1, [0.25, 0.5, 1.0], [0.0, 0.0, 1.0]),
+            contact(Index, 1, [0.25, 0.5, 0.75], [0.0, 0.0, -1.0]),
+            contact(Middle, 0, [0.25, 0.5, 0.25], [0.0, 0.0, 1.0]),
+            contact(Ring, 0, [0.25, 0.5, 0.0], [0.0, 0.0, -1.0]),
         ],
         fingers_dir: [0.0, 0.0, -1.0],
         palm_dir: [-1.0, 0.0, 0.0],
     },
     GraspStyle {
-        name: "thumb and middle on the upper handle, index and ring on the lower",
+        name: "upper handle pinched at its end, lower one further in",
         ride_part: 0,
         contacts: &[
-            contact(Thumb, 1, [0.1, 0.5, 1.0], [0.0, 0.0, 1.0]),
-            contact(Middle, 1, [0.1, 0.5, 0.75], [0.0, 0.0, -1.0]),
-            contact(Index, 0, [0.12, 0.5, 0.25], [0.0, 0.0, 1.0]),
-            contact(Ring, 0, [0.08, 0.5, 0.0], [0.0, 0.0, -1.0]),
+            contact(Thumb, 1, [0.08, 0.5, 1.0], [0.0, 0.0, 1.0]),
+            contact(Index, 1, [0.08, 0.5, 0.75], [0.0, 0.0, -1.0]),
+            contact(Middle, 0, [0.2, 0.5, 0.25], [0.0, 0.0, 1.0]),
+            contact(Ring, 0, [0.2, 0.5, 0.0], [0.0, 0.0, -1.0]),
         ],
-        fingers_dir: [0.0, 1.0, 0.0],
-        palm_dir: [0.0, 0.0, -1.0],
+        fingers_dir: [0.0, 0.0, -1.0],
+        palm_dir: [-1.0, 0.0, 0.0],
     },
 ];
 
@@ -228,8 +228,8 @@ const KETTLE: &[GraspStyle] = &[
             contact(Thumb, 0, [0.0, 0.7, 0.5], [-1.0, 0.0, 0.0]),
             contact(Index, 0, [0.05, 0.72, 0.5], [1.0, 0.0, 0.0]),
         ],
-        fingers_dir: [0.0, -1.0, 0.0],
-        palm_dir: [-1.0, 0.0, 0.0],
+        fingers_dir: [1.0, 0.0, 0.0],
+        palm_dir: [0.0, 1.0, 0.0],
     },
     GraspStyle {
         name: "three fingers through the handle, thumb outside",
@@ -240,7 +240,7 @@ const KETTLE: &[GraspStyle] = &[
             contact(Middle, 0, [0.05, 0.66, 0.5], [1.0, 0.0, 0.0]),
             contact(Ring, 0, [0.05, 0.58, 0.5], [1.0, 0.0, 0.0]),
         ],
-        fingers_dir: [1.0, 0.0, 0.0],
+        fingers_dir: [0.0, 1.0, 0.0],
         palm_dir: [0.0, 0.0, -1.0],
     },
 ];
@@ -423,8 +423,14 @@ fn solve_grasp(
         initial_hand: &tip_fit,
         plan: &plan,
     };
+    // A single frame is cheap: let every round converge.
     let settings = SynthSettings {
         smoothing: vec![0.01, 0.01, 0.01],
+        round_lm: LmSettings {
+            max_iterations: 20,
+            relative_tolerance: 1e-4,
+            ..LmSettings::default()
+        },
         ..SynthSettings::default()
     };
     let out = synthesize(input, &settings, &mut Silent).map_err(|source| DemoError::Synth {
