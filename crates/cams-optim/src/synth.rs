@@ -247,6 +247,32 @@ pub struct Scene<'a> {
     world_bounds: Vec<Vec<(DVec3, DVec3)>>,
 }
 
+/// The reference implementation's stage-1 schedule.
+const REFERENCE_STAGE1: AdamSettings = AdamSettings {
+    steps: 2000,
+    learning_rate: 0.05,
+};
+
+/// The reference implementation's schedule of one stage-2 round.
+const REFERENCE_ROUND: AdamSettings = AdamSettings {
+    steps: 500,
+    learning_rate: 0.01,
+};
+
+/// Minimizes with the chosen method; frame 0 stays fixed.
+fn minimize<O: crate::objective::Objective>(
+    objective: &O,
+    x: &mut [Vars],
+    method: Method,
+    lm: &LmSettings,
+    reference: AdamSettings,
+) -> SolveStats {
+    match method {
+        Method::LevenbergMarquardt => levenberg_marquardt(objective, x, true, lm),
+        Method::ReferenceAdam => adam(objective, x, true, &reference),
+    }
+}
+
 /// The reference implementation's stage-2 rounds.
 const REFERENCE_SMOOTHING: [f64; 6] = [1.0, 1.0, 10.0, 10.0, 500.0, 500.0];
 
@@ -536,18 +562,7 @@ pub fn fit_plan(
     };
     let initial = vars_from_params(hand.anatomical_frames(), scene.input.initial_hand);
     let mut x = vec![initial; scene.num_frames()];
-    let stats = match settings.method {
-        Method::LevenbergMarquardt => levenberg_marquardt(&objective, &mut x, true, &settings.lm),
-        Method::ReferenceAdam => adam(
-            &objective,
-            &mut x,
-            true,
-            &AdamSettings {
-                steps: 2000,
-                learning_rate: 0.05,
-            },
-        ),
-    };
+    let stats = minimize(&objective, &mut x, settings.method, &settings.lm, REFERENCE_STAGE1);
     let mut report = StageReport::new();
     report.add(&stats);
     report.seconds = start.elapsed().as_secs_f64();
@@ -583,18 +598,7 @@ pub fn contact_stage(
         objective.targets = scene.stage2_targets(matched, &x, settings);
         report.target_seconds += targets_clock.elapsed().as_secs_f64();
         objective.smooth = smooth;
-        let stats = match settings.method {
-            Method::LevenbergMarquardt => levenberg_marquardt(&objective, &mut x, true, &settings.round_lm),
-            Method::ReferenceAdam => adam(
-                &objective,
-                &mut x,
-                true,
-                &AdamSettings {
-                    steps: 500,
-                    learning_rate: 0.01,
-                },
-            ),
-        };
+        let stats = minimize(&objective, &mut x, settings.method, &settings.round_lm, REFERENCE_ROUND);
         report.add(&stats);
     }
     report.seconds = clock.elapsed().as_secs_f64();
