@@ -11,7 +11,7 @@ use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
 use obvhs::triangle::Triangle;
 
-use crate::{Dipole, MeshBvh, Node4, Pack, Shell, ShellKind, Slot, SlotNormals, refs};
+use crate::{Dipole, MeshBvh, Node4, OrientedBox, Pack, Shell, ShellKind, Slot, SlotNormals, refs};
 
 /// A triangle counts as degenerate (and is ignored) when twice its area is at most this
 /// times its longest edge squared: repeated or collinear vertices, or a needle thinner
@@ -24,8 +24,9 @@ const FLAT_RATIO: f64 = 1e-10;
 
 /// Triangles per SIMD pack.
 const LANES: usize = 4;
-/// Triangles per leaf at most (in consecutive packs).
-const LEAF: usize = 8;
+/// Triangles per leaf at most: one pack (smaller leaves have tighter boxes, and the
+/// per-leaf work is one SIMD estimate).
+const LEAF: usize = LANES;
 
 #[derive(Clone, Copy, Debug)]
 struct DBox {
@@ -61,6 +62,7 @@ struct Builder {
     nodes: Vec<Node4>,
     node_boxes: Vec<[DBox; 4]>,
     packs: Vec<Pack>,
+    pack_boxes: Vec<OrientedBox>,
     slots: Vec<Slot>,
     normals: Vec<SlotNormals>,
 }
@@ -91,6 +93,7 @@ pub(crate) fn build(mesh: &TriMesh) -> MeshBvh {
         nodes: Vec::new(),
         node_boxes: Vec::new(),
         packs: Vec::new(),
+        pack_boxes: Vec::new(),
         slots: Vec::new(),
         normals: Vec::new(),
     };
@@ -128,6 +131,7 @@ pub(crate) fn build(mesh: &TriMesh) -> MeshBvh {
         hi: if tris.is_empty() { DVec3::ZERO } else { hi },
         nodes,
         packs: b.packs,
+        pack_boxes: b.pack_boxes,
         slots: b.slots,
         normals: b.normals,
         single_solid: shells.len() == 1 && shells[0].kind == ShellKind::Solid,
@@ -407,6 +411,7 @@ impl Builder {
                     b.normals.push(SlotNormals::default());
                 }
                 b.packs.push(pack(origin, lanes));
+                b.pack_boxes.push(oriented_box(origin, lanes));
             }
             (refs::leaf(first, prims.len()), bx)
         };
@@ -670,6 +675,47 @@ fn pack(origin: DVec3, lanes: [Option<&Tri>; 4]) -> Pack {
         inv_ab2: inv[0],
         inv_ac2: inv[1],
         inv_bc2: inv[2],
+    }
+}
+
+/// The oriented box of up to four triangles, local frame: one axis along their summed
+/// area normal, the others along the principal direction of their vertices in that
+/// plane. The projections are taken exactly (f64, on the f32 axes) and rounded outward.
+fn oriented_box(origin: DVec3, lanes: [Option<&Tri>; 4]) -> OrientedBox {
+    let verts: Vec<DVec3> = lanes.iter().flatten().flat_map(|t| t.v).map(|v| v - origin).collect();
+    let area_normal: DVec3 = lanes
+        .iter()
+        .flatten()
+        .map(|t| (t.v[1] - t.v[0]).cross(t.v[2] - t.v[0]))
+        .sum();
+    let n = area_normal.try_normalize().unwrap_or(DVec3::Z);
+    let (u0, v0) = n.any_orthonormal_pair();
+    let mean = verts.iter().sum::<DVec3>() / verts.len() as f64;
+    let (mut cuu, mut cuv, mut cvv) = (0.0, 0.0, 0.0);
+    for v in &verts {
+        let (a, b) = ((*v - mean).dot(u0), (*v - mean).dot(v0));
+        cuu += a * a;
+        cuv += a * b;
+        cvv += b * b;
+    }
+    let angle = 0.5 * (2.0 * cuv).atan2(cuu - cvv);
+    let u = angle.cos() * u0 + angle.sin() * v0;
+    let axes = [n, u, n.cross(u)].map(|a| a.as_vec3().as_dvec3());
+    let mut lo = [f32::NEG_INFINITY; 4];
+    let mut hi = [f32::INFINITY; 4];
+    for (k, a) in axes.iter().enumerate() {
+        let (l, h) = verts
+            .iter()
+            .map(|v| v.dot(*a))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| (l.min(x), h.max(x)));
+        lo[k] = (l as f32).next_down();
+        hi[k] = (h as f32).next_up();
+    }
+    let comp = |c: usize| Vec4::new(axes[0][c] as f32, axes[1][c] as f32, axes[2][c] as f32, 0.0);
+    OrientedBox {
+        axis: [comp(0), comp(1), comp(2)],
+        lo: Vec4::from_array(lo),
+        hi: Vec4::from_array(hi),
     }
 }
 

@@ -87,6 +87,8 @@ pub struct MeshBvh {
     hi: DVec3,
     nodes: Vec<Node4>,
     packs: Vec<Pack>,
+    /// Per pack: the oriented box of its triangles.
+    pack_boxes: Vec<OrientedBox>,
     /// Four per pack (unused lanes have `triangle == u32::MAX`).
     slots: Vec<Slot>,
     normals: Vec<SlotNormals>,
@@ -242,18 +244,18 @@ impl MeshBvh {
 pub(crate) mod refs {
     /// An unused child slot.
     pub const EMPTY: u32 = u32::MAX;
-    /// A leaf: bits 26-29 hold its triangle count minus one, the low bits its first
-    /// pack; its triangles fill consecutive packs (slots `4 * pack ..`).
+    /// A leaf: bits 26-29 hold its triangle count minus one (at most 3: one pack), the
+    /// low bits its pack (slots `4 * pack ..`).
     pub const PACK: u32 = 1 << 31;
     /// A shell (only in the tree over shells): the low bits hold its index.
     pub const SHELL: u32 = 1 << 30;
     pub const INDEX: u32 = (1 << 26) - 1;
 
     pub fn leaf(pack: u32, triangles: usize) -> u32 {
-        debug_assert!(pack <= INDEX && (1..=16).contains(&triangles));
+        debug_assert!(pack <= INDEX && (1..=4).contains(&triangles));
         PACK | ((triangles as u32 - 1) << 26) | pack
     }
-    /// `(first pack, triangles)`.
+    /// `(pack, triangles)`.
     pub fn leaf_parts(r: u32) -> (usize, usize) {
         ((r & INDEX) as usize, ((r >> 26) & 15) as usize + 1)
     }
@@ -285,6 +287,18 @@ pub(crate) struct Pack {
     pub inv_ab2: Vec4,
     pub inv_ac2: Vec4,
     pub inv_bc2: Vec4,
+}
+
+/// A box along three orthonormal axes (f32, local frame): per axis (lanes 0 to 2) the
+/// axis components and the interval of the box's projection, rounded outward. Lane 3
+/// is unused (an infinite interval). Aligned with a leaf's surface it is much thinner
+/// than the axis-aligned box, so neighbours of the nearest leaf are pruned.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+pub(crate) struct OrientedBox {
+    pub axis: [Vec4; 3],
+    pub lo: Vec4,
+    pub hi: Vec4,
 }
 
 /// One triangle in leaf order, exact.

@@ -134,6 +134,9 @@ fn pack_dist2(k: &Pack, px: Vec4, py: Vec4, pz: Vec4) -> Vec4 {
     Vec4::select(inside, plane, e_ab.min(e_ac).min(e_bc))
 }
 
+/// Lane numbers, to mask a pack's unused lanes.
+const LANE: Vec4 = Vec4::new(0.0, 1.0, 2.0, 3.0);
+
 /// Sorts up to four entries by decreasing bound (the nearest ends up last).
 #[inline(always)]
 fn sort_far_first(items: &mut [Entry]) {
@@ -180,29 +183,36 @@ impl Search {
         }
     }
 
-    /// Estimates a leaf's triangles and keeps those within the bound.
+    /// Estimates a leaf's triangles (one pack) and keeps those within the bound.
     #[inline(always)]
     pub fn leaf(&mut self, bvh: &MeshBvh, r: u32) {
-        let (first, count) = refs::leaf_parts(r);
-        for index in first..first + count.div_ceil(4) {
-            let lanes = (first * 4 + count - index * 4).min(4);
-            let d2 = pack_dist2(&bvh.packs[index], self.px, self.py, self.pz);
-            let mut m = d2.cmple(Vec4::splat(self.t2)).bitmask() & ((1 << lanes) - 1);
-            if m != 0 {
-                let ds = d2.to_array();
-                while m != 0 {
-                    let i = m.trailing_zeros() as usize;
-                    m &= m - 1;
-                    let est = ds[i];
-                    if est <= self.t2 {
-                        if let Some(out) = self.cands.push(est, (4 * index + i) as u32, self.t2) {
-                            self.spill = bvh.better(self.p, out as usize, self.spill);
-                        }
-                        let t = est.sqrt() + self.two_e;
-                        // Rounded up, so it stays a bound.
-                        self.t2 = self.t2.min(t * t * (1.0 + 1e-6));
-                    }
-                }
+        let (index, count) = refs::leaf_parts(r);
+        debug_assert!(count <= 4, "a leaf is one pack");
+        let o = &bvh.pack_boxes[index];
+        let proj = o.axis[0] * self.px + o.axis[1] * self.py + o.axis[2] * self.pz;
+        let gap = (o.lo - proj).max(proj - o.hi).max(Vec4::ZERO);
+        if gap.dot(gap) > self.t2 {
+            return;
+        }
+        let d2 = pack_dist2(&bvh.packs[index], self.px, self.py, self.pz);
+        let lanes = (1 << count) - 1;
+        // Unused lanes (zero data) estimate zero: masked out.
+        let within = d2.cmple(Vec4::splat(self.t2)) & LANE.cmplt(Vec4::splat(count as f32));
+        if within.bitmask() == 0 {
+            return;
+        }
+        // Each estimate plus 2e bounds the distance from above (rounded up, so it stays
+        // a bound): the bound is updated once per pack, off the per-lane path.
+        let t = d2.sqrt() + Vec4::splat(self.two_e);
+        let upper = Vec4::select(within, t * t * (1.0 + 1e-6), Vec4::INFINITY);
+        self.t2 = self.t2.min(upper.min_element());
+        let mut m = d2.cmple(Vec4::splat(self.t2)).bitmask() & lanes;
+        let ds = d2.to_array();
+        while m != 0 {
+            let i = m.trailing_zeros() as usize;
+            m &= m - 1;
+            if let Some(out) = self.cands.push(ds[i], (4 * index + i) as u32, self.t2) {
+                self.spill = bvh.better(self.p, out as usize, self.spill);
             }
         }
     }
