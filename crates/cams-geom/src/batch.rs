@@ -1,10 +1,15 @@
-//! Batched queries: Morton-ordered, warm-started, allocation-free once warmed up.
+//! Batched queries: Morton-ordered, interleaved, seeded with the previous answer,
+//! allocation-free once warmed up.
 
 use glam::DVec3;
 
-use crate::query::Entry;
-use crate::{ClosestPoint, MeshBvh};
+use crate::query::{Entry, Hit, Walk};
+use crate::{ClosestPoint, MeshBvh, refs};
 
+/// Searches a batch keeps in flight.
+const INTERLEAVE: usize = 4;
+/// No point (a walk with nothing to do).
+const IDLE: usize = usize::MAX;
 /// Below this many points the batch is not reordered.
 const SORT_MIN: usize = 64;
 
@@ -61,36 +66,67 @@ fn order(lo: DVec3, hi: DVec3, points: &[DVec3], keys: &mut Vec<u64>, tmp: &mut 
     }
 }
 
-/// An upper bound on the distance from `p` to the surface, from a surface point `c`.
-#[inline]
-fn bound_from(p: DVec3, c: Option<DVec3>) -> f64 {
-    match c {
-        Some(c) => {
-            let d = p.distance(c);
-            if d.is_finite() {
-                d * (1.0 + 1e-12) + 1e-15
-            } else {
-                f64::INFINITY
-            }
-        }
-        None => f64::INFINITY,
-    }
-}
-
 impl MeshBvh {
-    pub(crate) fn batch_signed(&self, points: &[DVec3], scratch: &mut QueryScratch, out: &mut [f64]) {
+    /// The global nearest hit within `upper` of every point, visited in Morton order
+    /// with `INTERLEAVE` searches in flight (their memory latencies overlap); each
+    /// search starts with the leaf of the previous answer, which usually holds or
+    /// neighbours its nearest triangle. `done(i, hit, stack)` gets each answer, with a
+    /// stack for further queries.
+    fn batch_nearest(
+        &self,
+        points: &[DVec3],
+        upper: f64,
+        scratch: &mut QueryScratch,
+        mut done: impl FnMut(usize, Option<Hit>, &mut [Entry]),
+    ) {
         let QueryScratch { stack, keys, tmp } = scratch;
-        stack.resize(self.stack_len(), Entry::default());
+        let per = self.stack;
+        stack.resize(INTERLEAVE * per + self.stack_len(), Entry::default());
+        let (walk_stacks, rest) = stack.split_at_mut(INTERLEAVE * per);
         order(self.lo, self.hi, points, keys, tmp);
-        let mut prev = None;
-        for k in keys.iter() {
-            let i = (k & 0xffff_ffff) as usize;
-            let (sd, hit) = self.signed_impl(points[i], bound_from(points[i], prev), stack);
-            out[i] = sd;
-            if let Some(h) = hit {
-                prev = Some(h.tp.point);
+        let mut queue = keys.iter().map(|k| (k & 0xffff_ffff) as usize);
+        let mut seed = refs::EMPTY;
+        let mut walks: [Walk; INTERLEAVE] = std::array::from_fn(|_| Walk::idle());
+        // The point each walk is searching for (`IDLE`: none).
+        let mut point = [IDLE; INTERLEAVE];
+        let mut busy = 0;
+        loop {
+            for (k, stack) in walk_stacks.chunks_exact_mut(per).enumerate() {
+                let w = &mut walks[k];
+                if point[k] != IDLE {
+                    if w.step(self, stack) {
+                        continue;
+                    }
+                    let hit = w.s.finish(self, upper);
+                    if let Some(h) = &hit {
+                        seed = self.leaf_of(h.slot);
+                    }
+                    done(point[k], hit, rest);
+                    point[k] = IDLE;
+                    busy -= 1;
+                }
+                for i in queue.by_ref() {
+                    if w.start(self, self.root, points[i], upper) {
+                        if seed != refs::EMPTY {
+                            w.seed(self, seed);
+                        }
+                        point[k] = i;
+                        busy += 1;
+                        break;
+                    }
+                    done(i, None, rest);
+                }
+            }
+            if busy == 0 {
+                break;
             }
         }
+    }
+
+    pub(crate) fn batch_signed(&self, points: &[DVec3], scratch: &mut QueryScratch, out: &mut [f64]) {
+        self.batch_nearest(points, f64::INFINITY, scratch, |i, hit, stack| {
+            out[i] = self.signed_with(points[i], hit.as_ref(), stack);
+        });
     }
 
     pub(crate) fn batch_closest(
@@ -100,19 +136,21 @@ impl MeshBvh {
         scratch: &mut QueryScratch,
         out: &mut [Option<ClosestPoint>],
     ) {
-        let QueryScratch { stack, keys, tmp } = scratch;
-        stack.resize(self.stack_len(), Entry::default());
-        order(self.lo, self.hi, points, keys, tmp);
-        let rest = &mut stack[self.top_stack..];
-        let mut prev = None;
-        for k in keys.iter() {
-            let i = (k & 0xffff_ffff) as usize;
-            let p = points[i];
-            let hit = self.nearest(self.root, p, max_distance.min(bound_from(p, prev)), rest);
-            out[i] = hit.map(|h| {
-                prev = Some(h.tp.point);
-                self.to_closest(&h)
+        self.batch_nearest(points, max_distance, scratch, |i, hit, _| {
+            out[i] = hit.map(|h| self.to_closest(&h));
+        });
+    }
+
+    pub(crate) fn batch_contains(&self, points: &[DVec3], scratch: &mut QueryScratch, out: &mut [bool]) {
+        if self.single_solid {
+            self.batch_nearest(points, f64::INFINITY, scratch, |i, hit, _| {
+                out[i] = hit.is_some_and(|h| self.behind(points[i], &h));
             });
+        } else {
+            scratch.stack.resize(self.stack_len(), Entry::default());
+            for (p, o) in points.iter().zip(out.iter_mut()) {
+                *o = self.contains_impl(*p, &mut scratch.stack);
+            }
         }
     }
 }

@@ -11,7 +11,7 @@ use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
 use obvhs::triangle::Triangle;
 
-use crate::{Dipole, MeshBvh, Node4, OrientedBox, Pack, Shell, ShellKind, Slot, SlotNormals, refs};
+use crate::{Dipole, MeshBvh, Node4, OrientedNode, Pack, Shell, ShellKind, Slot, SlotNormals, refs};
 
 /// A triangle counts as degenerate (and is ignored) when twice its area is at most this
 /// times its longest edge squared: repeated or collinear vertices, or a needle thinner
@@ -55,14 +55,48 @@ impl DBox {
 
 /// Turns a BVH2 leaf's primitives into a reference and its box.
 type MakeLeaf<'a> = dyn FnMut(&mut Builder, &[u32]) -> (u32, DBox) + 'a;
+/// The oriented box of a set of BVH2 primitives.
+type Bound<'a> = dyn Fn(&[u32]) -> Obb + 'a;
+
+/// A box along three orthonormal axes (representable in f32), local frame: the interval
+/// of each axis' projection, exact.
+#[derive(Clone, Copy, Debug)]
+struct Obb {
+    axes: [DVec3; 3],
+    lo: DVec3,
+    hi: DVec3,
+}
+
+impl Obb {
+    const EMPTY: Obb = Obb {
+        axes: [DVec3::X, DVec3::Y, DVec3::Z],
+        lo: DVec3::splat(f64::INFINITY),
+        hi: DVec3::splat(f64::NEG_INFINITY),
+    };
+
+    fn along(axes: [DVec3; 3], points: &[DVec3]) -> Obb {
+        let mut b = Obb { axes, ..Obb::EMPTY };
+        for v in points {
+            let x = DVec3::new(v.dot(axes[0]), v.dot(axes[1]), v.dot(axes[2]));
+            b.lo = b.lo.min(x);
+            b.hi = b.hi.max(x);
+        }
+        b
+    }
+
+    fn half_area(&self) -> f64 {
+        let d = self.hi - self.lo;
+        d.x * d.y + d.y * d.z + d.z * d.x
+    }
+}
 
 /// Everything gathered while building, before it is frozen into a [`MeshBvh`].
 struct Builder {
     origin: DVec3,
     nodes: Vec<Node4>,
     node_boxes: Vec<[DBox; 4]>,
+    node_obbs: Vec<[Obb; 4]>,
     packs: Vec<Pack>,
-    pack_boxes: Vec<OrientedBox>,
     slots: Vec<Slot>,
     normals: Vec<SlotNormals>,
 }
@@ -92,8 +126,8 @@ pub(crate) fn build(mesh: &TriMesh) -> MeshBvh {
         origin,
         nodes: Vec::new(),
         node_boxes: Vec::new(),
+        node_obbs: Vec::new(),
         packs: Vec::new(),
-        pack_boxes: Vec::new(),
         slots: Vec::new(),
         normals: Vec::new(),
     };
@@ -122,6 +156,7 @@ pub(crate) fn build(mesh: &TriMesh) -> MeshBvh {
     };
 
     let nodes = b.frozen_nodes();
+    let oriented = b.frozen_oriented();
     let shell_depth = shells.iter().map(|s| depth(&nodes, s.root)).max().unwrap_or(0);
     let top_depth = if top_nodes.is_empty() { 0 } else { depth(&nodes, root) };
     MeshBvh {
@@ -130,8 +165,8 @@ pub(crate) fn build(mesh: &TriMesh) -> MeshBvh {
         lo: if tris.is_empty() { DVec3::ZERO } else { lo },
         hi: if tris.is_empty() { DVec3::ZERO } else { hi },
         nodes,
+        oriented,
         packs: b.packs,
-        pack_boxes: b.pack_boxes,
         slots: b.slots,
         normals: b.normals,
         single_solid: shells.len() == 1 && shells[0].kind == ShellKind::Solid,
@@ -386,6 +421,7 @@ impl Builder {
         } else {
             None
         };
+        let bound = |prims: &[u32]| oriented_box(origin, prims.iter().map(|&p| &tris[members[p as usize] as usize]));
         let mut make_leaf = |b: &mut Builder, prims: &[u32]| -> (u32, DBox) {
             let first = b.packs.len() as u32;
             let mut bx = DBox::EMPTY;
@@ -411,12 +447,11 @@ impl Builder {
                     b.normals.push(SlotNormals::default());
                 }
                 b.packs.push(pack(origin, lanes));
-                b.pack_boxes.push(oriented_box(origin, lanes));
             }
             (refs::leaf(first, prims.len()), bx)
         };
         match bvh {
-            Some(bvh) => self.convert(&bvh, LEAF as u32, &mut make_leaf),
+            Some(bvh) => self.convert(&bvh, LEAF as u32, &mut make_leaf, &bound),
             None => {
                 let prims: Vec<u32> = (0..members.len() as u32).collect();
                 make_leaf(self, &prims)
@@ -440,13 +475,21 @@ impl Builder {
             let s = &shells[prims[0] as usize];
             (refs::SHELL | prims[0], DBox { lo: s.lo, hi: s.hi })
         };
-        self.convert(&bvh, 1, &mut make_leaf).0
+        let origin = self.origin;
+        let bound = |prims: &[u32]| {
+            let corners: Vec<DVec3> = prims
+                .iter()
+                .flat_map(|&p| [shells[p as usize].lo - origin, shells[p as usize].hi - origin])
+                .collect();
+            Obb::along(Obb::EMPTY.axes, &corners)
+        };
+        self.convert(&bvh, 1, &mut make_leaf, &bound).0
     }
 
     /// Turns a BVH2 into 4-wide nodes: each node takes its two children and keeps opening
     /// the largest one until it has four; subtrees of at most `leaf_max` primitives become
     /// leaves through `make_leaf`. Children are always stored after their parent.
-    fn convert(&mut self, bvh: &Bvh2, leaf_max: u32, make_leaf: &mut MakeLeaf) -> (u32, DBox) {
+    fn convert(&mut self, bvh: &Bvh2, leaf_max: u32, make_leaf: &mut MakeLeaf, bound: &Bound) -> (u32, DBox) {
         let n2 = &bvh.nodes;
         // Subtree primitive counts, children after parents in `order`.
         let mut order = vec![0usize];
@@ -504,8 +547,9 @@ impl Builder {
                 children.push(n2[c].first_index as usize + 1);
             }
             for (slot, &c) in children.iter().enumerate() {
+                prims_under(c, &mut prims);
+                self.node_obbs[node][slot] = bound(&prims);
                 if count[c] <= leaf_max {
-                    prims_under(c, &mut prims);
                     let (r, bx) = make_leaf(self, &prims);
                     self.nodes[node].child[slot] = r;
                     self.node_boxes[node][slot] = bx;
@@ -538,25 +582,14 @@ impl Builder {
             child: [refs::EMPTY; 4],
         });
         self.node_boxes.push([DBox::EMPTY; 4]);
+        self.node_obbs.push([Obb::EMPTY; 4]);
     }
 
     /// The nodes with their f32 boxes, rounded outward in the local frame.
     fn frozen_nodes(&self) -> Vec<Node4> {
         let o = self.origin;
-        let down = |x: f64, o: f64| {
-            if x.is_finite() {
-                ((x - o) as f32).next_down()
-            } else {
-                f32::INFINITY
-            }
-        };
-        let up = |x: f64, o: f64| {
-            if x.is_finite() {
-                ((x - o) as f32).next_up()
-            } else {
-                f32::NEG_INFINITY
-            }
-        };
+        let down = |x: f64, o: f64| round_down(x - o);
+        let up = |x: f64, o: f64| round_up(x - o);
         self.nodes
             .iter()
             .zip(&self.node_boxes)
@@ -564,6 +597,23 @@ impl Builder {
                 let lo = [0, 1, 2].map(|a| Vec4::from_array([0, 1, 2, 3].map(|s| down(b[s].lo[a], o[a]))));
                 let hi = [0, 1, 2].map(|a| Vec4::from_array([0, 1, 2, 3].map(|s| up(b[s].hi[a], o[a]))));
                 Node4 { lo, hi, child: n.child }
+            })
+            .collect()
+    }
+
+    /// The nodes with their f32 oriented boxes, intervals rounded outward.
+    fn frozen_oriented(&self) -> Vec<OrientedNode> {
+        self.nodes
+            .iter()
+            .zip(&self.node_obbs)
+            .map(|(n, b)| {
+                let lanes = |f: &dyn Fn(&Obb) -> f32| Vec4::from_array([0, 1, 2, 3].map(|s| f(&b[s])));
+                OrientedNode {
+                    axis: [0, 1, 2].map(|k| [0, 1, 2].map(|c| lanes(&|o| o.axes[k][c] as f32))),
+                    lo: [0, 1, 2].map(|k| lanes(&|o| round_down(o.lo[k]))),
+                    hi: [0, 1, 2].map(|k| lanes(&|o| round_up(o.hi[k]))),
+                    child: n.child,
+                }
             })
             .collect()
     }
@@ -641,6 +691,24 @@ impl Builder {
     }
 }
 
+/// A box's lower end in f32, rounded down (an empty box's `+inf` stays).
+fn round_down(x: f64) -> f32 {
+    if x.is_finite() {
+        (x as f32).next_down()
+    } else {
+        f32::INFINITY
+    }
+}
+
+/// A box's upper end in f32, rounded up (an empty box's `-inf` stays).
+fn round_up(x: f64) -> f32 {
+    if x.is_finite() {
+        (x as f32).next_up()
+    } else {
+        f32::NEG_INFINITY
+    }
+}
+
 /// The SIMD data of up to four triangles (unused lanes zero), in the local frame.
 fn pack(origin: DVec3, lanes: [Option<&Tri>; 4]) -> Pack {
     let mut cols = [[0.0f32; 4]; 15];
@@ -678,16 +746,18 @@ fn pack(origin: DVec3, lanes: [Option<&Tri>; 4]) -> Pack {
     }
 }
 
-/// The oriented box of up to four triangles, local frame: one axis along their summed
-/// area normal, the others along the principal direction of their vertices in that
-/// plane. The projections are taken exactly (f64, on the f32 axes) and rounded outward.
-fn oriented_box(origin: DVec3, lanes: [Option<&Tri>; 4]) -> OrientedBox {
-    let verts: Vec<DVec3> = lanes.iter().flatten().flat_map(|t| t.v).map(|v| v - origin).collect();
-    let area_normal: DVec3 = lanes
-        .iter()
-        .flatten()
-        .map(|t| (t.v[1] - t.v[0]).cross(t.v[2] - t.v[0]))
-        .sum();
+/// The box of triangles for the nearest-point traversal, local frame: the oriented box
+/// (one axis along their summed area normal, the others along the principal direction
+/// of their vertices in that plane; much thinner than the axis-aligned box where the
+/// surface is tilted), or the axis-aligned box where that is smaller.
+fn oriented_box<'a>(origin: DVec3, tris: impl Iterator<Item = &'a Tri>) -> Obb {
+    let mut verts = Vec::new();
+    let mut area_normal = DVec3::ZERO;
+    for t in tris {
+        area_normal += (t.v[1] - t.v[0]).cross(t.v[2] - t.v[0]);
+        verts.extend(t.v.map(|v| v - origin));
+    }
+    let aligned = Obb::along(Obb::EMPTY.axes, &verts);
     let n = area_normal.try_normalize().unwrap_or(DVec3::Z);
     let (u0, v0) = n.any_orthonormal_pair();
     let mean = verts.iter().sum::<DVec3>() / verts.len() as f64;
@@ -700,22 +770,12 @@ fn oriented_box(origin: DVec3, lanes: [Option<&Tri>; 4]) -> OrientedBox {
     }
     let angle = 0.5 * (2.0 * cuv).atan2(cuu - cvv);
     let u = angle.cos() * u0 + angle.sin() * v0;
-    let axes = [n, u, n.cross(u)].map(|a| a.as_vec3().as_dvec3());
-    let mut lo = [f32::NEG_INFINITY; 4];
-    let mut hi = [f32::INFINITY; 4];
-    for (k, a) in axes.iter().enumerate() {
-        let (l, h) = verts
-            .iter()
-            .map(|v| v.dot(*a))
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| (l.min(x), h.max(x)));
-        lo[k] = (l as f32).next_down();
-        hi[k] = (h as f32).next_up();
-    }
-    let comp = |c: usize| Vec4::new(axes[0][c] as f32, axes[1][c] as f32, axes[2][c] as f32, 0.0);
-    OrientedBox {
-        axis: [comp(0), comp(1), comp(2)],
-        lo: Vec4::from_array(lo),
-        hi: Vec4::from_array(hi),
+    // The axes as stored (f32); the intervals are exact projections on them.
+    let oriented = Obb::along([n, u, n.cross(u)].map(|a| a.as_vec3().as_dvec3()), &verts);
+    if oriented.half_area() < aligned.half_area() {
+        oriented
+    } else {
+        aligned
     }
 }
 

@@ -86,9 +86,9 @@ pub struct MeshBvh {
     lo: DVec3,
     hi: DVec3,
     nodes: Vec<Node4>,
+    /// Per node, its children's oriented boxes (for nearest-point searches).
+    oriented: Vec<OrientedNode>,
     packs: Vec<Pack>,
-    /// Per pack: the oriented box of its triangles.
-    pack_boxes: Vec<OrientedBox>,
     /// Four per pack (unused lanes have `triangle == u32::MAX`).
     slots: Vec<Slot>,
     normals: Vec<SlotNormals>,
@@ -191,7 +191,7 @@ impl MeshBvh {
     /// Signed distance: positive outside, negative inside (see the crate docs for what
     /// the depth inside is); `+inf` for an empty mesh, NaN for a non-finite point.
     pub fn signed_distance(&self, p: DVec3) -> f64 {
-        self.with_stack(|s| self.signed_impl(p, f64::INFINITY, s).0)
+        self.with_stack(|s| self.signed_impl(p, s))
     }
 
     /// Whether the point is inside the solid (winding number at least 1/2).
@@ -212,14 +212,25 @@ impl MeshBvh {
     }
 
     /// [`signed_distance`](Self::signed_distance) of every point into `out`. Points are
-    /// visited in Morton order (coherent memory access, and each search starts bounded
-    /// by the previous answer); nothing is allocated once `scratch` has grown.
+    /// visited in Morton order (coherent memory access), a few searches interleaved to
+    /// overlap their memory latencies, each starting from the leaf of the previous
+    /// answer; nothing is allocated once `scratch` has grown.
     ///
     /// # Panics
     /// If `out` and `points` differ in length.
     pub fn signed_distances(&self, points: &[DVec3], scratch: &mut QueryScratch, out: &mut [f64]) {
         assert_eq!(points.len(), out.len(), "one output per point");
         self.batch_signed(points, scratch, out);
+    }
+
+    /// [`contains_point`](Self::contains_point) of every point into `out`, visited like
+    /// [`signed_distances`](Self::signed_distances).
+    ///
+    /// # Panics
+    /// If `out` and `points` differ in length.
+    pub fn contains_points(&self, points: &[DVec3], scratch: &mut QueryScratch, out: &mut [bool]) {
+        assert_eq!(points.len(), out.len(), "one output per point");
+        self.batch_contains(points, scratch, out);
     }
 
     /// [`closest_point_within`](Self::closest_point_within) of every point into `out`
@@ -289,16 +300,16 @@ pub(crate) struct Pack {
     pub inv_bc2: Vec4,
 }
 
-/// A box along three orthonormal axes (f32, local frame): per axis (lanes 0 to 2) the
-/// axis components and the interval of the box's projection, rounded outward. Lane 3
-/// is unused (an infinite interval). Aligned with a leaf's surface it is much thinner
-/// than the axis-aligned box, so neighbours of the nearest leaf are pruned.
+/// The nearest-point traversal's view of a [`Node4`]: per child an oriented box (f32,
+/// local frame): `axis[k][c]` is component `c` of axis `k`, `lo[k]..hi[k]` the interval
+/// of the child's projection on it, rounded outward (unused slots inverted).
 #[derive(Clone, Copy, Debug)]
-#[repr(C, align(16))]
-pub(crate) struct OrientedBox {
-    pub axis: [Vec4; 3],
-    pub lo: Vec4,
-    pub hi: Vec4,
+#[repr(C, align(64))]
+pub(crate) struct OrientedNode {
+    pub axis: [[Vec4; 3]; 3],
+    pub lo: [Vec4; 3],
+    pub hi: [Vec4; 3],
+    pub child: [u32; 4],
 }
 
 /// One triangle in leaf order, exact.

@@ -4,7 +4,7 @@
 use glam::{DVec3, Vec4};
 
 use crate::exact::{Feature, TriPoint, closest_on_triangle, ray_triangle, winding_of_triangle};
-use crate::{ClosestPoint, MeshBvh, Node4, Pack, RayHit, ShellKind, refs};
+use crate::{ClosestPoint, MeshBvh, Node4, OrientedNode, Pack, RayHit, ShellKind, refs};
 
 /// The f32 error margin is this many units of 2^-24 times (mesh radius + distance of the
 /// point from the mesh centre): input rounding costs about 4, the arithmetic on small
@@ -96,6 +96,19 @@ fn box_dist2(n: &Node4, px: Vec4, py: Vec4, pz: Vec4) -> Vec4 {
     dx * dx + dy * dy + dz * dz
 }
 
+/// Squared distances from the point to the four children's oriented boxes (infinite for
+/// unused slots).
+#[inline(always)]
+fn oriented_dist2(n: &OrientedNode, px: Vec4, py: Vec4, pz: Vec4) -> Vec4 {
+    let gap = |k: usize| {
+        let [ax, ay, az] = n.axis[k];
+        let proj = ax * px + ay * py + az * pz;
+        (n.lo[k] - proj).max(proj - n.hi[k]).max(Vec4::ZERO)
+    };
+    let (g0, g1, g2) = (gap(0), gap(1), gap(2));
+    g0 * g0 + g1 * g1 + g2 * g2
+}
+
 /// Estimated squared distances from the point to the pack's four triangles: the plane
 /// distance where the foot falls inside (three edge functions), else
 /// the nearest of the three edges.
@@ -166,21 +179,20 @@ pub(crate) struct Search {
 }
 
 impl Search {
-    #[inline]
-    pub fn new(bvh: &MeshBvh, p: DVec3, upper: f64) -> Self {
+    /// Starts over for the point `p` within `upper`, in place.
+    #[inline(always)]
+    pub fn reset(&mut self, bvh: &MeshBvh, p: DVec3, upper: f64) {
         let q = p - bvh.origin;
         let e = bvh.margin(q);
         let qf = q.as_vec3();
-        Search {
-            p,
-            px: Vec4::splat(qf.x),
-            py: Vec4::splat(qf.y),
-            pz: Vec4::splat(qf.z),
-            t2: threshold2(upper, e),
-            two_e: ((2.0 * e) as f32).next_up(),
-            cands: Candidates::new(),
-            spill: None,
-        }
+        self.p = p;
+        self.px = Vec4::splat(qf.x);
+        self.py = Vec4::splat(qf.y);
+        self.pz = Vec4::splat(qf.z);
+        self.t2 = threshold2(upper, e);
+        self.two_e = ((2.0 * e) as f32).next_up();
+        self.cands.len = 0;
+        self.spill = None;
     }
 
     /// Estimates a leaf's triangles (one pack) and keeps those within the bound.
@@ -188,12 +200,6 @@ impl Search {
     pub fn leaf(&mut self, bvh: &MeshBvh, r: u32) {
         let (index, count) = refs::leaf_parts(r);
         debug_assert!(count <= 4, "a leaf is one pack");
-        let o = &bvh.pack_boxes[index];
-        let proj = o.axis[0] * self.px + o.axis[1] * self.py + o.axis[2] * self.pz;
-        let gap = (o.lo - proj).max(proj - o.hi).max(Vec4::ZERO);
-        if gap.dot(gap) > self.t2 {
-            return;
-        }
         let d2 = pack_dist2(&bvh.packs[index], self.px, self.py, self.pz);
         let lanes = (1 << count) - 1;
         // Unused lanes (zero data) estimate zero: masked out.
@@ -230,6 +236,111 @@ impl Search {
     }
 }
 
+/// A nearest-triangle traversal advanced one node or leaf at a time, so that a batch can
+/// interleave several and overlap their memory latencies.
+pub(crate) struct Walk {
+    pub s: Search,
+    cur: u32,
+    sp: usize,
+    /// A leaf estimated before the traversal (the seed), skipped when reached.
+    seen: u32,
+}
+
+impl Walk {
+    /// A walk with nothing to do yet.
+    pub fn idle() -> Walk {
+        Walk {
+            s: Search {
+                p: DVec3::ZERO,
+                px: Vec4::ZERO,
+                py: Vec4::ZERO,
+                pz: Vec4::ZERO,
+                t2: 0.0,
+                two_e: 0.0,
+                cands: Candidates::new(),
+                spill: None,
+            },
+            cur: refs::EMPTY,
+            sp: 0,
+            seen: refs::EMPTY,
+        }
+    }
+
+    /// Starts a search under `root` within `upper`, in place; false (and nothing to
+    /// do) when there is nothing to search.
+    #[inline(always)]
+    pub fn start(&mut self, bvh: &MeshBvh, root: u32, p: DVec3, upper: f64) -> bool {
+        if root == refs::EMPTY || !p.is_finite() || upper.is_nan() || upper < 0.0 {
+            return false;
+        }
+        self.s.reset(bvh, p, upper);
+        self.cur = root;
+        self.sp = 0;
+        self.seen = refs::EMPTY;
+        true
+    }
+
+    /// Estimates `leaf` first (one likely to hold the nearest triangle), so that the
+    /// traversal starts with a tight bound.
+    #[inline(always)]
+    pub fn seed(&mut self, bvh: &MeshBvh, leaf: u32) {
+        self.s.leaf(bvh, leaf);
+        self.seen = leaf;
+    }
+
+    /// Visits the current node or leaf and moves on; false once the search is over.
+    #[inline(always)]
+    pub fn step(&mut self, bvh: &MeshBvh, stack: &mut [Entry]) -> bool {
+        let cur = self.cur;
+        let s = &mut self.s;
+        if refs::is_node(cur) {
+            let n = &bvh.oriented[cur as usize];
+            let lb = oriented_dist2(n, s.px, s.py, s.pz);
+            let mask = lb.cmple(Vec4::splat(s.t2)).bitmask();
+            if mask != 0 {
+                if mask & (mask - 1) != 0 {
+                    // Descend into the nearest child; the others wait on the stack (each
+                    // is re-checked against the bound when popped).
+                    let masked = Vec4::select(lb.cmple(Vec4::splat(s.t2)), lb, Vec4::INFINITY);
+                    let nearest = masked.cmpeq(Vec4::splat(masked.min_element())).bitmask() & mask;
+                    let first = nearest.trailing_zeros();
+                    let lbs = lb.to_array();
+                    let mut m = mask & !(1 << first);
+                    while m != 0 {
+                        let i = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        stack[self.sp] = Entry {
+                            bound: lbs[i],
+                            r: n.child[i],
+                        };
+                        self.sp += 1;
+                    }
+                    self.cur = n.child[first as usize];
+                } else {
+                    self.cur = n.child[mask.trailing_zeros() as usize];
+                }
+                return true;
+            }
+        } else if cur & refs::PACK != 0 {
+            if cur != self.seen {
+                s.leaf(bvh, cur);
+            }
+        } else {
+            self.cur = bvh.shells[(cur & refs::INDEX) as usize].root;
+            return true;
+        }
+        while self.sp > 0 {
+            self.sp -= 1;
+            let it = stack[self.sp];
+            if it.bound <= s.t2 {
+                self.cur = it.r;
+                return true;
+            }
+        }
+        false
+    }
+}
+
 impl MeshBvh {
     pub(crate) fn stack_len(&self) -> usize {
         self.top_stack + self.stack
@@ -257,61 +368,22 @@ impl MeshBvh {
 
     /// The exact nearest triangle under `root` within `upper` (inclusive).
     pub(crate) fn nearest(&self, root: u32, p: DVec3, upper: f64, stack: &mut [Entry]) -> Option<Hit> {
-        if root == refs::EMPTY || !p.is_finite() || upper.is_nan() || upper < 0.0 {
+        let mut w = Walk::idle();
+        if !w.start(self, root, p, upper) {
             return None;
         }
-        let mut s = Search::new(self, p, upper);
-        let (px, py, pz) = (s.px, s.py, s.pz);
-        let mut sp = 0usize;
-        let mut cur = root;
-        'walk: loop {
-            if refs::is_node(cur) {
-                let n = &self.nodes[cur as usize];
-                let lb = box_dist2(n, px, py, pz);
-                let mask = lb.cmple(Vec4::splat(s.t2)).bitmask();
-                if mask != 0 {
-                    if mask & (mask - 1) != 0 {
-                        // Descend into the nearest child; the others wait on the stack
-                        // (each is re-checked against the bound when popped).
-                        let masked = Vec4::select(lb.cmple(Vec4::splat(s.t2)), lb, Vec4::INFINITY);
-                        let nearest = masked.cmpeq(Vec4::splat(masked.min_element())).bitmask() & mask;
-                        let first = nearest.trailing_zeros();
-                        let lbs = lb.to_array();
-                        let mut m = mask & !(1 << first);
-                        while m != 0 {
-                            let i = m.trailing_zeros() as usize;
-                            m &= m - 1;
-                            stack[sp] = Entry {
-                                bound: lbs[i],
-                                r: n.child[i],
-                            };
-                            sp += 1;
-                        }
-                        cur = n.child[first as usize];
-                    } else {
-                        cur = n.child[mask.trailing_zeros() as usize];
-                    }
-                    continue;
-                }
-            } else if cur & refs::PACK != 0 {
-                s.leaf(self, cur);
-            } else {
-                cur = self.shells[(cur & refs::INDEX) as usize].root;
-                continue;
-            }
-            loop {
-                if sp == 0 {
-                    break 'walk;
-                }
-                sp -= 1;
-                let it = stack[sp];
-                if it.bound <= s.t2 {
-                    cur = it.r;
-                    continue 'walk;
-                }
-            }
-        }
-        s.finish(self, upper)
+        while w.step(self, stack) {}
+        w.s.finish(self, upper)
+    }
+
+    /// The leaf holding `slot`, to seed the next search of a batch with.
+    pub(crate) fn leaf_of(&self, slot: usize) -> u32 {
+        let pack = slot / 4;
+        let used = self.slots[4 * pack..4 * pack + 4]
+            .iter()
+            .take_while(|s| s.triangle != u32::MAX)
+            .count();
+        refs::leaf(pack as u32, used)
     }
 
     /// The better of `best` and the exact closest point on `slot`'s triangle; ties go to
@@ -361,28 +433,26 @@ impl MeshBvh {
             .map(|h| self.to_closest(&h))
     }
 
-    /// Signed distance and the global nearest hit; `warm` bounds the distance from above
-    /// (infinity when unknown).
-    pub(crate) fn signed_impl(&self, p: DVec3, warm: f64, stack: &mut [Entry]) -> (f64, Option<Hit>) {
+    pub(crate) fn signed_impl(&self, p: DVec3, stack: &mut [Entry]) -> f64 {
+        let g = self.nearest(self.root, p, f64::INFINITY, &mut stack[self.top_stack..]);
+        self.signed_with(p, g.as_ref(), stack)
+    }
+
+    /// Signed distance, given the global nearest hit (`None`: an empty mesh or a
+    /// non-finite point).
+    pub(crate) fn signed_with(&self, p: DVec3, g: Option<&Hit>, stack: &mut [Entry]) -> f64 {
         if !p.is_finite() {
-            return (f64::NAN, None);
+            return f64::NAN;
         }
-        let (top, rest) = stack.split_at_mut(self.top_stack);
-        let g = match self.nearest(self.root, p, warm, rest) {
-            Some(g) => g,
-            None if warm < f64::INFINITY => match self.nearest(self.root, p, f64::INFINITY, rest) {
-                Some(g) => g,
-                None => return (f64::INFINITY, None),
-            },
-            None => return (f64::INFINITY, None),
-        };
+        let Some(g) = g else { return f64::INFINITY };
         let d = g.d2.sqrt();
         if self.single_solid {
-            return (if self.behind(p, &g) { -d } else { d }, Some(g));
+            return if self.behind(p, g) { -d } else { d };
         }
-        let (w, deepest) = self.winding_parts(p, Some(&g), top, rest, true);
+        let (top, rest) = stack.split_at_mut(self.top_stack);
+        let (w, deepest) = self.winding_parts(p, Some(g), top, rest, true);
         if w < 0.5 {
-            return (d, Some(g));
+            return d;
         }
         let mut depth = deepest.unwrap_or(d);
         for &c in &self.cavities {
@@ -390,7 +460,7 @@ impl MeshBvh {
                 depth = depth.min(h.d2.sqrt());
             }
         }
-        (-depth, Some(g))
+        -depth
     }
 
     pub(crate) fn contains_impl(&self, p: DVec3, stack: &mut [Entry]) -> bool {

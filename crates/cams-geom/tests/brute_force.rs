@@ -181,37 +181,44 @@ fn rays_match_brute_force() {
 #[test]
 fn batched_queries_equal_single_ones() {
     let mut scratch = QueryScratch::default();
+    let mut meshes = vec![(bumpy_sphere(DVec3::new(0.02, 0.15, -0.01), 0.15, 30, 60, 0.1), 3)];
     for (category, seed) in [(Category::Kettle, 1), (Category::Laptop, 2), (Category::Scissors, 0)] {
         let object = cams_shapes::generate(category, seed, &cams_shapes::Overrides::default());
-        for part in &object.parts {
-            let bvh = MeshBvh::new(&part.mesh);
-            let mut rng = Rng::new(seed);
-            let points: Vec<DVec3> = (0..3000)
-                .map(|i| match i % 3 {
-                    0 => query_points(&part.mesh, &mut rng)[0].0,
-                    _ => {
-                        let (s, n) = surface_point(&part.mesh, &mut rng);
-                        s + n * rng.range(-0.02, 0.02)
-                    }
-                })
-                .collect();
-            let mut sd = vec![0.0; points.len()];
-            bvh.signed_distances(&points, &mut scratch, &mut sd);
-            for (p, d) in points.iter().zip(&sd) {
-                assert_eq!(*d, bvh.signed_distance(*p), "{p:?}");
-            }
-            for radius in [f64::INFINITY, 0.005] {
-                let mut out = vec![None; points.len()];
-                bvh.closest_points(&points, radius, &mut scratch, &mut out);
-                for (p, c) in points.iter().zip(&out) {
-                    assert_eq!(*c, bvh.closest_point_within(*p, radius), "{p:?}");
+        meshes.extend(object.parts.into_iter().map(|part| (part.mesh, seed)));
+    }
+    for (mesh, seed) in &meshes {
+        let bvh = MeshBvh::new(mesh);
+        let mut rng = Rng::new(*seed);
+        let points: Vec<DVec3> = (0..3000)
+            .map(|i| match i % 3 {
+                0 => query_points(mesh, &mut rng)[0].0,
+                _ => {
+                    let (s, n) = surface_point(mesh, &mut rng);
+                    s + n * rng.range(-0.02, 0.02)
                 }
-            }
-            // Small batches are not reordered, and must agree too.
-            let mut few = vec![0.0; 10];
-            bvh.signed_distances(&points[..10], &mut scratch, &mut few);
-            assert_eq!(few, sd[..10]);
+            })
+            .collect();
+        let mut sd = vec![0.0; points.len()];
+        bvh.signed_distances(&points, &mut scratch, &mut sd);
+        for (p, d) in points.iter().zip(&sd) {
+            assert_eq!(*d, bvh.signed_distance(*p), "{p:?}");
         }
+        let mut inside = vec![false; points.len()];
+        bvh.contains_points(&points, &mut scratch, &mut inside);
+        for (p, c) in points.iter().zip(&inside) {
+            assert_eq!(*c, bvh.contains_point(*p), "{p:?}");
+        }
+        for radius in [f64::INFINITY, 0.005] {
+            let mut out = vec![None; points.len()];
+            bvh.closest_points(&points, radius, &mut scratch, &mut out);
+            for (p, c) in points.iter().zip(&out) {
+                assert_eq!(*c, bvh.closest_point_within(*p, radius), "{p:?}");
+            }
+        }
+        // Small batches are not reordered, and must agree too.
+        let mut few = vec![0.0; 10];
+        bvh.signed_distances(&points[..10], &mut scratch, &mut few);
+        assert_eq!(few, sd[..10]);
     }
 }
 
