@@ -1,15 +1,11 @@
-//! Batched queries: Morton-ordered, interleaved, seeded with the previous answer,
-//! allocation-free once warmed up.
+//! Batched queries: Morton-ordered, seeded with the previous answer, allocation-free
+//! once warmed up.
 
 use glam::DVec3;
 
 use crate::query::{Entry, Hit, Walk};
 use crate::{ClosestPoint, MeshBvh, refs};
 
-/// Searches a batch keeps in flight.
-const INTERLEAVE: usize = 4;
-/// No point (a walk with nothing to do).
-const IDLE: usize = usize::MAX;
 /// Below this many points the batch is not reordered.
 const SORT_MIN: usize = 64;
 
@@ -67,11 +63,10 @@ fn order(lo: DVec3, hi: DVec3, points: &[DVec3], keys: &mut Vec<u64>, tmp: &mut 
 }
 
 impl MeshBvh {
-    /// The global nearest hit within `upper` of every point, visited in Morton order
-    /// with `INTERLEAVE` searches in flight (their memory latencies overlap); each
-    /// search starts with the leaf of the previous answer, which usually holds or
-    /// neighbours its nearest triangle. `done(i, hit, stack)` gets each answer, with a
-    /// stack for further queries.
+    /// The global nearest hit within `upper` of every point, in Morton order, each
+    /// search starting from the leaf of the previous answer (which usually holds or
+    /// neighbours its nearest triangle: a tight bound from the start). `done(i, hit,
+    /// stack)` gets each answer, with a stack for further queries.
     fn batch_nearest(
         &self,
         points: &[DVec3],
@@ -80,46 +75,25 @@ impl MeshBvh {
         mut done: impl FnMut(usize, Option<Hit>, &mut [Entry]),
     ) {
         let QueryScratch { stack, keys, tmp } = scratch;
-        let per = self.stack;
-        stack.resize(INTERLEAVE * per + self.stack_len(), Entry::default());
-        let (walk_stacks, rest) = stack.split_at_mut(INTERLEAVE * per);
+        stack.resize(self.stack + self.stack_len(), Entry::default());
+        let (walk_stack, rest) = stack.split_at_mut(self.stack);
         order(self.lo, self.hi, points, keys, tmp);
-        let mut queue = keys.iter().map(|k| (k & 0xffff_ffff) as usize);
+        let mut w = Walk::idle();
         let mut seed = refs::EMPTY;
-        let mut walks: [Walk; INTERLEAVE] = std::array::from_fn(|_| Walk::idle());
-        // The point each walk is searching for (`IDLE`: none).
-        let mut point = [IDLE; INTERLEAVE];
-        let mut busy = 0;
-        loop {
-            for (k, stack) in walk_stacks.chunks_exact_mut(per).enumerate() {
-                let w = &mut walks[k];
-                if point[k] != IDLE {
-                    if w.step(self, stack) {
-                        continue;
-                    }
-                    let hit = w.s.finish(self, upper);
-                    if let Some(h) = &hit {
-                        seed = self.leaf_of(h.slot);
-                    }
-                    done(point[k], hit, rest);
-                    point[k] = IDLE;
-                    busy -= 1;
+        for k in keys.iter() {
+            let i = (k & 0xffff_ffff) as usize;
+            let mut hit = None;
+            if w.start(self, self.root, points[i], upper) {
+                if seed != refs::EMPTY {
+                    w.seed(self, seed);
                 }
-                for i in queue.by_ref() {
-                    if w.start(self, self.root, points[i], upper) {
-                        if seed != refs::EMPTY {
-                            w.seed(self, seed);
-                        }
-                        point[k] = i;
-                        busy += 1;
-                        break;
-                    }
-                    done(i, None, rest);
-                }
+                while w.step(self, walk_stack) {}
+                hit = w.s.finish(self, upper);
             }
-            if busy == 0 {
-                break;
+            if let Some(h) = &hit {
+                seed = self.leaf_of(h.slot);
             }
+            done(i, hit, rest);
         }
     }
 

@@ -212,9 +212,8 @@ impl MeshBvh {
     }
 
     /// [`signed_distance`](Self::signed_distance) of every point into `out`. Points are
-    /// visited in Morton order (coherent memory access), a few searches interleaved to
-    /// overlap their memory latencies, each starting from the leaf of the previous
-    /// answer; nothing is allocated once `scratch` has grown.
+    /// visited in Morton order (coherent memory access), each search starting from the
+    /// leaf of the previous answer; nothing is allocated once `scratch` has grown.
     ///
     /// # Panics
     /// If `out` and `points` differ in length.
