@@ -1,6 +1,12 @@
 //! Query throughput on a ~10k-triangle closed mesh, 100k fixed points within 2 cm of its
 //! surface, single thread: cams-geom against parry3d's `project_local_point` on the
 //! same points, and against brute force on a subset.
+//!
+//! Rows named `..._batched` use the batched API (the points visited in Morton order,
+//! each search seeded with the previous answer); the others are one independent call
+//! per point, in the points' (random) order. The `hand_patch` group is what the
+//! synthesizer asks per frame: a hand's 778 vertices over one spot of the part, within
+//! 2 cm of its surface, queried again and again.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -13,7 +19,22 @@ use glam::DVec3;
 use parry3d::query::PointQuery;
 
 const POINTS: usize = 100_000;
+/// MANO's vertex count.
+const HAND_POINTS: usize = 778;
 const BRUTE_POINTS: usize = 200;
+
+/// Points within 2 cm of the surface over a 10 cm wide spot of it, like a grasping hand.
+fn hand_patch(mesh: &cams_core::mesh::TriMesh, rng: &mut common::Rng) -> Vec<DVec3> {
+    let (centre, _) = common::surface_point(mesh, rng);
+    let mut points = Vec::with_capacity(HAND_POINTS);
+    while points.len() < HAND_POINTS {
+        let (s, n) = common::surface_point(mesh, rng);
+        if s.distance(centre) < 0.05 {
+            points.push(s + n * rng.range(-0.02, 0.02));
+        }
+    }
+    points
+}
 
 fn setup() -> (cams_core::mesh::TriMesh, Vec<DVec3>) {
     // 9800 triangles, about 0.3 m across (a kettle's size).
@@ -81,6 +102,10 @@ fn queries(c: &mut Criterion) {
     g.bench_function("cams_geom/signed_distances_batched", |b| {
         b.iter(|| bvh.signed_distances(&points, &mut scratch, &mut sd))
     });
+    let mut inside = vec![false; POINTS];
+    g.bench_function("cams_geom/contains_points_batched", |b| {
+        b.iter(|| bvh.contains_points(&points, &mut scratch, &mut inside))
+    });
     g.bench_function("cams_geom/contains_point", |b| {
         b.iter(|| {
             for p in &points {
@@ -106,6 +131,38 @@ fn queries(c: &mut Criterion) {
         b.iter(|| {
             for p in &parry_points {
                 black_box(parry_mesh.contains_local_point(*p));
+            }
+        })
+    });
+    g.finish();
+
+    let hand = hand_patch(&mesh, &mut common::Rng::new(11));
+    let parry_hand: Vec<parry3d::math::Vector> = hand
+        .iter()
+        .map(|p| parry3d::math::Vector::from_array(p.as_vec3().to_array()))
+        .collect();
+    let mut g = c.benchmark_group("hand_patch_778_near_10k_tris");
+    g.sample_size(20);
+    g.throughput(Throughput::Elements(HAND_POINTS as u64));
+    g.bench_function("cams_geom/closest_point", |b| {
+        b.iter(|| {
+            for p in &hand {
+                black_box(bvh.closest_point(*p));
+            }
+        })
+    });
+    let mut closest = vec![None; HAND_POINTS];
+    g.bench_function("cams_geom/closest_points_batched", |b| {
+        b.iter(|| bvh.closest_points(&hand, f64::INFINITY, &mut scratch, &mut closest))
+    });
+    let mut sd = vec![0.0; HAND_POINTS];
+    g.bench_function("cams_geom/signed_distances_batched", |b| {
+        b.iter(|| bvh.signed_distances(&hand, &mut scratch, &mut sd))
+    });
+    g.bench_function("parry3d/project_local_point_solid_false", |b| {
+        b.iter(|| {
+            for p in &parry_hand {
+                black_box(parry_mesh.project_local_point(*p, false));
             }
         })
     });
