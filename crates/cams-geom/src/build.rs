@@ -1,5 +1,6 @@
 //! Building a [`MeshBvh`]: triangle screening, shells, pseudo-normals, the obvhs BVH2
-//! turned into 4-wide nodes with SIMD triangle packs.
+//! turned into 4-wide nodes (axis-aligned child boxes for rays and shell lookups,
+//! oriented ones for nearest-point searches) with SIMD triangle packs as leaves.
 
 use std::collections::HashMap;
 use std::time::Duration;

@@ -154,7 +154,7 @@ pub struct MeshSummary {
 
 impl MeshBvh {
     /// Builds the BVH (never panics; degenerate and invalid triangles are ignored).
-    /// About 3.5 us per triangle (35 ms for 10k triangles on one core): build once per
+    /// About 4.5 us per triangle (45 ms for 10k triangles on one core): build once per
     /// part mesh and keep it.
     pub fn new(mesh: &TriMesh) -> Self {
         build::build(mesh)
