@@ -236,8 +236,8 @@ impl Search {
     }
 }
 
-/// A nearest-triangle traversal advanced one node or leaf at a time, so that a batch can
-/// interleave several and overlap their memory latencies.
+/// A nearest-triangle traversal advanced one node or leaf at a time; a batch reuses one
+/// across its points and starts each from a seed leaf.
 pub(crate) struct Walk {
     pub s: Search,
     cur: u32,
