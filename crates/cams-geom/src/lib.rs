@@ -86,6 +86,8 @@ pub struct MeshBvh {
     lo: DVec3,
     hi: DVec3,
     nodes: Vec<Node4>,
+    /// Per node, its children's oriented boxes (for nearest-point searches).
+    oriented: Vec<OrientedNode>,
     packs: Vec<Pack>,
     /// Four per pack (unused lanes have `triangle == u32::MAX`).
     slots: Vec<Slot>,
@@ -152,7 +154,7 @@ pub struct MeshSummary {
 
 impl MeshBvh {
     /// Builds the BVH (never panics; degenerate and invalid triangles are ignored).
-    /// About 3.5 us per triangle (35 ms for 10k triangles on one core): build once per
+    /// About 4.5 us per triangle (45 ms for 10k triangles on one core): build once per
     /// part mesh and keep it.
     pub fn new(mesh: &TriMesh) -> Self {
         build::build(mesh)
@@ -189,7 +191,7 @@ impl MeshBvh {
     /// Signed distance: positive outside, negative inside (see the crate docs for what
     /// the depth inside is); `+inf` for an empty mesh, NaN for a non-finite point.
     pub fn signed_distance(&self, p: DVec3) -> f64 {
-        self.with_stack(|s| self.signed_impl(p, f64::INFINITY, s).0)
+        self.with_stack(|s| self.signed_impl(p, s))
     }
 
     /// Whether the point is inside the solid (winding number at least 1/2).
@@ -210,14 +212,24 @@ impl MeshBvh {
     }
 
     /// [`signed_distance`](Self::signed_distance) of every point into `out`. Points are
-    /// visited in Morton order (coherent memory access, and each search starts bounded
-    /// by the previous answer); nothing is allocated once `scratch` has grown.
+    /// visited in Morton order (coherent memory access), each search starting from the
+    /// leaf of the previous answer; nothing is allocated once `scratch` has grown.
     ///
     /// # Panics
     /// If `out` and `points` differ in length.
     pub fn signed_distances(&self, points: &[DVec3], scratch: &mut QueryScratch, out: &mut [f64]) {
         assert_eq!(points.len(), out.len(), "one output per point");
         self.batch_signed(points, scratch, out);
+    }
+
+    /// [`contains_point`](Self::contains_point) of every point into `out`, visited like
+    /// [`signed_distances`](Self::signed_distances).
+    ///
+    /// # Panics
+    /// If `out` and `points` differ in length.
+    pub fn contains_points(&self, points: &[DVec3], scratch: &mut QueryScratch, out: &mut [bool]) {
+        assert_eq!(points.len(), out.len(), "one output per point");
+        self.batch_contains(points, scratch, out);
     }
 
     /// [`closest_point_within`](Self::closest_point_within) of every point into `out`
@@ -242,18 +254,18 @@ impl MeshBvh {
 pub(crate) mod refs {
     /// An unused child slot.
     pub const EMPTY: u32 = u32::MAX;
-    /// A leaf: bits 26-29 hold its triangle count minus one, the low bits its first
-    /// pack; its triangles fill consecutive packs (slots `4 * pack ..`).
+    /// A leaf: bits 26-29 hold its triangle count minus one (at most 3: one pack), the
+    /// low bits its pack (slots `4 * pack ..`).
     pub const PACK: u32 = 1 << 31;
     /// A shell (only in the tree over shells): the low bits hold its index.
     pub const SHELL: u32 = 1 << 30;
     pub const INDEX: u32 = (1 << 26) - 1;
 
     pub fn leaf(pack: u32, triangles: usize) -> u32 {
-        debug_assert!(pack <= INDEX && (1..=16).contains(&triangles));
+        debug_assert!(pack <= INDEX && (1..=4).contains(&triangles));
         PACK | ((triangles as u32 - 1) << 26) | pack
     }
-    /// `(first pack, triangles)`.
+    /// `(pack, triangles)`.
     pub fn leaf_parts(r: u32) -> (usize, usize) {
         ((r & INDEX) as usize, ((r >> 26) & 15) as usize + 1)
     }
@@ -285,6 +297,18 @@ pub(crate) struct Pack {
     pub inv_ab2: Vec4,
     pub inv_ac2: Vec4,
     pub inv_bc2: Vec4,
+}
+
+/// The nearest-point traversal's view of a [`Node4`]: per child an oriented box (f32,
+/// local frame): `axis[k][c]` is component `c` of axis `k`, `lo[k]..hi[k]` the interval
+/// of the child's projection on it, rounded outward (unused slots inverted).
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+pub(crate) struct OrientedNode {
+    pub axis: [[Vec4; 3]; 3],
+    pub lo: [Vec4; 3],
+    pub hi: [Vec4; 3],
+    pub child: [u32; 4],
 }
 
 /// One triangle in leaf order, exact.
