@@ -37,7 +37,12 @@ pub fn ok(out: &Output) -> String {
 /// Whether a cross-check tool is present. Without it the check is skipped with a note,
 /// except when `CAMS_REQUIRE_CROSSCHECKS=1` (set by `.ci/run`), where it must exist.
 pub fn have(tool: &str, probe: &mut Command) -> bool {
-    let present = probe.output().is_ok_and(|o| o.status.success());
+    present_or_skip(tool, probe.output().is_ok_and(|o| o.status.success()))
+}
+
+/// [`have`] for a tool whose presence was found out otherwise: notes the skip, or fails
+/// under `CAMS_REQUIRE_CROSSCHECKS=1`.
+pub fn present_or_skip(tool: &str, present: bool) -> bool {
     if !present {
         assert!(
             std::env::var("CAMS_REQUIRE_CROSSCHECKS").as_deref() != Ok("1"),

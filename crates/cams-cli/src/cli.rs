@@ -42,6 +42,51 @@ pub enum Command {
     /// Score a sequence (.glb written by cams): penetration, contact-movement and
     /// articulation consistency.
     Eval(EvalArgs),
+    /// Look at sequences (.glb written by cams): a window to scrub, play and compare
+    /// them, or with --screenshot one frame rendered to a PNG without a display.
+    View(ViewArgs),
+}
+
+/// `cams view`.
+#[derive(Debug, Args)]
+pub struct ViewArgs {
+    /// The sequences; several (samples of one task) can be compared side by side. The
+    /// window also opens with none, to drop files on.
+    pub files: Vec<PathBuf>,
+    /// The MANO model (.npz) the sequences were made with, when not the open hand.
+    #[arg(long)]
+    pub mano: Option<PathBuf>,
+    /// Render one frame to this PNG and exit (no window; no display needed). Several
+    /// files are drawn side by side.
+    #[arg(long, requires = "files")]
+    pub screenshot: Option<PathBuf>,
+    /// The frame to render, or to open the window paused on (default: the window plays
+    /// from frame 0).
+    #[arg(long)]
+    pub frame: Option<usize>,
+    /// The screenshot's size in pixels, WIDTHxHEIGHT.
+    #[arg(long, default_value = "1280x720", value_parser = parse_size, requires = "screenshot")]
+    pub size: [u32; 2],
+    /// Overlays to show, comma-separated: grid, skeleton, contacts (touching vertices
+    /// green, penetrating red by depth), plan, axes (joint axes), frames (part frames),
+    /// or none. Default: grid,contacts,plan,axes.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_parser = ["grid", "skeleton", "contacts", "plan", "axes", "frames", "none"]
+    )]
+    pub overlays: Option<Vec<String>>,
+    /// Close the window after drawing this many frames (for smoke tests).
+    #[arg(long, conflicts_with = "screenshot")]
+    pub quit_after_frames: Option<u64>,
+}
+
+/// A size as WIDTHxHEIGHT, each 1 to 8192 pixels.
+fn parse_size(text: &str) -> Result<[u32; 2], String> {
+    let bad = || format!("expected WIDTHxHEIGHT in pixels (e.g. 1280x720), found `{text}`");
+    let (w, h) = text.split_once(['x', 'X']).ok_or_else(bad)?;
+    let [w, h] = [w, h].map(|v| v.trim().parse::<u32>().ok().filter(|v| (1..=8192).contains(v)));
+    Ok([w.ok_or_else(bad)?, h.ok_or_else(bad)?])
 }
 
 /// `cams eval`.

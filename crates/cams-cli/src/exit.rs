@@ -14,6 +14,9 @@ pub fn code_for(err: &anyhow::Error) -> ExitCode {
         cause
             .downcast_ref::<cams_io::Error>()
             .is_some_and(cams_io::Error::is_input_error)
+            || cause
+                .downcast_ref::<cams_viewer::ViewerError>()
+                .is_some_and(cams_viewer::ViewerError::is_input_error)
             || cause.is::<cams_core::hand::HandModelError>()
             || cause.is::<InputError>()
     });

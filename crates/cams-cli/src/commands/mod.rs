@@ -6,6 +6,7 @@ mod example;
 mod hand;
 mod replay;
 mod shared;
+mod view;
 
 use std::process::ExitCode;
 
@@ -19,5 +20,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Example(args) => example::run(&cli.global, &args),
         Command::Replay(args) => replay::run(&cli.global, &args),
         Command::Eval(args) => eval::run(&cli.global, &args),
+        Command::View(args) => view::run(&cli.global, &args),
     }
 }

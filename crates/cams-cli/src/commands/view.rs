@@ -1,0 +1,110 @@
+//! `cams view`: the viewer window, or one frame rendered headlessly to a PNG.
+
+use std::io::Write;
+use std::path::Path;
+use std::process::ExitCode;
+
+use cams_viewer::{Headless, Overlay, Overlays, SceneInputs, ScreenshotOptions, WindowOptions};
+
+use super::shared::load_hand_model;
+use crate::cli::{GlobalArgs, ViewArgs};
+use crate::exit::InputError;
+
+pub fn run(global: &GlobalArgs, args: &ViewArgs) -> anyhow::Result<ExitCode> {
+    let overlays = overlays(args.overlays.as_deref());
+    let model = load_hand_model(args.mano.as_deref())?;
+    let mut out = std::io::stdout().lock();
+    let Some(output) = &args.screenshot else {
+        let report = cams_viewer::run_window(WindowOptions {
+            files: args.files.clone(),
+            hand_model: model,
+            overlays,
+            start_frame: args.frame,
+            quit_after_frames: args.quit_after_frames,
+        })?;
+        if global.json {
+            let json = serde_json::json!({
+                "frames_drawn": report.frames_drawn,
+                "played_secs": report.played_secs,
+                "last_frame": report.last_frame,
+                "files_open": report.files_open,
+                "messages": report.messages,
+            });
+            writeln!(out, "{json}")?;
+        } else if !global.quiet {
+            writeln!(
+                out,
+                "drew {} frames, played {:.2} s, {} file(s) open",
+                report.frames_drawn, report.played_secs, report.files_open
+            )?;
+        }
+        return Ok(ExitCode::SUCCESS);
+    };
+    refuse_overwriting_an_input(output, &args.files)?;
+    let mut inputs = Vec::with_capacity(args.files.len());
+    for path in &args.files {
+        let sequence = cams_io::read_sequence_glb(path)?;
+        let scene_inputs =
+            SceneInputs::new(sequence, &model).map_err(|e| InputError(format!("{}: {e}", path.display())))?;
+        inputs.push(scene_inputs);
+    }
+    let frames = inputs.iter().map(|i| i.sequence().num_frames()).max().unwrap_or(1);
+    let frame = args.frame.unwrap_or(0);
+    if frame >= frames {
+        return Err(InputError(format!("--frame {frame}: the sequence has frames 0 to {}", frames - 1)).into());
+    }
+    let mut gpu = Headless::new()?;
+    let options = ScreenshotOptions {
+        frame,
+        size: args.size,
+        overlays,
+    };
+    let picture = cams_viewer::screenshot(&mut gpu, &inputs, &options)?;
+    cams_io::write_atomic(output, &cams_viewer::encode_png(&picture)?)?;
+    if global.json {
+        let json = serde_json::json!({
+            "output": output,
+            "frame": frame,
+            "size": args.size,
+            "adapter": gpu.adapter_name(),
+        });
+        writeln!(out, "{json}")?;
+    } else if !global.quiet {
+        writeln!(
+            out,
+            "wrote {}: frame {frame}, {}x{}, rendered by {}",
+            output.display(),
+            args.size[0],
+            args.size[1],
+            gpu.adapter_name()
+        )?;
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The overlays named on the command line (`none` clears them), or the default set.
+fn overlays(names: Option<&[String]>) -> Overlays {
+    let Some(names) = names else {
+        return Overlays::default();
+    };
+    let mut overlays = Overlays::NONE;
+    for overlay in names.iter().filter_map(|n| Overlay::from_name(n)) {
+        overlays.set(overlay, true);
+    }
+    overlays
+}
+
+/// A screenshot never replaces one of the sequences it shows.
+fn refuse_overwriting_an_input(output: &Path, inputs: &[std::path::PathBuf]) -> Result<(), InputError> {
+    let Ok(target) = output.canonicalize() else {
+        return Ok(()); // Not there yet, so it is not an input.
+    };
+    match inputs.iter().find(|i| i.canonicalize().is_ok_and(|i| i == target)) {
+        Some(input) => Err(InputError(format!(
+            "--screenshot {} would overwrite the input {}",
+            output.display(),
+            input.display()
+        ))),
+        None => Ok(()),
+    }
+}

@@ -1,0 +1,133 @@
+//! The orbit camera: a target point, yaw and pitch about it, a distance.
+
+use glam::{Mat4, Vec3};
+
+/// Vertical field of view, radians.
+const FOV_Y: f32 = 0.7;
+/// Pitch stays short of straight up or down, where yaw is undefined.
+const MAX_PITCH: f32 = 1.5;
+
+/// An orbit camera looking at `target` (y up).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    /// The point orbited and looked at, world.
+    pub target: Vec3,
+    /// Rotation about the world's y axis, radians; 0 looks from +z (the user's side of
+    /// the canonical frames) toward -z.
+    pub yaw: f32,
+    /// Elevation above the ground plane, radians.
+    pub pitch: f32,
+    /// Distance from the target, metres.
+    pub distance: f32,
+}
+
+impl Camera {
+    /// A camera that frames a box (world) from the front right, above: the whole box
+    /// fits with some margin at any aspect of 1 or wider.
+    pub fn framing(lo: Vec3, hi: Vec3) -> Self {
+        let radius = (0.5 * (hi - lo).length()).max(0.02);
+        Self {
+            target: 0.5 * (lo + hi),
+            yaw: 0.6,
+            pitch: 0.45,
+            distance: 1.15 * radius / (0.5 * FOV_Y).sin(),
+        }
+    }
+
+    /// The camera's position, world.
+    pub fn eye(&self) -> Vec3 {
+        let (sy, cy) = self.yaw.sin_cos();
+        let (sp, cp) = self.pitch.sin_cos();
+        self.target + self.distance * Vec3::new(sy * cp, sp, cy * cp)
+    }
+
+    /// The projection times view matrix for an aspect ratio (width / height), with
+    /// wgpu's depth range 0..1.
+    pub fn view_projection(&self, aspect: f32) -> Mat4 {
+        let view = glam::camera::rh::view::look_at_mat4(self.eye(), self.target, Vec3::Y);
+        let near = (0.01 * self.distance).max(1e-4);
+        let far = 100.0 * self.distance;
+        // wgpu's clip space is DirectX's: y up, depth 0..1.
+        glam::camera::rh::proj::directx::perspective(FOV_Y, aspect.max(1e-3), near, far) * view
+    }
+
+    /// Orbits by a drag of (`dx`, `dy`) pixels of a viewport `height` pixels tall: a
+    /// drag across the height turns by about 180 degrees.
+    pub fn orbit(&mut self, dx: f32, dy: f32, height: f32) {
+        let k = std::f32::consts::PI / height.max(1.0);
+        self.yaw -= dx * k;
+        self.pitch = (self.pitch + dy * k).clamp(-MAX_PITCH, MAX_PITCH);
+    }
+
+    /// Pans by a drag of (`dx`, `dy`) pixels: the target moves with the pointer in the
+    /// plane through it facing the camera.
+    pub fn pan(&mut self, dx: f32, dy: f32, height: f32) {
+        let forward = (self.target - self.eye()).normalize();
+        let right = forward.cross(Vec3::Y).normalize();
+        let up = right.cross(forward);
+        // World size of one pixel at the target's depth.
+        let per_pixel = 2.0 * self.distance * (0.5 * FOV_Y).tan() / height.max(1.0);
+        self.target += (-dx * right + dy * up) * per_pixel;
+    }
+
+    /// Zooms: `factor` above 1 moves closer.
+    pub fn zoom(&mut self, factor: f32) {
+        self.distance = (self.distance / factor.max(1e-3)).clamp(1e-3, 1e3);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn framing_puts_the_box_centre_in_the_middle_and_its_corners_on_screen() {
+        let (lo, hi) = (Vec3::new(-0.2, 0.0, -0.1), Vec3::new(0.1, 0.3, 0.2));
+        let cam = Camera::framing(lo, hi);
+        let m = cam.view_projection(16.0 / 9.0);
+        let centre = m.project_point3(0.5 * (lo + hi));
+        assert!(centre.truncate().length() < 1e-5, "{centre}");
+        for i in 0..8 {
+            let c = Vec3::new(
+                if i & 1 == 0 { lo.x } else { hi.x },
+                if i & 2 == 0 { lo.y } else { hi.y },
+                if i & 4 == 0 { lo.z } else { hi.z },
+            );
+            let p = m.project_point3(c);
+            assert!(
+                p.x.abs() < 0.95 && p.y.abs() < 0.95 && (0.0..1.0).contains(&p.z),
+                "{c} -> {p}"
+            );
+        }
+    }
+
+    #[test]
+    fn orbit_keeps_the_distance_and_clamps_the_pitch() {
+        let mut cam = Camera::framing(Vec3::ZERO, Vec3::ONE);
+        let d = (cam.eye() - cam.target).length();
+        cam.orbit(120.0, 5000.0, 300.0);
+        assert!(((cam.eye() - cam.target).length() - d).abs() < 1e-4);
+        assert_eq!(cam.pitch, MAX_PITCH);
+    }
+
+    #[test]
+    fn pan_moves_the_target_with_the_pointer() {
+        let mut cam = Camera::framing(Vec3::ZERO, Vec3::ONE);
+        let before = cam.target;
+        let m = cam.view_projection(1.0);
+        cam.pan(50.0, 0.0, 500.0);
+        // The old target now lies to the right of the centre: the scene moved with the
+        // pointer, by 50 of the 250 half-height pixels (aspect 1).
+        let p = cam.view_projection(1.0).project_point3(before);
+        assert!((p.x - 0.2).abs() < 1e-3 && p.y.abs() < 1e-3, "{p}");
+        assert!(m.project_point3(before).x.abs() < 1e-5);
+    }
+
+    #[test]
+    fn zoom_in_moves_closer() {
+        let mut cam = Camera::framing(Vec3::ZERO, Vec3::ONE);
+        let d = cam.distance;
+        cam.zoom(2.0);
+        assert!((cam.distance - d / 2.0).abs() < 1e-6);
+    }
+}
