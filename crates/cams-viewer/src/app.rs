@@ -11,7 +11,7 @@ use cams_core::hand::HandModel;
 use crate::ViewerError;
 use crate::camera::Camera;
 use crate::headless::side_by_side;
-use crate::render::{RenderTarget, Renderer, View};
+use crate::render::{RenderTarget, Renderer, View, samples_for};
 use crate::scene::{FrameSeries, Overlays, Scene, SceneInputs, scene};
 use crate::state::{Layout, Timeline, ViewCommand, ViewState};
 
@@ -232,24 +232,25 @@ impl<'a> ViewerApp<'a> {
     ) -> (eframe::egui::TextureId, Vec<(String, [u32; 4])>) {
         let device = &render_state.device;
         let gpu = self.gpu.get_or_insert_with(|| {
-            let target = RenderTarget::new(device, size_px);
+            let renderer = Renderer::new(device, samples_for(&render_state.adapter.get_info()));
+            let target = RenderTarget::new(device, &renderer, size_px);
             let texture =
                 render_state
                     .renderer
                     .write()
-                    .register_native_texture(device, target.view(), wgpu::FilterMode::Linear);
+                    .register_native_texture(device, target.view(), wgpu::FilterMode::Nearest);
             Gpu {
-                renderer: Renderer::new(device),
+                renderer,
                 target,
                 texture,
             }
         });
         if gpu.target.size() != size_px {
-            gpu.target = RenderTarget::new(device, size_px);
+            gpu.target = RenderTarget::new(device, &gpu.renderer, size_px);
             render_state.renderer.write().update_egui_texture_from_wgpu_texture(
                 device,
                 gpu.target.view(),
-                wgpu::FilterMode::Linear,
+                wgpu::FilterMode::Nearest,
                 gpu.texture,
             );
         }

@@ -3,7 +3,7 @@
 
 use crate::ViewerError;
 use crate::camera::Camera;
-use crate::render::{RenderTarget, Renderer, View};
+use crate::render::{RenderTarget, Renderer, View, samples_for};
 use crate::scene::{Overlays, SceneInputs, scene};
 
 /// A device with the renderer, for screenshots and benchmarks.
@@ -17,8 +17,10 @@ pub struct Headless {
 
 impl Headless {
     /// Opens the first adapter wgpu finds (`WGPU_BACKEND` and friends pick one; on a
-    /// machine without a GPU, Mesa's lavapipe through Vulkan works).
-    pub fn new() -> Result<Self, ViewerError> {
+    /// machine without a GPU, Mesa's lavapipe through Vulkan works), rendering with
+    /// `samples` per pixel, or with what the window would use ([`samples_for`]) when
+    /// `None`.
+    pub fn new(samples: Option<u32>) -> Result<Self, ViewerError> {
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter =
             pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).map_err(|e| {
@@ -32,7 +34,7 @@ impl Headless {
             ..Default::default()
         }))
         .map_err(|e| ViewerError::Gpu(format!("{}: {e}", adapter.get_info().name)))?;
-        let renderer = Renderer::new(&device);
+        let renderer = Renderer::new(&device, samples.unwrap_or_else(|| samples_for(&adapter.get_info())));
         Ok(Self {
             adapter: adapter.get_info(),
             device,
@@ -51,7 +53,7 @@ impl Headless {
     /// size) and waits until the GPU is done.
     pub fn draw(&mut self, size: [u32; 2], views: &[View<'_>]) -> Result<&RenderTarget, ViewerError> {
         if self.target.as_ref().is_none_or(|t| t.size() != size) {
-            self.target = Some(RenderTarget::new(&self.device, size));
+            self.target = Some(RenderTarget::new(&self.device, &self.renderer, size));
         }
         let target = self.target.as_ref().expect("just made");
         self.renderer.render(&self.device, &self.queue, target, views);

@@ -18,7 +18,7 @@
 //!
 //! let sequence = cams_io::read_sequence_glb("result.glb".as_ref())?;
 //! let inputs = SceneInputs::new(sequence, &HandModel::open())?;
-//! let mut gpu = Headless::new()?;
+//! let mut gpu = Headless::new(Some(4))?;
 //! let options = ScreenshotOptions { frame: 10, size: [1280, 720], overlays: Overlays::default() };
 //! let picture = screenshot(&mut gpu, &[inputs], &options)?;
 //! std::fs::write("out.png", cams_viewer::encode_png(&picture)?)?;
@@ -36,7 +36,7 @@ pub use app::{WindowOptions, run_window};
 pub use camera::Camera;
 pub use headless::{Headless, ScreenshotOptions, encode_png, screenshot, side_by_side};
 pub use image::RgbaImage;
-pub use render::{COLOR_FORMAT, RenderTarget, Renderer, View};
+pub use render::{COLOR_FORMAT, RenderTarget, Renderer, View, samples_for};
 pub use scene::{
     CONTACT_DISTANCE_M, FrameSeries, Layer, MeshKind, Overlay, Overlays, PENETRATION_DEPTH_M, PlanContact, Scene,
     SceneInputs, SceneLine, SceneMesh, SceneVertex, VertexContact, colors, contact_color, scene,

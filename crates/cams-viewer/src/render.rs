@@ -1,6 +1,8 @@
 //! The renderer: draws [`Scene`]s with wgpu into a [`RenderTarget`] (4x multisampled,
 //! resolved into a texture that is read back for a screenshot or shown by the window).
-//! It knows wgpu and the scene, nothing of egui.
+//! It knows wgpu and the scene, nothing of egui. Multisampling is 4x where a GPU makes
+//! it cheap and off on a software rasterizer, where it costs 4 to 5 times the frame
+//! (lavapipe at 1280x720: about 9 ms a frame without, 37 ms with).
 //!
 //! A frame is two passes over every view: the world layer (meshes and the grid, depth
 //! tested), then, with the depth cleared, the overlay layer, so a skeleton inside the
@@ -13,7 +15,6 @@ use bytemuck::{Pod, Zeroable};
 /// The colour format of a target: 8-bit sRGB, what PNGs and egui textures hold.
 pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-const SAMPLES: u32 = 4;
 /// The background, linear RGB (a light grey-blue).
 const BACKGROUND: wgpu::Color = wgpu::Color {
     r: 0.78,
@@ -53,15 +54,26 @@ pub struct View<'a> {
 /// A colour texture (with its multisampled and depth companions) to render into.
 pub struct RenderTarget {
     size: [u32; 2],
-    msaa: wgpu::TextureView,
+    /// The multisampled colour, resolved into `resolved` (none at one sample).
+    msaa: Option<wgpu::TextureView>,
     depth: wgpu::TextureView,
     resolved: wgpu::Texture,
     resolved_view: wgpu::TextureView,
 }
 
+/// The sample count for an adapter: 4, or 1 on a CPU (software) adapter.
+pub fn samples_for(adapter: &wgpu::AdapterInfo) -> u32 {
+    if adapter.device_type == wgpu::DeviceType::Cpu {
+        1
+    } else {
+        4
+    }
+}
+
 impl RenderTarget {
-    /// A target of `size` pixels (at least 1 x 1).
-    pub fn new(device: &wgpu::Device, size: [u32; 2]) -> Self {
+    /// A target of `size` pixels (at least 1 x 1) for `renderer`.
+    pub fn new(device: &wgpu::Device, renderer: &Renderer, size: [u32; 2]) -> Self {
+        let samples = renderer.samples;
         let size = [size[0].max(1), size[1].max(1)];
         let extent = wgpu::Extent3d {
             width: size[0],
@@ -80,15 +92,18 @@ impl RenderTarget {
                 view_formats: &[],
             })
         };
-        let msaa = texture(
-            "cams msaa",
-            SAMPLES,
-            COLOR_FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT,
-        );
+        let msaa = (samples > 1).then(|| {
+            texture(
+                "cams msaa",
+                samples,
+                COLOR_FORMAT,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+            )
+            .create_view(&Default::default())
+        });
         let depth = texture(
             "cams depth",
-            SAMPLES,
+            samples,
             DEPTH_FORMAT,
             wgpu::TextureUsages::RENDER_ATTACHMENT,
         );
@@ -102,7 +117,7 @@ impl RenderTarget {
         );
         Self {
             size,
-            msaa: msaa.create_view(&Default::default()),
+            msaa,
             depth: depth.create_view(&Default::default()),
             resolved_view: resolved.create_view(&Default::default()),
             resolved,
@@ -216,6 +231,7 @@ struct ViewRanges {
 
 /// The pipelines and buffers; one per device.
 pub struct Renderer {
+    samples: u32,
     mesh_pipeline: wgpu::RenderPipeline,
     line_pipeline: wgpu::RenderPipeline,
     uniform_layout: wgpu::BindGroupLayout,
@@ -227,8 +243,9 @@ pub struct Renderer {
 }
 
 impl Renderer {
-    /// The pipelines for [`RenderTarget`]s on `device`.
-    pub fn new(device: &wgpu::Device) -> Self {
+    /// The pipelines for [`RenderTarget`]s on `device` with `samples` per pixel (1 or
+    /// 4; see [`samples_for`]).
+    pub fn new(device: &wgpu::Device, samples: u32) -> Self {
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("cams shader"),
             source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
@@ -280,7 +297,7 @@ impl Renderer {
                     bias: Default::default(),
                 }),
                 multisample: wgpu::MultisampleState {
-                    count: SAMPLES,
+                    count: samples,
                     ..Default::default()
                 },
                 fragment: Some(wgpu::FragmentState {
@@ -301,6 +318,7 @@ impl Renderer {
         let line_pipeline = pipeline(wgpu::PrimitiveTopology::LineList, "fs_line");
         let (uniforms, bind_group) = Self::uniform_slots(device, &uniform_layout, 4);
         Self {
+            samples,
             mesh_pipeline,
             line_pipeline,
             uniforms,
@@ -402,9 +420,10 @@ impl Renderer {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
                 label: Some(if slot == 0 { "cams world" } else { "cams overlay" }),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &target.msaa,
+                    view: target.msaa.as_ref().unwrap_or(&target.resolved_view),
                     depth_slice: None,
-                    resolve_target: Some(&target.resolved_view),
+                    // Resolve once, after the overlays.
+                    resolve_target: target.msaa.as_ref().and((slot == 1).then_some(&target.resolved_view)),
                     ops: wgpu::Operations {
                         load: clear_color.map_or(wgpu::LoadOp::Load, wgpu::LoadOp::Clear),
                         store: wgpu::StoreOp::Store,

@@ -53,7 +53,8 @@ pub fn run(global: &GlobalArgs, args: &ViewArgs) -> anyhow::Result<ExitCode> {
     if frame >= frames {
         return Err(InputError(format!("--frame {frame}: the sequence has frames 0 to {}", frames - 1)).into());
     }
-    let mut gpu = Headless::new()?;
+    // Pictures are made once: 4x multisampling even on a software rasterizer.
+    let mut gpu = Headless::new(Some(4))?;
     let options = ScreenshotOptions {
         frame,
         size: args.size,
