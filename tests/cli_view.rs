@@ -35,7 +35,7 @@ fn is_skin(p: &image::Rgba<u8>) -> bool {
 
 /// The object's blue-greys.
 fn is_object(p: &image::Rgba<u8>) -> bool {
-    let [r, g, b, _] = p.0;
+    let [r, _, b, _] = p.0;
     b > r + 12 && b > 90 && !is_background(p)
 }
 

@@ -1,7 +1,7 @@
 //! Frames per second at 1280x720 for the laptop (2 parts) and the hand, headless: the
 //! scene alone, drawing a built scene, and a whole frame (scene, upload, draw, wait for
-//! the GPU), with the window's sample count for this adapter and with 4x multisampling
-//! (what screenshots use). `cargo bench -p cams-viewer`; throughput reads in frames/s.
+//! the GPU), with one sample (as the window draws) and with 4x multisampling (as
+//! screenshots do). `cargo bench -p cams-viewer`; throughput reads in frames/s.
 
 #[path = "../tests/support/mod.rs"]
 mod support;
@@ -35,7 +35,7 @@ fn frames(c: &mut Criterion) {
             scene(&inputs, frame, &Overlays::default())
         })
     });
-    for (name, samples) in [("window's samples", None), ("4x MSAA", Some(4))] {
+    for (name, samples) in [("1 sample as the window", 1), ("4x MSAA as screenshots", 4)] {
         let Some(mut gpu) = support::gpu(samples) else {
             return;
         };

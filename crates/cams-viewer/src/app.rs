@@ -1,17 +1,19 @@
-//! The window: eframe with wgpu. The app owns the data (open files), the [`ViewState`]
-//! and the GPU objects; the `*_ui` functions in [`ui`] read them and emit [`Command`]s,
-//! which [`ViewerApp::apply`] carries out in one place after each frame's UI.
+//! The window: eframe with wgpu. The app owns the data (open files) and the
+//! [`ViewState`]; the `*_ui` functions in [`ui`] read them and emit [`Command`]s, which
+//! [`ViewerApp::apply`] carries out in one place after each frame's UI. The 3D views
+//! are drawn by the [`Renderer`] inside egui's render pass, through a paint callback.
 
 mod ui;
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use cams_core::hand::HandModel;
 
 use crate::ViewerError;
 use crate::camera::Camera;
 use crate::headless::side_by_side;
-use crate::render::{RenderTarget, Renderer, View, samples_for};
+use crate::render::{DEPTH_FORMAT, PassFormat, Renderer, View};
 use crate::scene::{FrameSeries, Overlays, Scene, SceneInputs, scene};
 use crate::state::{Layout, Timeline, ViewCommand, ViewState};
 
@@ -52,12 +54,29 @@ pub fn run_window(options: WindowOptions) -> Result<WindowReport, ViewerError> {
             .with_title("cams view")
             .with_inner_size([1280.0, 800.0])
             .with_drag_and_drop(true),
+        // The 3D is depth-tested inside egui's pass (the renderer's depth format).
+        depth_buffer: 32,
         ..Default::default()
     };
     let result = eframe::run_native(
         "cams view",
         native,
-        Box::new(|_cc| Ok(Box::new(ViewerApp::new(options, &mut report)))),
+        Box::new(|cc| {
+            let render_state = cc
+                .wgpu_render_state
+                .as_ref()
+                .ok_or("eframe started without its wgpu renderer")?;
+            // One sample: egui owns the pass, and multisampling it would cost a software
+            // rasterizer 4 to 5 times the frame.
+            let format = PassFormat {
+                color: render_state.target_format,
+                depth: DEPTH_FORMAT,
+                samples: 1,
+            };
+            let renderer = Renderer::new(&render_state.device, format);
+            render_state.renderer.write().callback_resources.insert(renderer);
+            Ok(Box::new(ViewerApp::new(options, &mut report)))
+        }),
     );
     result.map_err(|e| ViewerError::Window(e.to_string()))?;
     Ok(report)
@@ -71,7 +90,7 @@ struct OpenFile {
     home: Camera,
     /// The last scene built, with the frame and overlays it was built for (replaying
     /// a paused frame or orbiting does not rebuild it).
-    cached: Option<(usize, Overlays, Scene)>,
+    cached: Option<(usize, Overlays, Arc<Scene>)>,
 }
 
 impl OpenFile {
@@ -88,12 +107,16 @@ impl OpenFile {
         })
     }
 
-    fn scene(&mut self, frame: usize, overlays: &Overlays) -> &Scene {
+    fn scene(&mut self, frame: usize, overlays: &Overlays) -> Arc<Scene> {
         let frame = frame.min(self.inputs.sequence().num_frames() - 1);
-        if !matches!(&self.cached, Some((f, o, _)) if *f == frame && o == overlays) {
-            self.cached = Some((frame, *overlays, scene(&self.inputs, frame, overlays)));
+        match &self.cached {
+            Some((f, o, scene)) if *f == frame && o == overlays => scene.clone(),
+            _ => {
+                let built = Arc::new(scene(&self.inputs, frame, overlays));
+                self.cached = Some((frame, *overlays, built.clone()));
+                built
+            }
         }
-        &self.cached.as_ref().expect("just built").2
     }
 
     fn name(&self) -> String {
@@ -116,11 +139,46 @@ enum Command {
     Dismiss(usize),
 }
 
-/// The GPU side: the renderer, its target, and the target registered as an egui texture.
-struct Gpu {
-    renderer: Renderer,
-    target: RenderTarget,
-    texture: eframe::egui::TextureId,
+/// One frame's 3D views (scene, camera, viewport in window pixels), for egui's paint
+/// callback: prepared (uploaded) before egui's pass, painted inside it.
+struct ViewsCallback(Vec<(Arc<Scene>, Camera, [u32; 4])>);
+
+impl eframe::egui_wgpu::CallbackTrait for ViewsCallback {
+    fn prepare(
+        &self,
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        _screen: &eframe::egui_wgpu::ScreenDescriptor,
+        _encoder: &mut wgpu::CommandEncoder,
+        resources: &mut eframe::egui_wgpu::CallbackResources,
+    ) -> Vec<wgpu::CommandBuffer> {
+        if let Some(renderer) = resources.get_mut::<Renderer>() {
+            let views: Vec<View<'_>> = self
+                .0
+                .iter()
+                .map(|(scene, camera, viewport)| View {
+                    scene,
+                    camera,
+                    viewport: *viewport,
+                })
+                .collect();
+            renderer.prepare(device, queue, &views);
+        }
+        Vec::new()
+    }
+
+    fn paint(
+        &self,
+        info: eframe::egui::PaintCallbackInfo,
+        pass: &mut wgpu::RenderPass<'static>,
+        resources: &eframe::egui_wgpu::CallbackResources,
+    ) {
+        if let Some(renderer) = resources.get::<Renderer>() {
+            let clip = info.clip_rect_in_pixels();
+            let clip = [clip.left_px, clip.top_px, clip.width_px, clip.height_px].map(|v| v.max(0) as u32);
+            renderer.paint(pass, clip);
+        }
+    }
 }
 
 struct ViewerApp<'a> {
@@ -128,7 +186,6 @@ struct ViewerApp<'a> {
     state: ViewState,
     messages: Vec<String>,
     hand_model: HandModel,
-    gpu: Option<Gpu>,
     quit_after_frames: Option<u64>,
     report: &'a mut WindowReport,
 }
@@ -143,7 +200,6 @@ impl<'a> ViewerApp<'a> {
             ),
             messages: Vec::new(),
             hand_model: options.hand_model,
-            gpu: None,
             quit_after_frames: options.quit_after_frames,
             report,
         };
@@ -223,62 +279,24 @@ impl<'a> ViewerApp<'a> {
         }
     }
 
-    /// Draws the shown files into the GPU target sized to `size_px` and returns the
-    /// egui texture that holds the picture, with each column's rectangle (pixels).
-    fn render(
-        &mut self,
-        render_state: &eframe::egui_wgpu::RenderState,
-        size_px: [u32; 2],
-    ) -> (eframe::egui::TextureId, Vec<(String, [u32; 4])>) {
-        let device = &render_state.device;
-        let gpu = self.gpu.get_or_insert_with(|| {
-            let renderer = Renderer::new(device, samples_for(&render_state.adapter.get_info()));
-            let target = RenderTarget::new(device, &renderer, size_px);
-            let texture =
-                render_state
-                    .renderer
-                    .write()
-                    .register_native_texture(device, target.view(), wgpu::FilterMode::Nearest);
-            Gpu {
-                renderer,
-                target,
-                texture,
-            }
-        });
-        if gpu.target.size() != size_px {
-            gpu.target = RenderTarget::new(device, &gpu.renderer, size_px);
-            render_state.renderer.write().update_egui_texture_from_wgpu_texture(
-                device,
-                gpu.target.view(),
-                wgpu::FilterMode::Nearest,
-                gpu.texture,
-            );
-        }
+    /// The shown files' views for the window rectangle `rect_px` (x, y, width, height
+    /// in window pixels), with each file's name.
+    fn views(&mut self, rect_px: [u32; 4]) -> (ViewsCallback, Vec<(String, [u32; 4])>) {
         let shown: Vec<usize> = match self.state.layout {
             Layout::Single => vec![self.state.selected],
             Layout::SideBySide => (0..self.files.len()).collect(),
         };
-        let (frame, overlays) = (self.state.frame(), self.state.overlays);
-        for &i in &shown {
-            self.files[i].scene(frame, &overlays);
+        let (frame, overlays, camera) = (self.state.frame(), self.state.overlays, self.state.camera);
+        let [x, y, w, h] = rect_px;
+        let mut views = Vec::with_capacity(shown.len());
+        let mut names = Vec::with_capacity(shown.len());
+        for (&i, [cx, cy, cw, ch]) in shown.iter().zip(side_by_side([w, h], shown.len())) {
+            let viewport = [x + cx, y + cy, cw, ch];
+            let camera = camera.fitted(cw as f32 / ch.max(1) as f32);
+            views.push((self.files[i].scene(frame, &overlays), camera, viewport));
+            names.push((self.files[i].name(), viewport));
         }
-        let viewports = side_by_side(size_px, shown.len());
-        let columns: Vec<(String, [u32; 4])> = shown
-            .iter()
-            .zip(&viewports)
-            .map(|(&i, v)| (self.files[i].name(), *v))
-            .collect();
-        let views: Vec<View<'_>> = shown
-            .iter()
-            .zip(viewports)
-            .map(|(&i, viewport)| View {
-                scene: &self.files[i].cached.as_ref().expect("built above").2,
-                camera: &self.state.camera,
-                viewport,
-            })
-            .collect();
-        gpu.renderer.render(device, &render_state.queue, &gpu.target, &views);
-        (gpu.texture, columns)
+        (ViewsCallback(views), names)
     }
 }
 
@@ -300,19 +318,16 @@ impl eframe::App for ViewerApp<'_> {
             eframe::egui::CentralPanel::default().show(ui, |ui| {
                 let rect = ui.available_rect_before_wrap();
                 let ppp = ctx.pixels_per_point();
-                let size_px = [
-                    (rect.width() * ppp).round() as u32,
-                    (rect.height() * ppp).round() as u32,
-                ];
-                match frame.wgpu_render_state() {
-                    Some(rs) if size_px[0] > 0 && size_px[1] > 0 => {
-                        let (texture, columns) = self.render(rs, size_px);
-                        ui::viewport_ui(ui, rect, texture, &columns, ppp, &mut commands);
-                    }
-                    Some(_) => {}
-                    None => {
-                        ui.label("This window has no wgpu renderer.");
-                    }
+                // Window pixels, rounded as egui rounds the callback's viewport.
+                let [x0, y0, x1, y1] =
+                    [rect.min.x, rect.min.y, rect.max.x, rect.max.y].map(|v| (v * ppp).round().max(0.0) as u32);
+                if frame.wgpu_render_state().is_none() {
+                    ui.label("This window has no wgpu renderer.");
+                } else if x1 > x0 && y1 > y0 {
+                    let (callback, columns) = self.views([x0, y0, x1 - x0, y1 - y0]);
+                    ui.painter()
+                        .add(eframe::egui_wgpu::Callback::new_paint_callback(rect, callback));
+                    ui::viewport_ui(ui, rect, &columns, ppp, &mut commands);
                 }
             });
         }

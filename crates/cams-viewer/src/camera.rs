@@ -34,6 +34,16 @@ impl Camera {
         }
     }
 
+    /// This camera backed off so that what fits at aspect 1 also fits a narrower
+    /// viewport (`aspect` = width / height below 1, e.g. side-by-side columns).
+    pub fn fitted(&self, aspect: f32) -> Self {
+        let half_fov_x = ((0.5 * FOV_Y).tan() * aspect.clamp(1e-3, 1.0)).atan();
+        Self {
+            distance: self.distance * (0.5 * FOV_Y).sin() / half_fov_x.sin(),
+            ..*self
+        }
+    }
+
     /// The camera's position, world.
     pub fn eye(&self) -> Vec3 {
         let (sy, cy) = self.yaw.sin_cos();
@@ -121,6 +131,21 @@ mod tests {
         let p = cam.view_projection(1.0).project_point3(before);
         assert!((p.x - 0.2).abs() < 1e-3 && p.y.abs() < 1e-3, "{p}");
         assert!(m.project_point3(before).x.abs() < 1e-5);
+    }
+
+    #[test]
+    fn a_fitted_camera_keeps_the_framed_box_inside_a_narrow_viewport() {
+        let (lo, hi) = (Vec3::new(-0.3, 0.0, -0.1), Vec3::new(0.3, 0.1, 0.1));
+        let cam = Camera::framing(lo, hi);
+        assert_eq!(cam.fitted(1.5), cam);
+        let m = cam.fitted(0.4).view_projection(0.4);
+        for x in [lo.x, hi.x] {
+            let p = m.project_point3(Vec3::new(x, 0.05, 0.0));
+            assert!(p.x.abs() < 0.95, "{p}");
+        }
+        // Without backing off, the box's ends fall outside.
+        let p = cam.view_projection(0.4).project_point3(Vec3::new(hi.x, 0.05, 0.0));
+        assert!(p.x.abs() > 1.0, "{p}");
     }
 
     #[test]

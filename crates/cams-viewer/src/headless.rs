@@ -3,7 +3,7 @@
 
 use crate::ViewerError;
 use crate::camera::Camera;
-use crate::render::{RenderTarget, Renderer, View, samples_for};
+use crate::render::{COLOR_FORMAT, DEPTH_FORMAT, PassFormat, RenderTarget, Renderer, View};
 use crate::scene::{Overlays, SceneInputs, scene};
 
 /// A device with the renderer, for screenshots and benchmarks.
@@ -18,9 +18,8 @@ pub struct Headless {
 impl Headless {
     /// Opens the first adapter wgpu finds (`WGPU_BACKEND` and friends pick one; on a
     /// machine without a GPU, Mesa's lavapipe through Vulkan works), rendering with
-    /// `samples` per pixel, or with what the window would use ([`samples_for`]) when
-    /// `None`.
-    pub fn new(samples: Option<u32>) -> Result<Self, ViewerError> {
+    /// `samples` per pixel (1 as the window, or 4).
+    pub fn new(samples: u32) -> Result<Self, ViewerError> {
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
         let adapter =
             pollster::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions::default())).map_err(|e| {
@@ -34,7 +33,12 @@ impl Headless {
             ..Default::default()
         }))
         .map_err(|e| ViewerError::Gpu(format!("{}: {e}", adapter.get_info().name)))?;
-        let renderer = Renderer::new(&device, samples.unwrap_or_else(|| samples_for(&adapter.get_info())));
+        let format = PassFormat {
+            color: COLOR_FORMAT,
+            depth: DEPTH_FORMAT,
+            samples,
+        };
+        let renderer = Renderer::new(&device, format);
         Ok(Self {
             adapter: adapter.get_info(),
             device,
@@ -95,14 +99,15 @@ pub fn screenshot(
         .iter()
         .map(|i| scene(i, options.frame, &options.overlays))
         .collect();
+    let viewports = side_by_side(options.size, inputs.len());
     let cameras: Vec<Camera> = inputs
         .iter()
-        .map(|i| {
+        .zip(&viewports)
+        .map(|(i, [_, _, w, h])| {
             let (lo, hi) = i.object_bounds();
-            Camera::framing(lo, hi)
+            Camera::framing(lo, hi).fitted(*w as f32 / *h as f32)
         })
         .collect();
-    let viewports = side_by_side(options.size, inputs.len());
     let views: Vec<View<'_>> = scenes
         .iter()
         .zip(&cameras)

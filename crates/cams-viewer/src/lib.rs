@@ -9,8 +9,9 @@
 //! - [`ViewState`] is the state (file, frame, playback, overlays, camera); it changes
 //!   only through [`ViewState::apply`] of a [`ViewCommand`], which the window's `*_ui`
 //!   functions emit.
-//! - [`Renderer`] draws scenes with wgpu into a [`RenderTarget`]; the window shows that
-//!   texture and [`Headless`] reads it back for a screenshot, so both paths share it.
+//! - [`Renderer`] draws scenes with wgpu: into the window's pass through egui's paint
+//!   callback, or into a [`RenderTarget`] that [`Headless`] reads back for a
+//!   screenshot, so both paths share it.
 //!
 //! ```no_run
 //! use cams_core::hand::HandModel;
@@ -18,7 +19,7 @@
 //!
 //! let sequence = cams_io::read_sequence_glb("result.glb".as_ref())?;
 //! let inputs = SceneInputs::new(sequence, &HandModel::open())?;
-//! let mut gpu = Headless::new(Some(4))?;
+//! let mut gpu = Headless::new(4)?;
 //! let options = ScreenshotOptions { frame: 10, size: [1280, 720], overlays: Overlays::default() };
 //! let picture = screenshot(&mut gpu, &[inputs], &options)?;
 //! std::fs::write("out.png", cams_viewer::encode_png(&picture)?)?;
@@ -36,7 +37,7 @@ pub use app::{WindowOptions, run_window};
 pub use camera::Camera;
 pub use headless::{Headless, ScreenshotOptions, encode_png, screenshot, side_by_side};
 pub use image::RgbaImage;
-pub use render::{COLOR_FORMAT, RenderTarget, Renderer, View, samples_for};
+pub use render::{COLOR_FORMAT, DEPTH_FORMAT, PassFormat, RenderTarget, Renderer, View};
 pub use scene::{
     CONTACT_DISTANCE_M, FrameSeries, Layer, MeshKind, Overlay, Overlays, PENETRATION_DEPTH_M, PlanContact, Scene,
     SceneInputs, SceneLine, SceneMesh, SceneVertex, VertexContact, colors, contact_color, scene,

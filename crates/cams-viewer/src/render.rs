@@ -1,27 +1,25 @@
-//! The renderer: draws [`Scene`]s with wgpu into a [`RenderTarget`] (4x multisampled,
-//! resolved into a texture that is read back for a screenshot or shown by the window).
-//! It knows wgpu and the scene, nothing of egui. Multisampling is 4x where a GPU makes
-//! it cheap and off on a software rasterizer, where it costs 4 to 5 times the frame
-//! (lavapipe at 1280x720: about 9 ms a frame without, 37 ms with).
+//! The renderer: draws [`Scene`]s with wgpu. It knows wgpu and the scene, nothing of
+//! egui: [`Renderer::prepare`] uploads the views, [`Renderer::paint`] records them into
+//! a render pass, which is either its own on a [`RenderTarget`] (screenshots, read back)
+//! or the window's, from egui's paint callback (so the window shows the 3D without
+//! sampling a texture, which costs a software rasterizer as much as drawing it).
 //!
-//! A frame is two passes over every view: the world layer (meshes and the grid, depth
-//! tested), then, with the depth cleared, the overlay layer, so a skeleton inside the
-//! hand still shows.
+//! Each view is drawn in two layers in one pass: the world (background, meshes, grid)
+//! in the depth range 0.5..1, then the overlays in 0..0.5, so a skeleton inside the
+//! hand shows over it while overlays still hide each other.
+//!
+//! Multisampling costs a software rasterizer 4 to 5 times the frame (lavapipe at
+//! 1280x720: about 9 ms a frame without, 37 ms with), so the window (whose pass egui
+//! owns) draws one sample and screenshots, made once, draw 4.
 
 use crate::camera::Camera;
 use crate::scene::{Layer, MeshKind, Scene};
 use bytemuck::{Pod, Zeroable};
 
-/// The colour format of a target: 8-bit sRGB, what PNGs and egui textures hold.
+/// The colour format of a [`RenderTarget`]: 8-bit sRGB, what PNGs hold.
 pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
-const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
-/// The background, linear RGB (a light grey-blue).
-const BACKGROUND: wgpu::Color = wgpu::Color {
-    r: 0.78,
-    g: 0.80,
-    b: 0.84,
-    a: 1.0,
-};
+/// The depth format of a [`RenderTarget`], and what the window asks eframe for.
+pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
 /// Uniform slots are this far apart (the largest dynamic-offset alignment wgpu allows).
 const UNIFORM_STRIDE: u64 = 256;
 
@@ -38,6 +36,19 @@ struct GpuVertex {
 struct ViewUniform {
     view_projection: [[f32; 4]; 4],
     eye: [f32; 4],
+    /// x: 1 when the target is not sRGB, so the shader encodes its output.
+    output: [f32; 4],
+}
+
+/// The formats of the pass a [`Renderer`] draws into.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PassFormat {
+    /// Colour.
+    pub color: wgpu::TextureFormat,
+    /// Depth.
+    pub depth: wgpu::TextureFormat,
+    /// Samples per pixel.
+    pub samples: u32,
 }
 
 /// One sequence's scene to draw into a rectangle of the target.
@@ -51,7 +62,8 @@ pub struct View<'a> {
     pub viewport: [u32; 4],
 }
 
-/// A colour texture (with its multisampled and depth companions) to render into.
+/// A colour texture (with its multisampled and depth companions) to render into and
+/// read back.
 pub struct RenderTarget {
     size: [u32; 2],
     /// The multisampled colour, resolved into `resolved` (none at one sample).
@@ -61,19 +73,10 @@ pub struct RenderTarget {
     resolved_view: wgpu::TextureView,
 }
 
-/// The sample count for an adapter: 4, or 1 on a CPU (software) adapter.
-pub fn samples_for(adapter: &wgpu::AdapterInfo) -> u32 {
-    if adapter.device_type == wgpu::DeviceType::Cpu {
-        1
-    } else {
-        4
-    }
-}
-
 impl RenderTarget {
     /// A target of `size` pixels (at least 1 x 1) for `renderer`.
     pub fn new(device: &wgpu::Device, renderer: &Renderer, size: [u32; 2]) -> Self {
-        let samples = renderer.samples;
+        let samples = renderer.format.samples;
         let size = [size[0].max(1), size[1].max(1)];
         let extent = wgpu::Extent3d {
             width: size[0],
@@ -96,7 +99,7 @@ impl RenderTarget {
             texture(
                 "cams msaa",
                 samples,
-                COLOR_FORMAT,
+                renderer.format.color,
                 wgpu::TextureUsages::RENDER_ATTACHMENT,
             )
             .create_view(&Default::default())
@@ -104,16 +107,14 @@ impl RenderTarget {
         let depth = texture(
             "cams depth",
             samples,
-            DEPTH_FORMAT,
+            renderer.format.depth,
             wgpu::TextureUsages::RENDER_ATTACHMENT,
         );
         let resolved = texture(
             "cams colour",
             1,
-            COLOR_FORMAT,
-            wgpu::TextureUsages::RENDER_ATTACHMENT
-                | wgpu::TextureUsages::TEXTURE_BINDING
-                | wgpu::TextureUsages::COPY_SRC,
+            renderer.format.color,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
         );
         Self {
             size,
@@ -127,11 +128,6 @@ impl RenderTarget {
     /// Width and height, pixels.
     pub fn size(&self) -> [u32; 2] {
         self.size
-    }
-
-    /// The resolved colour texture's view (what a window shows).
-    pub fn view(&self) -> &wgpu::TextureView {
-        &self.resolved_view
     }
 
     /// Copies the colour out: RGBA8 (sRGB), rows top to bottom, no padding. Waits for
@@ -229,9 +225,14 @@ struct ViewRanges {
     lines: [std::ops::Range<u32>; 2],
 }
 
-/// The pipelines and buffers; one per device.
+/// The layers' depth ranges: overlays in front of the whole world, depth-tested among
+/// themselves.
+const LAYER_DEPTHS: [(f32, f32); 2] = [(0.5, 1.0), (0.0, 0.5)];
+
+/// The pipelines and buffers for one pass format on one device.
 pub struct Renderer {
-    samples: u32,
+    format: PassFormat,
+    background_pipeline: wgpu::RenderPipeline,
     mesh_pipeline: wgpu::RenderPipeline,
     line_pipeline: wgpu::RenderPipeline,
     uniform_layout: wgpu::BindGroupLayout,
@@ -240,12 +241,12 @@ pub struct Renderer {
     bind_group: wgpu::BindGroup,
     vertices: GrowBuffer,
     indices: GrowBuffer,
+    prepared: Vec<ViewRanges>,
 }
 
 impl Renderer {
-    /// The pipelines for [`RenderTarget`]s on `device` with `samples` per pixel (1 or
-    /// 4; see [`samples_for`]).
-    pub fn new(device: &wgpu::Device, samples: u32) -> Self {
+    /// The pipelines for passes of `format` on `device`.
+    pub fn new(device: &wgpu::Device, format: PassFormat) -> Self {
         let shader = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("cams shader"),
             source: wgpu::ShaderSource::Wgsl(include_str!("shader.wgsl").into()),
@@ -269,19 +270,20 @@ impl Renderer {
             immediate_size: 0,
         });
         let attributes = wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x4];
-        let pipeline = |topology, fragment: &str| {
+        let vertex_layout = [Some(wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<GpuVertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &attributes,
+        })];
+        let pipeline = |topology, vertex: &str, fragment: &str, compare| {
             device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some(fragment),
                 layout: Some(&layout),
                 vertex: wgpu::VertexState {
                     module: &shader,
-                    entry_point: Some("vs_main"),
+                    entry_point: Some(vertex),
                     compilation_options: Default::default(),
-                    buffers: &[Some(wgpu::VertexBufferLayout {
-                        array_stride: std::mem::size_of::<GpuVertex>() as u64,
-                        step_mode: wgpu::VertexStepMode::Vertex,
-                        attributes: &attributes,
-                    })],
+                    buffers: if vertex == "vs_main" { &vertex_layout } else { &[] },
                 },
                 primitive: wgpu::PrimitiveState {
                     topology,
@@ -290,14 +292,14 @@ impl Renderer {
                     ..Default::default()
                 },
                 depth_stencil: Some(wgpu::DepthStencilState {
-                    format: DEPTH_FORMAT,
+                    format: format.depth,
                     depth_write_enabled: Some(true),
-                    depth_compare: Some(wgpu::CompareFunction::LessEqual),
+                    depth_compare: Some(compare),
                     stencil: Default::default(),
                     bias: Default::default(),
                 }),
                 multisample: wgpu::MultisampleState {
-                    count: samples,
+                    count: format.samples,
                     ..Default::default()
                 },
                 fragment: Some(wgpu::FragmentState {
@@ -305,7 +307,7 @@ impl Renderer {
                     entry_point: Some(fragment),
                     compilation_options: Default::default(),
                     targets: &[Some(wgpu::ColorTargetState {
-                        format: COLOR_FORMAT,
+                        format: format.color,
                         blend: None,
                         write_mask: wgpu::ColorWrites::ALL,
                     })],
@@ -314,11 +316,22 @@ impl Renderer {
                 cache: None,
             })
         };
-        let mesh_pipeline = pipeline(wgpu::PrimitiveTopology::TriangleList, "fs_mesh");
-        let line_pipeline = pipeline(wgpu::PrimitiveTopology::LineList, "fs_line");
+        let triangles = wgpu::PrimitiveTopology::TriangleList;
+        let less_equal = wgpu::CompareFunction::LessEqual;
+        // The background also resets the depth under the view (the window's pass holds
+        // whatever egui left there).
+        let background_pipeline = pipeline(
+            triangles,
+            "vs_background",
+            "fs_background",
+            wgpu::CompareFunction::Always,
+        );
+        let mesh_pipeline = pipeline(triangles, "vs_main", "fs_mesh", less_equal);
+        let line_pipeline = pipeline(wgpu::PrimitiveTopology::LineList, "vs_main", "fs_line", less_equal);
         let (uniforms, bind_group) = Self::uniform_slots(device, &uniform_layout, 4);
         Self {
-            samples,
+            format,
+            background_pipeline,
             mesh_pipeline,
             line_pipeline,
             uniforms,
@@ -327,7 +340,13 @@ impl Renderer {
             uniform_layout,
             vertices: GrowBuffer::new(device, wgpu::BufferUsages::VERTEX),
             indices: GrowBuffer::new(device, wgpu::BufferUsages::INDEX),
+            prepared: Vec::new(),
         }
+    }
+
+    /// The pass format this renderer draws into.
+    pub fn format(&self) -> PassFormat {
+        self.format
     }
 
     fn uniform_slots(
@@ -356,16 +375,17 @@ impl Renderer {
         (buffer, bind_group)
     }
 
-    /// Draws the views into `target` (clearing it first) and submits the work.
-    pub fn render(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, target: &RenderTarget, views: &[View<'_>]) {
+    /// Uploads the views for the next [`Renderer::paint`].
+    pub fn prepare(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, views: &[View<'_>]) {
         if views.len() as u64 > self.uniform_slots {
             self.uniform_slots = (views.len() as u64).next_power_of_two();
             (self.uniforms, self.bind_group) = Self::uniform_slots(device, &self.uniform_layout, self.uniform_slots);
         }
+        let encode_srgb = if self.format.color.is_srgb() { 0.0 } else { 1.0 };
         let mut vertices: Vec<GpuVertex> = Vec::new();
         let mut indices: Vec<u32> = Vec::new();
         let mut uniform_bytes = vec![0u8; views.len() * UNIFORM_STRIDE as usize];
-        let mut ranges = Vec::with_capacity(views.len());
+        self.prepared.clear();
         for (i, view) in views.iter().enumerate() {
             let [_, _, w, h] = view.viewport;
             let uniform = ViewUniform {
@@ -374,6 +394,7 @@ impl Renderer {
                     .view_projection(w as f32 / h.max(1) as f32)
                     .to_cols_array_2d(),
                 eye: view.camera.eye().extend(1.0).to_array(),
+                output: [encode_srgb, 0.0, 0.0, 0.0],
             };
             uniform_bytes[i * UNIFORM_STRIDE as usize..][..std::mem::size_of::<ViewUniform>()]
                 .copy_from_slice(bytemuck::bytes_of(&uniform));
@@ -403,7 +424,7 @@ impl Renderer {
                 }
                 lines[slot] = start..vertices.len() as u32;
             }
-            ranges.push(ViewRanges {
+            self.prepared.push(ViewRanges {
                 viewport: view.viewport,
                 triangles,
                 lines,
@@ -412,20 +433,54 @@ impl Renderer {
         queue.write_buffer(&self.uniforms, 0, &uniform_bytes);
         self.vertices.write(device, queue, bytemuck::cast_slice(&vertices));
         self.indices.write(device, queue, bytemuck::cast_slice(&indices));
+    }
 
+    /// Records the prepared views into a pass of [`Renderer::format`], each cut to its
+    /// viewport and to `clip` (x, y, width, height in the pass's pixels).
+    pub fn paint(&self, pass: &mut wgpu::RenderPass<'_>, clip: [u32; 4]) {
+        pass.set_vertex_buffer(0, self.vertices.buffer.slice(..));
+        pass.set_index_buffer(self.indices.buffer.slice(..), wgpu::IndexFormat::Uint32);
+        for (i, r) in self.prepared.iter().enumerate() {
+            let Some([sx, sy, sw, sh]) = intersect(r.viewport, clip) else {
+                continue;
+            };
+            pass.set_scissor_rect(sx, sy, sw, sh);
+            pass.set_bind_group(0, &self.bind_group, &[(i as u64 * UNIFORM_STRIDE) as u32]);
+            let [x, y, w, h] = r.viewport.map(|v| v as f32);
+            for (slot, (near, far)) in LAYER_DEPTHS.into_iter().enumerate() {
+                pass.set_viewport(x, y, w, h, near, far);
+                if slot == 0 {
+                    pass.set_pipeline(&self.background_pipeline);
+                    pass.draw(0..3, 0..1);
+                }
+                if !r.triangles[slot].is_empty() {
+                    pass.set_pipeline(&self.mesh_pipeline);
+                    pass.draw_indexed(r.triangles[slot].clone(), 0, 0..1);
+                }
+                if !r.lines[slot].is_empty() {
+                    pass.set_pipeline(&self.line_pipeline);
+                    pass.draw(r.lines[slot].clone(), 0..1);
+                }
+            }
+        }
+    }
+
+    /// Draws the views into `target` and submits the work.
+    pub fn render(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, target: &RenderTarget, views: &[View<'_>]) {
+        self.prepare(device, queue, views);
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor {
             label: Some("cams frame"),
         });
-        for (slot, clear_color) in [(0, Some(BACKGROUND)), (1, None)] {
+        {
             let mut pass = encoder.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some(if slot == 0 { "cams world" } else { "cams overlay" }),
+                label: Some("cams"),
                 color_attachments: &[Some(wgpu::RenderPassColorAttachment {
                     view: target.msaa.as_ref().unwrap_or(&target.resolved_view),
                     depth_slice: None,
-                    // Resolve once, after the overlays.
-                    resolve_target: target.msaa.as_ref().and((slot == 1).then_some(&target.resolved_view)),
+                    resolve_target: target.msaa.as_ref().map(|_| &target.resolved_view),
                     ops: wgpu::Operations {
-                        load: clear_color.map_or(wgpu::LoadOp::Load, wgpu::LoadOp::Clear),
+                        // Every view paints its own background; the clear covers the rest.
+                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
                         store: wgpu::StoreOp::Store,
                     },
                 })],
@@ -441,25 +496,8 @@ impl Renderer {
                 occlusion_query_set: None,
                 multiview_mask: None,
             });
-            pass.set_vertex_buffer(0, self.vertices.buffer.slice(..));
-            pass.set_index_buffer(self.indices.buffer.slice(..), wgpu::IndexFormat::Uint32);
-            for (i, r) in ranges.iter().enumerate() {
-                let [x, y, w, h] = clamp_viewport(r.viewport, target.size);
-                if w == 0 || h == 0 {
-                    continue;
-                }
-                pass.set_viewport(x as f32, y as f32, w as f32, h as f32, 0.0, 1.0);
-                pass.set_scissor_rect(x, y, w, h);
-                pass.set_bind_group(0, &self.bind_group, &[(i as u64 * UNIFORM_STRIDE) as u32]);
-                if !r.triangles[slot].is_empty() {
-                    pass.set_pipeline(&self.mesh_pipeline);
-                    pass.draw_indexed(r.triangles[slot].clone(), 0, 0..1);
-                }
-                if !r.lines[slot].is_empty() {
-                    pass.set_pipeline(&self.line_pipeline);
-                    pass.draw(r.lines[slot].clone(), 0..1);
-                }
-            }
+            let [w, h] = target.size;
+            self.paint(&mut pass, [0, 0, w, h]);
         }
         queue.submit([encoder.finish()]);
     }
@@ -473,9 +511,23 @@ fn layer_of(kind: MeshKind) -> Layer {
     }
 }
 
-/// A viewport cut to the target (wgpu refuses viewports outside it).
-fn clamp_viewport([x, y, w, h]: [u32; 4], [tw, th]: [u32; 2]) -> [u32; 4] {
-    let x = x.min(tw);
-    let y = y.min(th);
-    [x, y, w.min(tw - x), h.min(th - y)]
+/// The overlap of two rectangles (x, y, width, height), if not empty.
+fn intersect(a: [u32; 4], b: [u32; 4]) -> Option<[u32; 4]> {
+    let x0 = a[0].max(b[0]);
+    let y0 = a[1].max(b[1]);
+    let x1 = (a[0] + a[2]).min(b[0] + b[2]);
+    let y1 = (a[1] + a[3]).min(b[1] + b[3]);
+    (x1 > x0 && y1 > y0).then(|| [x0, y0, x1 - x0, y1 - y0])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rectangles_intersect_or_not() {
+        assert_eq!(intersect([0, 0, 10, 10], [5, 5, 10, 10]), Some([5, 5, 5, 5]));
+        assert_eq!(intersect([0, 0, 10, 10], [10, 0, 5, 5]), None);
+        assert_eq!(intersect([2, 3, 4, 5], [0, 0, 100, 100]), Some([2, 3, 4, 5]));
+    }
 }

@@ -64,7 +64,7 @@ pub mod colors {
 pub struct Overlays {
     /// The ground grid on y = 0.
     pub grid: bool,
-    /// The 21 keypoints joined into a skeleton.
+    /// The 21 keypoints (of the posed hand) joined into a skeleton.
     pub skeleton: bool,
     /// Hand vertices touching the object in green, penetrating in red by depth.
     pub contacts: bool,
@@ -548,7 +548,8 @@ pub fn scene(inputs: &SceneInputs, frame: usize, overlays: &Overlays) -> Scene {
         grid_lines(lo, hi, &mut lines);
     }
     if overlays.skeleton {
-        let keypoints = &seq.keypoints[frame];
+        // Posed with the mesh drawn, so the two always agree.
+        let keypoints = posed.keypoints();
         markers.add(keypoints[0].as_vec3(), 0.004, colors::WRIST);
         for finger in 0..5 {
             let color = colors::FINGERS[finger];

@@ -3,6 +3,9 @@
 struct View {
     view_projection: mat4x4<f32>,
     eye: vec4<f32>,
+    // x = 1: the target is not sRGB (the window's surface may not be), so colours are
+    // encoded here.
+    output: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> view: View;
@@ -30,6 +33,26 @@ fn vs_main(v: VertexIn) -> VertexOut {
     return out;
 }
 
+/// Linear to sRGB when the target does not do it.
+fn encode(linear: vec3<f32>) -> vec3<f32> {
+    let c = clamp(linear, vec3<f32>(0.0), vec3<f32>(1.0));
+    let srgb = select(1.055 * pow(c, vec3<f32>(1.0 / 2.4)) - 0.055, 12.92 * c, c <= vec3<f32>(0.0031308));
+    return select(linear, srgb, view.output.x > 0.5);
+}
+
+// The background: one triangle over the viewport, at the far plane.
+@vertex
+fn vs_background(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> {
+    let uv = vec2<f32>(f32((i << 1u) & 2u), f32(i & 2u));
+    return vec4<f32>(uv * 2.0 - 1.0, 1.0, 1.0);
+}
+
+@fragment
+fn fs_background() -> @location(0) vec4<f32> {
+    // A light grey-blue, linear.
+    return vec4<f32>(encode(vec3<f32>(0.78, 0.80, 0.84)), 1.0);
+}
+
 @fragment
 fn fs_mesh(in: VertexOut) -> @location(0) vec4<f32> {
     // A zero normal asks for flat shading; derivatives must be taken in uniform control
@@ -50,10 +73,10 @@ fn fs_mesh(in: VertexOut) -> @location(0) vec4<f32> {
     let diffuse = 0.55 * max(dot(n, key), 0.0) + 0.2 * max(dot(n, fill), 0.0) + 0.15 * max(dot(n, to_eye), 0.0);
     let half_vector = normalize(key + to_eye);
     let specular = 0.12 * pow(max(dot(n, half_vector), 0.0), 32.0);
-    return vec4<f32>(in.color.rgb * (ambient + diffuse) + vec3<f32>(specular), in.color.a);
+    return vec4<f32>(encode(in.color.rgb * (ambient + diffuse) + vec3<f32>(specular)), in.color.a);
 }
 
 @fragment
 fn fs_line(in: VertexOut) -> @location(0) vec4<f32> {
-    return in.color;
+    return vec4<f32>(encode(in.color.rgb), in.color.a);
 }

@@ -54,7 +54,7 @@ pub fn run(global: &GlobalArgs, args: &ViewArgs) -> anyhow::Result<ExitCode> {
         return Err(InputError(format!("--frame {frame}: the sequence has frames 0 to {}", frames - 1)).into());
     }
     // Pictures are made once: 4x multisampling even on a software rasterizer.
-    let mut gpu = Headless::new(Some(4))?;
+    let mut gpu = Headless::new(4)?;
     let options = ScreenshotOptions {
         frame,
         size: args.size,

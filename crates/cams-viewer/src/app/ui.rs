@@ -348,7 +348,7 @@ fn plot(ui: &mut egui::Ui, title: &str, values: &[f64], frame: usize, out: &mut 
         .allow_boxed_zoom(false)
         .include_y(0.0)
         .show(ui, |p| {
-            p.line(Line::new(title, points));
+            p.line(Line::new(title, points).color(Color32::from_rgb(90, 160, 255)));
             p.vline(VLine::new("frame", frame as f64).color(Color32::from_rgb(255, 80, 80)));
             p.pointer_coordinate()
         });
@@ -359,22 +359,19 @@ fn plot(ui: &mut egui::Ui, title: &str, values: &[f64], frame: usize, out: &mut 
     }
 }
 
-/// The rendered picture, a name over each column, and the camera's pointer controls.
+/// A name over each column of the 3D views, and the camera's pointer controls.
 pub(super) fn viewport_ui(
     ui: &mut egui::Ui,
     rect: Rect,
-    texture: egui::TextureId,
     columns: &[(String, [u32; 4])],
     pixels_per_point: f32,
     out: &mut Vec<Command>,
 ) {
     let response = ui.allocate_rect(rect, Sense::click_and_drag());
-    let painter = ui.painter_at(rect);
-    let uv = Rect::from_min_max(Pos2::ZERO, Pos2::new(1.0, 1.0));
-    painter.image(texture, rect, uv, Color32::WHITE);
     if columns.len() > 1 {
-        for (name, [x, ..]) in columns {
-            let at = rect.left_top() + Vec2::new(*x as f32 / pixels_per_point + 8.0, 6.0);
+        let painter = ui.painter_at(rect);
+        for (name, [x, y, ..]) in columns {
+            let at = Pos2::new(*x as f32, *y as f32) / pixels_per_point + Vec2::new(8.0, 6.0);
             painter.text(at, Align2::LEFT_TOP, name, FontId::proportional(14.0), Color32::BLACK);
         }
     }

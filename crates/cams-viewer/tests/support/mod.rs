@@ -59,10 +59,10 @@ pub fn inputs(sequence: ManipulationSequence) -> SceneInputs {
     SceneInputs::new(sequence, &HandModel::open()).unwrap()
 }
 
-/// The headless renderer with `samples` per pixel (`None`: as the window would), or
-/// `None` (after a note) when this machine has no graphics adapter; under
-/// `CAMS_REQUIRE_CROSSCHECKS=1` (CI) it must have one.
-pub fn gpu(samples: Option<u32>) -> Option<Headless> {
+/// The headless renderer with `samples` per pixel, or `None` (after a note) when this
+/// machine has no graphics adapter; under `CAMS_REQUIRE_CROSSCHECKS=1` (CI) it must
+/// have one.
+pub fn gpu(samples: u32) -> Option<Headless> {
     match Headless::new(samples) {
         Ok(gpu) => Some(gpu),
         Err(e) => {
