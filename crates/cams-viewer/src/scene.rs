@@ -705,3 +705,340 @@ impl Markers {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use cams_core::hand::{Hand, HandKind, HandParams};
+    use cams_core::object::{Category, ObjectState};
+
+    use super::*;
+
+    /// A laptop whose lid opens over three frames, with a flat hand posed so that its
+    /// vertex `VERTEX` sits at `at` (world) on every frame.
+    fn laptop_with_hand_vertex_at(at: DVec3) -> ManipulationSequence {
+        let object = cams_shapes::generate(Category::Laptop, 0, &cams_shapes::Overrides::default());
+        let states: Vec<ObjectState> = [0.0, 0.5, 1.0]
+            .map(|angle| ObjectState {
+                world_from_root: Rigid::IDENTITY,
+                joint_values: vec![angle],
+            })
+            .into();
+        let hand = Hand::open();
+        let mut params = HandParams::flat(DVec3::ZERO);
+        params.wrist += at - hand.pose(&params).vertex(VERTEX);
+        let stages = vec![("approach".to_string(), 0), ("open".to_string(), 2)];
+        ManipulationSequence::new(
+            30.0,
+            Some(Category::Laptop),
+            &hand,
+            Vec::new(),
+            vec![params; 3],
+            object,
+            states,
+            stages,
+        )
+        .unwrap()
+    }
+
+    const VERTEX: usize = 100;
+
+    /// The base's top centre (world; the base does not move).
+    fn base_top(seq: &ManipulationSequence) -> DVec3 {
+        let (lo, hi) = seq.object.parts[0].mesh.bounds();
+        DVec3::new(0.5 * (lo.x + hi.x), hi.y, 0.5 * (lo.z + hi.z))
+    }
+
+    fn inputs(seq: ManipulationSequence) -> SceneInputs {
+        SceneInputs::new(seq, &HandModel::open()).unwrap()
+    }
+
+    fn far_away() -> SceneInputs {
+        inputs(laptop_with_hand_vertex_at(DVec3::new(0.0, 1.0, 0.0)))
+    }
+
+    #[test]
+    fn the_hand_and_the_parts_are_drawn_where_the_sequence_puts_them() {
+        let inputs = far_away();
+        let seq = inputs.sequence();
+        for frame in [0, 2] {
+            let s = scene(&inputs, frame, &Overlays::NONE);
+            let hand = s.mesh(MeshKind::Hand).unwrap();
+            let posed = inputs.hand().pose(&seq.hand_params[frame]).vertices();
+            assert_eq!(hand.vertices.len(), posed.len());
+            assert_eq!(hand.triangles, inputs.hand().model().faces());
+            assert!((hand.vertices[7].position - posed[7].as_vec3()).length() < 1e-6);
+            assert!(hand.vertices.iter().all(|v| (v.normal.length() - 1.0).abs() < 1e-3));
+            for (i, pose) in seq.part_poses(frame).iter().enumerate() {
+                let part = s.mesh(MeshKind::Part(i)).unwrap();
+                let expected = pose.transform_point(seq.object.parts[i].mesh.vertices[3]).as_vec3();
+                assert!((part.vertices[3].position - expected).length() < 1e-6);
+                assert_eq!(part.triangles, seq.object.parts[i].mesh.triangles);
+            }
+            assert!(s.lines.is_empty(), "no overlays, no lines");
+            assert_eq!(s.meshes.len(), 1 + seq.object.parts.len());
+        }
+        // The lid moves between frames; the base does not.
+        let (a, b) = (scene(&inputs, 0, &Overlays::NONE), scene(&inputs, 2, &Overlays::NONE));
+        assert_ne!(a.mesh(MeshKind::Part(1)), b.mesh(MeshKind::Part(1)));
+        assert_eq!(a.mesh(MeshKind::Part(0)), b.mesh(MeshKind::Part(0)));
+        assert_eq!(scene(&inputs, 99, &Overlays::NONE), b, "frames clamp to the last");
+    }
+
+    #[test]
+    fn penetrating_vertices_turn_red_and_show_through_only_with_the_overlay() {
+        let seq = laptop_with_hand_vertex_at(DVec3::ZERO);
+        let centre = base_top(&seq) - DVec3::new(0.0, 0.01, 0.0);
+        let inputs = inputs(laptop_with_hand_vertex_at(centre));
+        let on = scene(
+            &inputs,
+            0,
+            &Overlays {
+                contacts: true,
+                ..Overlays::NONE
+            },
+        );
+        let hand = on.mesh(MeshKind::Hand).unwrap();
+        let color = hand.vertices[VERTEX].color;
+        assert!(
+            color[0] > 0.8 && color[1] < 0.3,
+            "a vertex 1 cm deep is deep red: {color:?}"
+        );
+        let xray = on
+            .mesh(MeshKind::Penetration)
+            .expect("the inside part is drawn over the object");
+        // Exactly the triangles at a penetrating vertex.
+        let posed = inputs.hand().pose(&inputs.sequence().hand_params[0]).vertices();
+        let contacts = inputs.vertex_contacts(0, &posed);
+        let inside = |t: &&[u32; 3]| {
+            t.iter()
+                .any(|&i| matches!(contacts[i as usize], VertexContact::Penetrating(_)))
+        };
+        let expected: Vec<[u32; 3]> = hand.triangles.iter().filter(inside).copied().collect();
+        assert_eq!(xray.triangles, expected);
+        assert!(xray.triangles.iter().any(|t| t.contains(&(VERTEX as u32))));
+        let off = scene(&inputs, 0, &Overlays::NONE);
+        assert!(
+            off.mesh(MeshKind::Hand)
+                .unwrap()
+                .vertices
+                .iter()
+                .all(|v| v.color == colors::SKIN)
+        );
+        assert!(off.mesh(MeshKind::Penetration).is_none());
+        // A hand far away is skin-coloured everywhere, with the overlay on.
+        let far = scene(&far_away(), 0, &Overlays::default());
+        assert!(
+            far.mesh(MeshKind::Hand)
+                .unwrap()
+                .vertices
+                .iter()
+                .all(|v| v.color == colors::SKIN)
+        );
+        assert!(far.mesh(MeshKind::Penetration).is_none());
+    }
+
+    #[test]
+    fn a_vertex_just_above_the_surface_touches_and_colours_ramp_with_depth() {
+        let seq = laptop_with_hand_vertex_at(DVec3::ZERO);
+        let above = base_top(&seq) + DVec3::new(0.0, 0.001, 0.0);
+        let inputs = inputs(laptop_with_hand_vertex_at(above));
+        // On frame 2 the lid is open, away from the base's centre.
+        let posed = inputs.hand().pose(&inputs.sequence().hand_params[2]).vertices();
+        assert_eq!(inputs.vertex_contacts(2, &posed)[VERTEX], VertexContact::Touching);
+        let s = scene(&inputs, 2, &Overlays::default());
+        assert_eq!(s.mesh(MeshKind::Hand).unwrap().vertices[VERTEX].color, colors::CONTACT);
+        // Red by depth: greener near the surface, saturating at the eval's 5 mm.
+        let g = |d: f64| contact_color(VertexContact::Penetrating(d))[1];
+        assert!(g(0.0) > g(0.002) && g(0.002) > g(0.004));
+        assert_eq!(
+            contact_color(VertexContact::Penetrating(0.005)),
+            colors::PENETRATION_DEEP
+        );
+        assert_eq!(
+            contact_color(VertexContact::Penetrating(0.05)),
+            colors::PENETRATION_DEEP
+        );
+    }
+
+    #[test]
+    fn the_skeleton_joins_the_21_keypoints_in_the_overlay_layer() {
+        let inputs = far_away();
+        let s = scene(
+            &inputs,
+            1,
+            &Overlays {
+                skeleton: true,
+                ..Overlays::NONE
+            },
+        );
+        assert_eq!(s.lines.len(), 20);
+        assert!(s.lines.iter().all(|l| l.layer == Layer::Overlay));
+        let markers = s.mesh(MeshKind::Markers).unwrap();
+        assert_eq!(markers.vertices.len(), 21 * 6);
+        let keypoints = inputs.hand().pose(&inputs.sequence().hand_params[1]).keypoints();
+        // Each finger's chain starts at the wrist and ends at its tip.
+        for finger in 0..5 {
+            let first = &s.lines[4 * finger];
+            let last = &s.lines[4 * finger + 3];
+            assert!((first.a - keypoints[0].as_vec3()).length() < 1e-6);
+            assert!((last.b - keypoints[4 * finger + 4].as_vec3()).length() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn plan_contacts_are_drawn_once_attached_and_when_on() {
+        let mut inputs = far_away();
+        let on = Overlays {
+            plan_contacts: true,
+            ..Overlays::NONE
+        };
+        assert!(scene(&inputs, 0, &on).lines.is_empty(), "no plan, nothing to draw");
+        assert!(
+            inputs.set_plan_contacts(vec![Vec::new(); 2]).is_err(),
+            "one list per frame"
+        );
+        let contact = PlanContact {
+            finger: Finger::Index,
+            position: DVec3::new(0.0, 0.03, 0.0),
+            normal: DVec3::Y,
+        };
+        inputs
+            .set_plan_contacts(vec![vec![], vec![contact, contact], vec![]])
+            .unwrap();
+        assert!(scene(&inputs, 0, &on).lines.is_empty(), "frame 0 has no contacts");
+        let s = scene(&inputs, 1, &on);
+        assert_eq!(s.lines.len(), 2);
+        assert!(s.lines.iter().all(|l| l.color == colors::PLAN_CONTACT && l.b.y > l.a.y));
+        assert_eq!(s.mesh(MeshKind::Markers).unwrap().vertices.len(), 2 * 6);
+        assert!(scene(&inputs, 1, &Overlays::NONE).lines.is_empty(), "toggled off");
+    }
+
+    #[test]
+    fn the_joint_axis_runs_through_the_hinge_and_part_frames_follow_the_parts() {
+        let inputs = far_away();
+        let seq = inputs.sequence();
+        let s = scene(
+            &inputs,
+            2,
+            &Overlays {
+                joint_axes: true,
+                ..Overlays::NONE
+            },
+        );
+        assert_eq!(s.lines.len(), 1);
+        let JointKind::Revolute { axis, pivot, .. } = seq.object.joints[0].kind else {
+            panic!("the laptop's hinge is revolute");
+        };
+        let parent = seq.part_poses(2)[seq.object.joints[0].parent];
+        let line = s.lines[0];
+        let mid = 0.5 * (line.a + line.b);
+        assert!((mid - parent.transform_point(pivot).as_vec3()).length() < 1e-5);
+        assert!(
+            (line.b - line.a)
+                .normalize()
+                .dot(parent.transform_vector(axis).as_vec3())
+                > 0.9999
+        );
+
+        let s = scene(
+            &inputs,
+            2,
+            &Overlays {
+                part_frames: true,
+                ..Overlays::NONE
+            },
+        );
+        assert_eq!(s.lines.len(), 3 * seq.object.parts.len());
+        let lid = seq.part_poses(2)[1];
+        let x_axis = s.lines[3];
+        assert!((x_axis.a - lid.translation.as_vec3()).length() < 1e-6);
+        assert!(
+            (x_axis.b - x_axis.a)
+                .normalize()
+                .dot(lid.transform_vector(DVec3::X).as_vec3())
+                > 0.9999
+        );
+    }
+
+    #[test]
+    fn the_grid_lies_on_the_ground_under_the_object() {
+        let inputs = far_away();
+        let s = scene(
+            &inputs,
+            0,
+            &Overlays {
+                grid: true,
+                ..Overlays::NONE
+            },
+        );
+        assert!(s.lines.len() > 10);
+        assert!(
+            s.lines
+                .iter()
+                .all(|l| l.layer == Layer::World && l.a.y == 0.0 && l.b.y == 0.0)
+        );
+        let (lo, hi) = inputs.object_bounds();
+        let min_x = s.lines.iter().map(|l| l.a.x.min(l.b.x)).fold(f32::INFINITY, f32::min);
+        let max_z = s
+            .lines
+            .iter()
+            .map(|l| l.a.z.max(l.b.z))
+            .fold(f32::NEG_INFINITY, f32::max);
+        assert!(min_x < lo.x && max_z > hi.z);
+    }
+
+    #[test]
+    fn the_object_bounds_cover_every_frame() {
+        let inputs = far_away();
+        let (lo, hi) = inputs.object_bounds();
+        for frame in 0..3 {
+            for mesh in scene(&inputs, frame, &Overlays::NONE)
+                .meshes
+                .iter()
+                .filter(|m| m.kind != MeshKind::Hand)
+            {
+                for v in &mesh.vertices {
+                    assert!(v.position.cmpge(lo - 1e-6).all() && v.position.cmple(hi + 1e-6).all());
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn frame_series_count_penetration_and_joint_angles() {
+        let seq = laptop_with_hand_vertex_at(DVec3::ZERO);
+        let centre = base_top(&seq) - DVec3::new(0.0, 0.004, 0.0);
+        let series = inputs(laptop_with_hand_vertex_at(centre)).frame_series();
+        assert!(
+            series.max_penetration_mm.iter().all(|d| (4.0..20.0).contains(d)),
+            "{series:?}"
+        );
+        assert!(series.penetrating_vertices.iter().all(|n| *n > 0));
+        let (name, unit, values) = &series.joint_values[0];
+        assert_eq!((name.as_str(), *unit), ("hinge", "deg"));
+        assert!((values[2] - 1.0f64.to_degrees()).abs() < 1e-9);
+        let far = far_away().frame_series();
+        assert_eq!(far.penetrating_vertices, vec![0; 3]);
+        assert_eq!(far.contact_vertices, vec![0; 3]);
+        assert_eq!(far.max_penetration_mm, vec![0.0; 3]);
+    }
+
+    #[test]
+    fn a_mano_sequence_is_refused_with_the_open_hand() {
+        let mut seq = laptop_with_hand_vertex_at(DVec3::ZERO);
+        seq.hand.kind = HandKind::Mano;
+        let err = SceneInputs::new(seq, &HandModel::open()).err().unwrap();
+        assert!(err.is_input_error() && err.to_string().contains("--mano"), "{err}");
+    }
+
+    #[test]
+    fn overlays_round_trip_through_their_names() {
+        let mut overlays = Overlays::NONE;
+        for o in Overlay::ALL {
+            assert_eq!(Overlay::from_name(o.name()), Some(o));
+            overlays.set(o, true);
+            assert!(overlays.get(o));
+        }
+        assert_eq!(Overlay::from_name("bones"), None);
+    }
+}
