@@ -7,7 +7,7 @@
 mod support;
 
 use cams_viewer::{Camera, Headless, Overlays, SceneInputs, View, scene};
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{Criterion, Throughput, criterion_main};
 
 const SIZE: [u32; 2] = [1280, 720];
 
@@ -23,8 +23,8 @@ fn draw_frame(gpu: &mut Headless, inputs: &SceneInputs, frame: usize, camera: &C
 
 fn frames(c: &mut Criterion) {
     let inputs = support::inputs(support::laptop());
-    let (lo, hi) = inputs.object_bounds();
-    let camera = Camera::framing(lo, hi);
+    let (lo, hi) = inputs.framed_bounds();
+    let camera = Camera::framing(lo, hi, SIZE[0] as f32 / SIZE[1] as f32);
     let n = inputs.sequence().num_frames();
     let mut group = c.benchmark_group("laptop 1280x720");
     group.throughput(Throughput::Elements(1));
@@ -50,5 +50,9 @@ fn frames(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, frames);
-criterion_main!(benches);
+// criterion_group! defines an undocumented public function.
+#[allow(missing_docs)]
+mod group {
+    criterion::criterion_group!(benches, super::frames);
+}
+criterion_main!(group::benches);

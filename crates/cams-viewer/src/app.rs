@@ -97,11 +97,12 @@ impl OpenFile {
     fn load(path: &Path, model: &HandModel) -> Result<Self, String> {
         let sequence = cams_io::read_sequence_glb(path).map_err(|e| e.to_string())?;
         let inputs = SceneInputs::new(sequence, model).map_err(|e| format!("{}: {e}", path.display()))?;
-        let (lo, hi) = inputs.object_bounds();
+        let (lo, hi) = inputs.framed_bounds();
         Ok(Self {
             path: path.to_path_buf(),
             series: inputs.frame_series(),
-            home: Camera::framing(lo, hi),
+            // The window's 3D area is wider than tall; narrower columns back off.
+            home: Camera::framing(lo, hi, 1.0),
             inputs,
             cached: None,
         })
@@ -195,7 +196,7 @@ impl<'a> ViewerApp<'a> {
         let mut app = Self {
             files: Vec::new(),
             state: ViewState::new(
-                Camera::framing(glam::Vec3::splat(-0.2), glam::Vec3::splat(0.2)),
+                Camera::framing(glam::Vec3::splat(-0.2), glam::Vec3::splat(0.2), 1.0),
                 options.overlays,
             ),
             messages: Vec::new(),

@@ -22,16 +22,47 @@ pub struct Camera {
 }
 
 impl Camera {
-    /// A camera that frames a box (world) from the front right, above: the whole box
-    /// fits with some margin at any aspect of 1 or wider.
-    pub fn framing(lo: Vec3, hi: Vec3) -> Self {
+    /// A camera that frames a box (world) from the front right, above: as close as
+    /// keeps its eight corners inside the middle 90% of a viewport of `aspect` (width
+    /// / height; so also of any wider one).
+    pub fn framing(lo: Vec3, hi: Vec3, aspect: f32) -> Self {
         let radius = (0.5 * (hi - lo).length()).max(0.02);
-        Self {
+        let mut camera = Self {
             target: 0.5 * (lo + hi),
             yaw: 0.6,
             pitch: 0.45,
-            distance: 1.15 * radius / (0.5 * FOV_Y).sin(),
+            // The bounding sphere fits at this distance whatever the direction.
+            distance: radius / (0.5 * FOV_Y).sin(),
+        };
+        let corners: Vec<Vec3> = (0..8)
+            .map(|i| {
+                Vec3::new(
+                    if i & 1 == 0 { lo.x } else { hi.x },
+                    if i & 2 == 0 { lo.y } else { hi.y },
+                    if i & 4 == 0 { lo.z } else { hi.z },
+                )
+            })
+            .collect();
+        let fits = |c: &Camera| {
+            let m = c.view_projection(aspect);
+            corners.iter().all(|p| {
+                let q = m * p.extend(1.0);
+                q.w > 0.0 && q.x.abs() <= 0.9 * q.w && q.y.abs() <= 0.9 * q.w
+            })
+        };
+        // Bisect between a distance that fits (the sphere's, with margin) and one that
+        // does not.
+        let (mut near, mut far) = (0.0, camera.distance / 0.9);
+        for _ in 0..30 {
+            camera.distance = 0.5 * (near + far);
+            if fits(&camera) {
+                far = camera.distance
+            } else {
+                near = camera.distance
+            }
         }
+        camera.distance = far;
+        camera
     }
 
     /// This camera backed off so that what fits at aspect 1 also fits a narrower
@@ -93,7 +124,7 @@ mod tests {
     #[test]
     fn framing_puts_the_box_centre_in_the_middle_and_its_corners_on_screen() {
         let (lo, hi) = (Vec3::new(-0.2, 0.0, -0.1), Vec3::new(0.1, 0.3, 0.2));
-        let cam = Camera::framing(lo, hi);
+        let cam = Camera::framing(lo, hi, 16.0 / 9.0);
         let m = cam.view_projection(16.0 / 9.0);
         let centre = m.project_point3(0.5 * (lo + hi));
         assert!(centre.truncate().length() < 1e-5, "{centre}");
@@ -113,7 +144,7 @@ mod tests {
 
     #[test]
     fn orbit_keeps_the_distance_and_clamps_the_pitch() {
-        let mut cam = Camera::framing(Vec3::ZERO, Vec3::ONE);
+        let mut cam = Camera::framing(Vec3::ZERO, Vec3::ONE, 1.0);
         let d = (cam.eye() - cam.target).length();
         cam.orbit(120.0, 5000.0, 300.0);
         assert!(((cam.eye() - cam.target).length() - d).abs() < 1e-4);
@@ -122,7 +153,7 @@ mod tests {
 
     #[test]
     fn pan_moves_the_target_with_the_pointer() {
-        let mut cam = Camera::framing(Vec3::ZERO, Vec3::ONE);
+        let mut cam = Camera::framing(Vec3::ZERO, Vec3::ONE, 1.0);
         let before = cam.target;
         let m = cam.view_projection(1.0);
         cam.pan(50.0, 0.0, 500.0);
@@ -136,7 +167,7 @@ mod tests {
     #[test]
     fn a_fitted_camera_keeps_the_framed_box_inside_a_narrow_viewport() {
         let (lo, hi) = (Vec3::new(-0.3, 0.0, -0.1), Vec3::new(0.3, 0.1, 0.1));
-        let cam = Camera::framing(lo, hi);
+        let cam = Camera::framing(lo, hi, 1.0);
         assert_eq!(cam.fitted(1.5), cam);
         let m = cam.fitted(0.4).view_projection(0.4);
         for x in [lo.x, hi.x] {
@@ -150,7 +181,7 @@ mod tests {
 
     #[test]
     fn zoom_in_moves_closer() {
-        let mut cam = Camera::framing(Vec3::ZERO, Vec3::ONE);
+        let mut cam = Camera::framing(Vec3::ZERO, Vec3::ONE, 1.0);
         let d = cam.distance;
         cam.zoom(2.0);
         assert!((cam.distance - d / 2.0).abs() < 1e-6);

@@ -104,8 +104,8 @@ pub fn screenshot(
         .iter()
         .zip(&viewports)
         .map(|(i, [_, _, w, h])| {
-            let (lo, hi) = i.object_bounds();
-            Camera::framing(lo, hi).fitted(*w as f32 / *h as f32)
+            let (lo, hi) = i.framed_bounds();
+            Camera::framing(lo, hi, *w as f32 / *h as f32)
         })
         .collect();
     let views: Vec<View<'_>> = scenes

@@ -6,7 +6,7 @@
 //! per-vertex colours, and line segments, each in the world layer (depth-tested with the
 //! meshes) or the overlay layer (drawn over them, so a skeleton inside the hand shows).
 
-use cams_core::hand::{Finger, Hand, HandModel, NUM_KEYPOINTS};
+use cams_core::hand::{Finger, Hand, HandModel};
 use cams_core::mesh::vertex_normals;
 use cams_core::object::{JointKind, Rigid};
 use cams_core::sequence::ManipulationSequence;
@@ -233,6 +233,8 @@ pub struct SceneInputs {
     part_bounds: Vec<(DVec3, DVec3)>,
     /// The box (world) that holds the object on every frame.
     object_bounds: (Vec3, Vec3),
+    /// [`Self::object_bounds`] grown to hold the hand on the first frame.
+    framed_bounds: (Vec3, Vec3),
     plan_contacts: Option<Vec<Vec<PlanContact>>>,
 }
 
@@ -269,12 +271,18 @@ impl SceneInputs {
             })
             .collect();
         let object_bounds = swept_bounds(&sequence);
+        // The keypoints lie inside the hand; its flesh reaches about 1.5 cm beyond.
+        let flesh = Vec3::splat(0.015);
+        let framed_bounds = sequence.keypoints[0].iter().fold(object_bounds, |(lo, hi), k| {
+            (lo.min(k.as_vec3() - flesh), hi.max(k.as_vec3() + flesh))
+        });
         Ok(Self {
             sequence,
             hand,
             part_bvhs,
             part_bounds,
             object_bounds,
+            framed_bounds,
             plan_contacts: None,
         })
     }
@@ -377,9 +385,15 @@ impl SceneInputs {
         series
     }
 
-    /// The box (world) that holds the object on every frame: what the camera frames.
+    /// The box (world) that holds the object on every frame (the grid spans it).
     pub fn object_bounds(&self) -> (Vec3, Vec3) {
         self.object_bounds
+    }
+
+    /// The box (world) that holds the object on every frame and the hand where it
+    /// starts: what the camera frames.
+    pub fn framed_bounds(&self) -> (Vec3, Vec3) {
+        self.framed_bounds
     }
 }
 
@@ -551,14 +565,14 @@ pub fn scene(inputs: &SceneInputs, frame: usize, overlays: &Overlays) -> Scene {
         // Posed with the mesh drawn, so the two always agree.
         let keypoints = posed.keypoints();
         markers.add(keypoints[0].as_vec3(), 0.004, colors::WRIST);
-        for finger in 0..5 {
+        // Finger i owns keypoints 4i+1 ..= 4i+4 (tip last), chained from the wrist.
+        for (finger, chain) in keypoints[1..].chunks(4).enumerate() {
             let color = colors::FINGERS[finger];
             let mut prev = keypoints[0];
-            for k in 4 * finger + 1..=4 * finger + 4 {
-                debug_assert!(k < NUM_KEYPOINTS);
-                lines.push(overlay_line(prev, keypoints[k], color));
-                markers.add(keypoints[k].as_vec3(), 0.003, color);
-                prev = keypoints[k];
+            for k in chain {
+                lines.push(overlay_line(prev, *k, color));
+                markers.add(k.as_vec3(), 0.003, color);
+                prev = *k;
             }
         }
     }
@@ -988,9 +1002,13 @@ mod tests {
     }
 
     #[test]
-    fn the_object_bounds_cover_every_frame() {
+    fn the_bounds_cover_every_frame() {
         let inputs = far_away();
         let (lo, hi) = inputs.object_bounds();
+        let (flo, fhi) = inputs.framed_bounds();
+        assert!(flo.cmple(lo).all() && fhi.cmpge(hi).all());
+        let wrist = inputs.sequence().keypoints[0][0].as_vec3();
+        assert!(wrist.cmpge(flo).all() && wrist.cmple(fhi).all() && wrist.y > hi.y);
         for frame in 0..3 {
             for mesh in scene(&inputs, frame, &Overlays::NONE)
                 .meshes

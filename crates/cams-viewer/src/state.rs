@@ -188,7 +188,7 @@ mod tests {
             frames: 10,
             fps: 30.0,
             files: 2,
-            home: Camera::framing(Vec3::ZERO, Vec3::ONE),
+            home: Camera::framing(Vec3::ZERO, Vec3::ONE, 1.0),
         }
     }
 
