@@ -34,15 +34,7 @@ impl Camera {
             // The bounding sphere fits at this distance whatever the direction.
             distance: radius / (0.5 * FOV_Y).sin(),
         };
-        let corners: Vec<Vec3> = (0..8)
-            .map(|i| {
-                Vec3::new(
-                    if i & 1 == 0 { lo.x } else { hi.x },
-                    if i & 2 == 0 { lo.y } else { hi.y },
-                    if i & 4 == 0 { lo.z } else { hi.z },
-                )
-            })
-            .collect();
+        let corners = box_corners(lo, hi);
         let fits = |c: &Camera| {
             let m = c.view_projection(aspect);
             corners.iter().all(|p| {
@@ -117,6 +109,17 @@ impl Camera {
     }
 }
 
+/// The eight corners of a box.
+pub(crate) fn box_corners(lo: Vec3, hi: Vec3) -> [Vec3; 8] {
+    std::array::from_fn(|i| {
+        Vec3::new(
+            if i & 1 == 0 { lo.x } else { hi.x },
+            if i & 2 == 0 { lo.y } else { hi.y },
+            if i & 4 == 0 { lo.z } else { hi.z },
+        )
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -128,12 +131,7 @@ mod tests {
         let m = cam.view_projection(16.0 / 9.0);
         let centre = m.project_point3(0.5 * (lo + hi));
         assert!(centre.truncate().length() < 1e-5, "{centre}");
-        for i in 0..8 {
-            let c = Vec3::new(
-                if i & 1 == 0 { lo.x } else { hi.x },
-                if i & 2 == 0 { lo.y } else { hi.y },
-                if i & 4 == 0 { lo.z } else { hi.z },
-            );
+        for c in box_corners(lo, hi) {
             let p = m.project_point3(c);
             assert!(
                 p.x.abs() < 0.95 && p.y.abs() < 0.95 && (0.0..1.0).contains(&p.z),

@@ -14,6 +14,7 @@ use cams_geom::MeshBvh;
 use glam::{DVec3, Vec3};
 
 use crate::ViewerError;
+use crate::camera::box_corners;
 
 /// A hand vertex this close outside a part (metres) counts as touching it; the
 /// project's metrics use the same 2 mm (cams-eval's contact threshold).
@@ -25,7 +26,7 @@ pub const PENETRATION_DEPTH_M: f64 = 0.005;
 /// Linear RGBA colours of the scene.
 pub mod colors {
     /// The hand's skin (the .glb's hand material).
-    pub const SKIN: [f32; 4] = [0.87, 0.67, 0.55, 1.0];
+    pub const SKIN: [f32; 4] = cams_io::HAND_COLOR;
     /// A hand vertex within [`super::CONTACT_DISTANCE_M`] outside the object.
     pub const CONTACT: [f32; 4] = [0.10, 0.75, 0.20, 1.0];
     /// A hand vertex just inside the object (depth near 0).
@@ -399,24 +400,19 @@ impl SceneInputs {
 
 /// The world box of every part's bounding box corners over all frames.
 fn swept_bounds(seq: &ManipulationSequence) -> (Vec3, Vec3) {
-    let mut lo = DVec3::INFINITY;
-    let mut hi = DVec3::NEG_INFINITY;
+    let mut lo = Vec3::INFINITY;
+    let mut hi = Vec3::NEG_INFINITY;
     for frame in 0..seq.num_frames() {
         for (pose, part) in seq.part_poses(frame).iter().zip(&seq.object.parts) {
             let (a, b) = part.mesh.bounds();
-            for corner in 0..8 {
-                let c = DVec3::new(
-                    if corner & 1 == 0 { a.x } else { b.x },
-                    if corner & 2 == 0 { a.y } else { b.y },
-                    if corner & 4 == 0 { a.z } else { b.z },
-                );
-                let w = pose.transform_point(c);
+            for corner in box_corners(a.as_vec3(), b.as_vec3()) {
+                let w = pose.transform_point(corner.as_dvec3()).as_vec3();
                 lo = lo.min(w);
                 hi = hi.max(w);
             }
         }
     }
-    (lo.as_vec3(), hi.as_vec3())
+    (lo, hi)
 }
 
 /// What a mesh of the scene is.

@@ -322,6 +322,10 @@ pub(super) fn side_panel_ui(ui: &mut egui::Ui, file: &OpenFile, state: &ViewStat
             for (name, unit, values) in &series.joint_values {
                 plot(ui, &format!("joint `{name}` ({unit})"), values, frame, out);
             }
+            // Series the file carries (e.g. from an evaluation).
+            for (name, values) in &seq.frame_metrics {
+                plot(ui, &format!("{name} (stored)"), values, frame, out);
+            }
         });
     });
 }
