@@ -78,7 +78,7 @@ pub fn run_window(options: WindowOptions) -> Result<WindowReport, ViewerError> {
             Ok(Box::new(ViewerApp::new(options, &mut report)))
         }),
     );
-    result.map_err(|e| ViewerError::Window(e.to_string()))?;
+    result.map_err(|e| ViewerError::Window(format!("the window did not open: {e} (--screenshot needs no display)")))?;
     Ok(report)
 }
 
