@@ -177,7 +177,7 @@ impl eframe::egui_wgpu::CallbackTrait for ViewsCallback {
         if let Some(renderer) = resources.get::<Renderer>() {
             let clip = info.clip_rect_in_pixels();
             let clip = [clip.left_px, clip.top_px, clip.width_px, clip.height_px].map(|v| v.max(0) as u32);
-            renderer.paint(pass, clip);
+            renderer.paint(pass, clip, true);
         }
     }
 }

@@ -37,7 +37,7 @@ pub use app::{WindowOptions, run_window};
 pub use camera::Camera;
 pub use headless::{Headless, ScreenshotOptions, encode_png, screenshot, side_by_side};
 pub use image::RgbaImage;
-pub use render::{COLOR_FORMAT, DEPTH_FORMAT, PassFormat, RenderTarget, Renderer, View};
+pub use render::{BACKGROUND, COLOR_FORMAT, DEPTH_FORMAT, PassFormat, RenderTarget, Renderer, View};
 pub use scene::{
     CONTACT_DISTANCE_M, FrameSeries, Layer, MeshKind, Overlay, Overlays, PENETRATION_DEPTH_M, PlanContact, Scene,
     SceneInputs, SceneLine, SceneMesh, SceneVertex, VertexContact, colors, contact_color, scene,

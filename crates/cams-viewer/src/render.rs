@@ -20,6 +20,8 @@ use bytemuck::{Pod, Zeroable};
 pub const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 /// The depth format of a [`RenderTarget`], and what the window asks eframe for.
 pub const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+/// The background, linear RGBA (a light grey-blue).
+pub const BACKGROUND: [f32; 4] = [0.78, 0.80, 0.84, 1.0];
 /// Uniform slots are this far apart (the largest dynamic-offset alignment wgpu allows).
 const UNIFORM_STRIDE: u64 = 256;
 
@@ -38,6 +40,8 @@ struct ViewUniform {
     eye: [f32; 4],
     /// x: 1 when the target is not sRGB, so the shader encodes its output.
     output: [f32; 4],
+    /// The background, linear RGBA.
+    background: [f32; 4],
 }
 
 /// The formats of the pass a [`Renderer`] draws into.
@@ -395,6 +399,7 @@ impl Renderer {
                     .to_cols_array_2d(),
                 eye: view.camera.eye().extend(1.0).to_array(),
                 output: [encode_srgb, 0.0, 0.0, 0.0],
+                background: BACKGROUND,
             };
             uniform_bytes[i * UNIFORM_STRIDE as usize..][..std::mem::size_of::<ViewUniform>()]
                 .copy_from_slice(bytemuck::bytes_of(&uniform));
@@ -436,8 +441,11 @@ impl Renderer {
     }
 
     /// Records the prepared views into a pass of [`Renderer::format`], each cut to its
-    /// viewport and to `clip` (x, y, width, height in the pass's pixels).
-    pub fn paint(&self, pass: &mut wgpu::RenderPass<'_>, clip: [u32; 4]) {
+    /// viewport and to `clip` (x, y, width, height in the pass's pixels). With
+    /// `background`, each view first fills its viewport with the background and resets
+    /// the depth there (for a pass that holds other drawing, like egui's); without, the
+    /// pass must have been cleared to [`BACKGROUND`] and depth 1.
+    pub fn paint(&self, pass: &mut wgpu::RenderPass<'_>, clip: [u32; 4], background: bool) {
         pass.set_vertex_buffer(0, self.vertices.buffer.slice(..));
         pass.set_index_buffer(self.indices.buffer.slice(..), wgpu::IndexFormat::Uint32);
         for (i, r) in self.prepared.iter().enumerate() {
@@ -449,7 +457,7 @@ impl Renderer {
             let [x, y, w, h] = r.viewport.map(|v| v as f32);
             for (slot, (near, far)) in LAYER_DEPTHS.into_iter().enumerate() {
                 pass.set_viewport(x, y, w, h, near, far);
-                if slot == 0 {
+                if slot == 0 && background {
                     pass.set_pipeline(&self.background_pipeline);
                     pass.draw(0..3, 0..1);
                 }
@@ -479,8 +487,14 @@ impl Renderer {
                     depth_slice: None,
                     resolve_target: target.msaa.as_ref().map(|_| &target.resolved_view),
                     ops: wgpu::Operations {
-                        // Every view paints its own background; the clear covers the rest.
-                        load: wgpu::LoadOp::Clear(wgpu::Color::BLACK),
+                        // A clear is cheaper than drawing the background (on a software
+                        // rasterizer, by a few milliseconds a frame).
+                        load: wgpu::LoadOp::Clear(wgpu::Color {
+                            r: BACKGROUND[0] as f64,
+                            g: BACKGROUND[1] as f64,
+                            b: BACKGROUND[2] as f64,
+                            a: 1.0,
+                        }),
                         store: wgpu::StoreOp::Store,
                     },
                 })],
@@ -497,7 +511,7 @@ impl Renderer {
                 multiview_mask: None,
             });
             let [w, h] = target.size;
-            self.paint(&mut pass, [0, 0, w, h]);
+            self.paint(&mut pass, [0, 0, w, h], false);
         }
         queue.submit([encoder.finish()]);
     }

@@ -6,6 +6,7 @@ struct View {
     // x = 1: the target is not sRGB (the window's surface may not be), so colours are
     // encoded here.
     output: vec4<f32>,
+    background: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> view: View;
@@ -49,8 +50,7 @@ fn vs_background(@builtin(vertex_index) i: u32) -> @builtin(position) vec4<f32> 
 
 @fragment
 fn fs_background() -> @location(0) vec4<f32> {
-    // A light grey-blue, linear.
-    return vec4<f32>(encode(vec3<f32>(0.78, 0.80, 0.84)), 1.0);
+    return vec4<f32>(encode(view.background.rgb), 1.0);
 }
 
 @fragment

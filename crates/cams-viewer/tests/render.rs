@@ -88,7 +88,7 @@ fn side_by_side_columns_show_their_own_sequences() {
     assert!(skin(0..half) > 50, "the hand in the left column");
     assert_eq!(skin(half..SIZE[0]), 0, "no hand in the right column");
     // Both columns show the laptop on the background.
-    let background = srgb([0.78, 0.80, 0.84, 1.0]);
+    let background = srgb(cams_viewer::BACKGROUND);
     for columns in [0..half, half..SIZE[0]] {
         let bg = count_near(&img, background, columns.clone());
         let total = (half * SIZE[1]) as usize;
