@@ -264,12 +264,12 @@ impl<'a> ViewerApp<'a> {
             Command::Close(i) => {
                 if i < self.files.len() {
                     self.files.remove(i);
-                    let selected = self.state.selected.min(self.files.len().saturating_sub(1));
+                    // The selection stays on the same file, or moves to a neighbour.
+                    let selected = self.state.selected;
+                    let selected = if i < selected { selected - 1 } else { selected };
+                    let selected = selected.min(self.files.len().saturating_sub(1));
                     let timeline = self.timeline();
                     self.state.apply(ViewCommand::Select(selected), &timeline);
-                    if self.state.selected >= self.files.len() {
-                        self.state.selected = 0;
-                    }
                 }
             }
             Command::Dismiss(i) => {
