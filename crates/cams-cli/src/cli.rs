@@ -42,6 +42,95 @@ pub enum Command {
     /// Score a sequence (.glb written by cams): penetration, contact-movement and
     /// articulation consistency.
     Eval(EvalArgs),
+    /// Generate physically checked demonstrations (one .npz each, plus manifest.json),
+    /// or import recorded ones with `cams dataset import`.
+    Dataset(DatasetArgs),
+}
+
+/// `cams dataset`: generate demonstrations, or `import` recorded ones.
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
+pub struct DatasetArgs {
+    /// `import`: recorded demonstrations instead of generated ones.
+    #[command(subcommand)]
+    pub import: Option<DatasetCommand>,
+    /// What to generate.
+    #[command(flatten)]
+    pub generate: GenerateArgs,
+}
+
+/// What `cams dataset` does besides generating.
+#[derive(Debug, Subcommand)]
+pub enum DatasetCommand {
+    /// Import a recorded demonstration: a folder with params.npz (as `cams replay
+    /// --params` writes), one `<part name>.obj` per part in the category's canonical
+    /// frame, and meta.toml (category, stage_end_frames, optional [[joint]]s).
+    Import(ImportArgs),
+}
+
+/// `cams dataset import`.
+#[derive(Debug, Args)]
+pub struct ImportArgs {
+    /// The recorded demonstration's folder.
+    pub input: PathBuf,
+    /// The dataset folder to write the .npz into (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The file name in `--out`; default: the input folder's name.
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Refuse (exit 1, nothing written) a demonstration that fails the acceptance
+    /// thresholds (Pen <= 0.5 %, Mov >= 0.95, Art >= 0.95, joint limits); by default it
+    /// is scored, reported and written.
+    #[arg(long)]
+    pub reject: bool,
+    /// Points sampled on each part.
+    #[arg(long, default_value_t = 1024)]
+    pub points: usize,
+    /// Replace an existing file of that name.
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// `cams dataset` (generation).
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    /// The category: laptop, bucket, scissors, pliers or kettle.
+    #[arg(long, required = true, value_parser = ["laptop", "bucket", "scissors", "pliers", "kettle"])]
+    pub category: Option<String>,
+    /// Accepted demonstrations wanted (over all shards).
+    #[arg(long, required = true)]
+    pub count: Option<usize>,
+    /// The dataset's seed; attempt i's instance and variation seeds follow from it and i.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Which instance-seed pool: `train` (even instance seeds) or `eval` (odd), so the
+    /// two never share an instance.
+    #[arg(long, default_value = "train", value_parser = ["train", "eval"])]
+    pub split: String,
+    /// The folder to write into (created if missing).
+    #[arg(long, required = true)]
+    pub out: Option<PathBuf>,
+    /// Produce only shard K of N (1-based, `K/N`): demonstration d belongs to shard
+    /// `d mod N + 1`.
+    #[arg(long)]
+    pub shard: Option<String>,
+    /// Worker threads; default: every core.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Tries per demonstration before it is given up (so at most tries x count attempts).
+    #[arg(long, default_value_t = 4)]
+    pub tries: usize,
+    /// Points sampled on each part.
+    #[arg(long, default_value_t = 1024)]
+    pub points: usize,
+    /// Also write each accepted demonstration as an animated .glb (with its plan).
+    #[arg(long)]
+    pub glb: bool,
+    /// Replace a folder's demonstrations of another dataset (different category, seed or
+    /// split) instead of refusing.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `cams eval`.

@@ -11,6 +11,10 @@
 //!   skinned glTF that reads back bit for bit; [`write_params`]: MANO parameters as
 //!   `.npz` / `.json`.
 //! - [`GlbWriter`]: plain binary glTF 2.0 meshes (the posed hand).
+//! - [`dataset`]: demonstrations as training data, one `.npz` each
+//!   ([`dataset::write_demo`] / [`dataset::read_demo`]).
+//! - [`read_recorded`]: a recorded demonstration (params.npz, OBJ parts, meta.toml) to
+//!   import into a dataset.
 //! - [`write_atomic`]: every output is written to a temporary file and renamed into place,
 //!   so a reader never sees half a file and a failed run leaves the old one intact.
 //!
@@ -18,6 +22,7 @@
 //! of the machine.
 
 mod atomic;
+pub mod dataset;
 mod error;
 mod example;
 mod glb;
@@ -25,6 +30,7 @@ mod goals;
 mod mano_npz;
 mod mesh_file;
 mod pose;
+mod recorded;
 mod sequence;
 
 pub use atomic::write_atomic;
@@ -38,4 +44,5 @@ pub use goals::{
 pub use mano_npz::{read_mano_npz, write_mano_npz};
 pub use mesh_file::{read_mesh, write_obj};
 pub use pose::read_pose_file;
+pub use recorded::{Recorded, read_recorded};
 pub use sequence::{HAND_COLOR, parse_sequence_glb, read_sequence_glb, sequence_glb, write_params, write_sequence_glb};

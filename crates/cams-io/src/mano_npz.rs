@@ -37,14 +37,16 @@ const IGNORED_MANO_KEYS: [&str; 6] = [
     "hands_coeffs",
 ];
 
-enum Data {
+/// A numeric array's values, widened.
+pub(crate) enum Data {
     Float(Vec<f64>),
     Int(Vec<i64>),
 }
 
-struct Array {
-    shape: Vec<u64>,
-    data: Data,
+/// A numeric array read from an archive, in C order.
+pub(crate) struct Array {
+    pub(crate) shape: Vec<u64>,
+    pub(crate) data: Data,
 }
 
 fn shape_text(shape: &[u64]) -> String {
@@ -78,11 +80,13 @@ fn fortran_to_c<T: Copy>(data: &[T], shape: &[u64]) -> Vec<T> {
     out
 }
 
-fn read_array<R: Read + std::io::Seek>(
+/// The raw `.npy` bytes of `key`, `None` when the archive lacks it; bounded by
+/// [`MAX_ARRAY_BYTES`].
+fn read_entry_bytes<R: Read + std::io::Seek>(
     archive: &mut zip::ZipArchive<R>,
     path: &Path,
     key: &str,
-) -> Result<Option<Array>, Error> {
+) -> Result<Option<Vec<u8>>, Error> {
     let mut entry = match archive.by_name(&format!("{key}.npy")) {
         Ok(e) => e,
         Err(zip::result::ZipError::FileNotFound) => return Ok(None),
@@ -104,6 +108,38 @@ fn read_array<R: Read + std::io::Seek>(
         .take(MAX_ARRAY_BYTES + 1)
         .read_to_end(&mut bytes)
         .map_err(|e| Error::invalid(path, format!("array `{key}`"), format!("cannot be read: {e}")))?;
+    Ok(Some(bytes))
+}
+
+/// An array of exactly the element type `T` (numpy's `<U` strings for `String`, `<u8`
+/// for `u64`), with its shape; `None` when the archive lacks it.
+pub(crate) fn read_typed<T: npyz::Deserialize, R: Read + std::io::Seek>(
+    archive: &mut zip::ZipArchive<R>,
+    path: &Path,
+    key: &str,
+) -> Result<Option<(Vec<u64>, Vec<T>)>, Error> {
+    let Some(bytes) = read_entry_bytes(archive, path, key)? else {
+        return Ok(None);
+    };
+    let bad = |message: String| Error::invalid(path, format!("array `{key}`"), message);
+    let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| bad(format!("is not a .npy array: {e}")))?;
+    let shape = npy.shape().to_vec();
+    let dtype = npy.dtype().descr();
+    let values = npy
+        .into_vec::<T>()
+        .map_err(|e| bad(format!("holds {dtype}, not the expected type: {e}")))?;
+    Ok(Some((shape, values)))
+}
+
+/// A numeric array of `key` widened to f64 or i64, `None` when the archive lacks it.
+pub(crate) fn read_array<R: Read + std::io::Seek>(
+    archive: &mut zip::ZipArchive<R>,
+    path: &Path,
+    key: &str,
+) -> Result<Option<Array>, Error> {
+    let Some(bytes) = read_entry_bytes(archive, path, key)? else {
+        return Ok(None);
+    };
     let bad = |message: String| Error::invalid(path, format!("array `{key}`"), message);
     let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| bad(format!("is not a .npy array: {e}")))?;
     let shape = npy.shape().to_vec();
@@ -182,7 +218,8 @@ fn read_array<R: Read + std::io::Seek>(
     Ok(Some(Array { shape, data }))
 }
 
-fn expect_shape(path: &Path, key: &str, array: &Array, expected: &[Option<u64>]) -> Result<(), Error> {
+/// Checks an array's shape against `expected` (`None`: any length on that axis).
+pub(crate) fn expect_shape(path: &Path, key: &str, array: &Array, expected: &[Option<u64>]) -> Result<(), Error> {
     let ok =
         array.shape.len() == expected.len() && array.shape.iter().zip(expected).all(|(d, e)| e.is_none_or(|e| *d == e));
     if ok {
@@ -204,14 +241,16 @@ fn expect_shape(path: &Path, key: &str, array: &Array, expected: &[Option<u64>])
     ))
 }
 
-fn floats(array: Array) -> Vec<f64> {
+/// The values as f64.
+pub(crate) fn floats(array: Array) -> Vec<f64> {
     match array.data {
         Data::Float(v) => v,
         Data::Int(v) => v.into_iter().map(|x| x as f64).collect(),
     }
 }
 
-fn ints(path: &Path, key: &str, array: Array) -> Result<Vec<i64>, Error> {
+/// The values as integers (floats only when they are whole).
+pub(crate) fn ints(path: &Path, key: &str, array: Array) -> Result<Vec<i64>, Error> {
     match array.data {
         Data::Int(v) => Ok(v),
         Data::Float(v) => {
@@ -227,9 +266,7 @@ fn ints(path: &Path, key: &str, array: Array) -> Result<Vec<i64>, Error> {
 /// Reads a MANO model from an `.npz` with MANO's keys. Shapes are checked here; values
 /// (parents, weights, face indices) by [`cams_core::hand::HandModel::from_mano`].
 pub fn read_mano_npz(path: &Path) -> Result<ManoArrays, Error> {
-    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let mut archive = zip::ZipArchive::new(std::io::BufReader::new(file))
-        .map_err(|e| Error::invalid(path, "archive", format!("is not an .npz (zip) file: {e}")))?;
+    let mut archive = open_npz(path)?;
     let names: Vec<String> = archive
         .file_names_raw()
         .map(|n| String::from_utf8_lossy(n).into_owned())
@@ -354,6 +391,32 @@ pub(crate) fn npy_bytes<T: npyz::Serialize + npyz::AutoSerialize + Copy>(
     Ok(out)
 }
 
+/// Strings as a numpy unicode (`<U`) array of `shape` (`[]` for one string).
+pub(crate) fn npy_strings(shape: &[u64], names: &[String]) -> std::io::Result<Vec<u8>> {
+    let width = names.iter().map(|n| n.chars().count()).max().unwrap_or(1).max(1);
+    let dtype = npyz::DType::Plain(
+        format!("<U{width}")
+            .parse::<npyz::TypeStr>()
+            .map_err(|e| std::io::Error::other(e.to_string()))?,
+    );
+    let mut out = Vec::new();
+    let mut writer = npyz::WriteOptions::<String>::new()
+        .dtype(dtype)
+        .shape(shape)
+        .writer(&mut out)
+        .begin_nd()?;
+    writer.extend(names.iter().cloned())?;
+    writer.finish()?;
+    Ok(out)
+}
+
+/// Opens an `.npz` for reading.
+pub(crate) fn open_npz(path: &Path) -> Result<zip::ZipArchive<std::io::BufReader<std::fs::File>>, Error> {
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    zip::ZipArchive::new(std::io::BufReader::new(file))
+        .map_err(|e| Error::invalid(path, "archive", format!("is not an .npz (zip) file: {e}")))
+}
+
 /// Writes MANO arrays as an `.npz` numpy reads with `np.load` (float64 arrays, `f` as
 /// uint32, `kintree_table` as int64; stored uncompressed like `np.savez`), atomically.
 pub fn write_mano_npz(path: &Path, arrays: &ManoArrays) -> Result<(), Error> {
@@ -411,7 +474,7 @@ pub fn write_mano_npz(path: &Path, arrays: &ManoArrays) -> Result<(), Error> {
 
 /// Writes named `.npy` payloads as an `.npz` (stored, fixed timestamps so the bytes are
 /// the same every run), atomically.
-pub(crate) fn write_npz(path: &Path, entries: Vec<(&str, Vec<u8>)>) -> Result<(), Error> {
+pub(crate) fn write_npz<K: AsRef<str>>(path: &Path, entries: Vec<(K, Vec<u8>)>) -> Result<(), Error> {
     let enc = |e: std::io::Error| Error::Encode {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -426,7 +489,8 @@ pub(crate) fn write_npz(path: &Path, entries: Vec<(&str, Vec<u8>)>) -> Result<()
         message: e.to_string(),
     };
     for (key, bytes) in entries {
-        zip.start_file(format!("{key}.npy"), options).map_err(zip_err)?;
+        zip.start_file(format!("{}.npy", key.as_ref()), options)
+            .map_err(zip_err)?;
         zip.write_all(&bytes).map_err(enc)?;
     }
     let bytes = zip.finish().map_err(zip_err)?.into_inner();

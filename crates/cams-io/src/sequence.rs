@@ -37,11 +37,10 @@ use cams_core::sequence::{HandInfo, ManipulationSequence};
 use cams_core::so3;
 use glam::{DQuat, DVec3};
 use gltf_json as json;
-use npyz::WriterBuilder;
 use serde::{Deserialize, Serialize};
 
 use crate::glb::{GlbWriter, MeshData, SkinAttributes};
-use crate::mano_npz::npy_bytes;
+use crate::mano_npz::{npy_bytes, npy_strings};
 use crate::{Error, write_atomic};
 
 /// The hand's material colour (skin); the object's is blue-grey, so they read apart.
@@ -124,13 +123,54 @@ struct StateJson {
     joints: Vec<f64>,
 }
 
-fn rigid_to_array(r: &Rigid) -> [f64; 7] {
+/// A joint's kind as its name, axis and pivot (zero where the kind has none).
+pub(crate) fn joint_kind_parts(kind: &JointKind) -> (&'static str, DVec3, DVec3) {
+    match kind {
+        JointKind::Fixed => ("fixed", DVec3::ZERO, DVec3::ZERO),
+        JointKind::Revolute { axis, pivot, .. } => ("revolute", *axis, *pivot),
+        JointKind::Prismatic { axis, .. } => ("prismatic", *axis, DVec3::ZERO),
+    }
+}
+
+/// The inverse of [`joint_kind_parts`] (with the limits).
+pub(crate) fn joint_kind_from(kind: &str, axis: DVec3, pivot: DVec3, limits: [f64; 2]) -> Result<JointKind, String> {
+    Ok(match kind {
+        "fixed" => JointKind::Fixed,
+        "revolute" => JointKind::Revolute { axis, pivot, limits },
+        "prismatic" => JointKind::Prismatic { axis, limits },
+        other => return Err(format!("unknown joint kind `{other}`")),
+    })
+}
+
+/// A part from flattened vertex triples and triangle indices, checked to refer to its
+/// own vertices.
+pub(crate) fn part_from_arrays(name: String, vertices: &[f64], triangles: &[u32]) -> Result<Part, String> {
+    if vertices.len() % 3 != 0 || triangles.len() % 3 != 0 {
+        return Err(format!("part `{name}`: vertex or triangle arrays are not triples"));
+    }
+    let vertices: Vec<DVec3> = vertices.chunks_exact(3).map(|c| DVec3::new(c[0], c[1], c[2])).collect();
+    if triangles.iter().any(|i| *i as usize >= vertices.len()) {
+        return Err(format!(
+            "part `{name}`: a triangle refers past its {} vertices",
+            vertices.len()
+        ));
+    }
+    let triangles = triangles.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    Ok(Part {
+        name,
+        mesh: TriMesh::new(vertices, triangles),
+    })
+}
+
+/// Translation then quaternion x, y, z, w.
+pub(crate) fn rigid_to_array(r: &Rigid) -> [f64; 7] {
     let t = r.translation;
     let q = r.rotation;
     [t.x, t.y, t.z, q.x, q.y, q.z, q.w]
 }
 
-fn rigid_from_array(a: &[f64; 7]) -> Rigid {
+/// The inverse of [`rigid_to_array`].
+pub(crate) fn rigid_from_array(a: &[f64; 7]) -> Rigid {
     Rigid::new(DQuat::from_xyzw(a[3], a[4], a[5], a[6]), DVec3::new(a[0], a[1], a[2]))
 }
 
@@ -140,11 +180,7 @@ fn to_json(seq: &ManipulationSequence) -> SequenceJson {
         .joints
         .iter()
         .map(|j| {
-            let (kind, axis, pivot) = match &j.kind {
-                JointKind::Fixed => ("fixed", DVec3::ZERO, DVec3::ZERO),
-                JointKind::Revolute { axis, pivot, .. } => ("revolute", *axis, *pivot),
-                JointKind::Prismatic { axis, .. } => ("prismatic", *axis, DVec3::ZERO),
-            };
+            let (kind, axis, pivot) = joint_kind_parts(&j.kind);
             JointJson {
                 name: j.name.clone(),
                 parent: j.parent,
@@ -235,42 +271,16 @@ fn from_json(s: SequenceJson) -> Result<ManipulationSequence, String> {
         .chunks_exact(NUM_KEYPOINTS * 3)
         .map(|c| std::array::from_fn(|k| DVec3::new(c[3 * k], c[3 * k + 1], c[3 * k + 2])))
         .collect();
-    let mut parts = Vec::with_capacity(s.object.parts.len());
-    for p in s.object.parts {
-        if p.vertices.len() % 3 != 0 || p.triangles.len() % 3 != 0 {
-            return Err(format!("part `{}`: vertex or triangle arrays are not triples", p.name));
-        }
-        let vertices: Vec<DVec3> = p
-            .vertices
-            .chunks_exact(3)
-            .map(|c| DVec3::new(c[0], c[1], c[2]))
-            .collect();
-        if p.triangles.iter().any(|i| *i as usize >= vertices.len()) {
-            return Err(format!(
-                "part `{}`: a triangle refers past its {} vertices",
-                p.name,
-                vertices.len()
-            ));
-        }
-        let triangles = p.triangles.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
-        parts.push(Part {
-            name: p.name,
-            mesh: TriMesh::new(vertices, triangles),
-        });
-    }
+    let parts = s
+        .object
+        .parts
+        .into_iter()
+        .map(|p| part_from_arrays(p.name, &p.vertices, &p.triangles))
+        .collect::<Result<Vec<_>, _>>()?;
     let mut joints = Vec::with_capacity(s.object.joints.len());
     for j in s.object.joints {
-        let axis = DVec3::from_array(j.axis);
-        let kind = match j.kind.as_str() {
-            "fixed" => JointKind::Fixed,
-            "revolute" => JointKind::Revolute {
-                axis,
-                pivot: DVec3::from_array(j.pivot),
-                limits: j.limits,
-            },
-            "prismatic" => JointKind::Prismatic { axis, limits: j.limits },
-            other => return Err(format!("joint `{}` has unknown kind `{other}`", j.name)),
-        };
+        let kind = joint_kind_from(&j.kind, DVec3::from_array(j.axis), DVec3::from_array(j.pivot), j.limits)
+            .map_err(|e| format!("joint `{}`: {e}", j.name))?;
         joints.push(Joint {
             name: j.name,
             parent: j.parent,
@@ -567,24 +577,6 @@ pub fn parse_sequence_glb(bytes: &[u8], path: &Path) -> Result<ManipulationSeque
     from_json(parsed.cams).map_err(|m| Error::invalid(path, "scenes[0].extras.cams", m))
 }
 
-fn npy_strings(names: &[String]) -> std::io::Result<Vec<u8>> {
-    let width = names.iter().map(|n| n.chars().count()).max().unwrap_or(1).max(1);
-    let dtype = npyz::DType::Plain(
-        format!("<U{width}")
-            .parse::<npyz::TypeStr>()
-            .map_err(|e| std::io::Error::other(e.to_string()))?,
-    );
-    let mut out = Vec::new();
-    let mut writer = npyz::WriteOptions::<String>::new()
-        .dtype(dtype)
-        .shape(&[names.len() as u64])
-        .writer(&mut out)
-        .begin_nd()?;
-    writer.extend(names.iter().cloned())?;
-    writer.finish()?;
-    Ok(out)
-}
-
 /// The reference implementation's result arrays: `hand_pose` (T x 48), `hand_trans`
 /// (T x 3, the wrist position), `obj_traj` (T x parts x 6: translation then rotation
 /// vector of each part's world pose), `fps`, `part_names`, and `keypoints` (T x 21 x 3).
@@ -644,7 +636,10 @@ pub fn write_params(path: &Path, seq: &ManipulationSequence) -> Result<(), Error
                     npy_bytes(&[t, NUM_KEYPOINTS as u64, 3], &a.keypoints).map_err(enc)?,
                 ),
                 ("fps", npy_bytes(&[], &[a.fps]).map_err(enc)?),
-                ("part_names", npy_strings(&a.part_names).map_err(enc)?),
+                (
+                    "part_names",
+                    npy_strings(&[a.part_names.len() as u64], &a.part_names).map_err(enc)?,
+                ),
             ];
             crate::mano_npz::write_npz(path, entries)
         }

@@ -49,6 +49,7 @@ mod pliers;
 pub mod primitives;
 mod rng;
 mod scissors;
+pub mod surface;
 
 use rng::Rng;
 

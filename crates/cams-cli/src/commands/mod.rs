@@ -1,9 +1,11 @@
 //! One module per command; each takes its parsed arguments and does the work.
 
 mod check;
+mod dataset;
 mod eval;
 mod example;
 mod hand;
+mod import;
 mod replay;
 mod shared;
 
@@ -19,5 +21,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Example(args) => example::run(&cli.global, &args),
         Command::Replay(args) => replay::run(&cli.global, &args),
         Command::Eval(args) => eval::run(&cli.global, &args),
+        Command::Dataset(args) => dataset::run(&cli.global, &args),
     }
 }

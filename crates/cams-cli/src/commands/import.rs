@@ -1,0 +1,145 @@
+//! `cams dataset import`: a recorded demonstration (params.npz, OBJ parts, meta.toml; see
+//! `cams_io::read_recorded`) scored and written as a dataset `.npz`.
+
+use std::io::Write;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use cams_core::hand::Hand;
+use cams_core::object::{GoalSequence, ObjectTrajectory, StageGoal};
+use cams_io::dataset::DemoMeta;
+use cams_shapes::demo::{Acceptance, Demonstration, Task, score};
+
+use super::dataset::{build_record, rejection_kinds};
+use crate::cli::{GlobalArgs, ImportArgs};
+use crate::exit::InputError;
+
+/// The style name of an imported demonstration.
+const RECORDED_STYLE: &str = "recorded";
+
+pub fn run(global: &GlobalArgs, args: &ImportArgs) -> anyhow::Result<ExitCode> {
+    if args.points == 0 {
+        return Err(InputError("--points must be at least 1".into()).into());
+    }
+    let name = match &args.name {
+        Some(n) => n.clone(),
+        None => args
+            .input
+            .canonicalize()
+            .ok()
+            .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .ok_or_else(|| InputError(format!("{}: cannot name the output; pass --name", args.input.display())))?,
+    };
+    let path = args.out.join(format!("{name}.npz"));
+    if path.exists() && !args.force {
+        return Err(InputError(format!("{} exists; pass --force to replace it", path.display())).into());
+    }
+    let recorded = cams_io::read_recorded(&args.input)?;
+    let hand = Hand::open();
+    let info = recorded.category.info();
+    // The scorer takes a task; a recorded one has its own motion as the trajectory, and
+    // its goals are the states at the stage ends.
+    let mut start = 0;
+    let stages = info
+        .stages
+        .iter()
+        .zip(&recorded.stage_end_frames)
+        .map(|(s, end)| {
+            let goal = StageGoal {
+                name: s.name.to_string(),
+                duration_secs: (end - start) as f64 / recorded.fps,
+                end: recorded.object_states[*end].clone(),
+            };
+            start = *end;
+            goal
+        })
+        .collect();
+    let trajectory = ObjectTrajectory {
+        fps: recorded.fps,
+        stage_end_frames: recorded.stage_end_frames.clone(),
+        states: recorded.object_states.clone(),
+    };
+    let task = Task {
+        category: recorded.category,
+        instance_seed: 0,
+        variation_seed: 0,
+        object: recorded.object.clone(),
+        goals: GoalSequence {
+            initial: recorded.object_states[0].clone(),
+            stages,
+        },
+        trajectory,
+        initial_hand: recorded.hand_params[0],
+        style: 0,
+        jitter: Vec::new(),
+    };
+    let meta = DemoMeta {
+        category: recorded.category,
+        instance_seed: None,
+        variation_seed: None,
+        style: RECORDED_STYLE.into(),
+        penetration_percent: 0.0,
+        contact_movement: 0.0,
+        articulation: 0.0,
+    };
+    let mut record = build_record(
+        &hand,
+        meta,
+        recorded.object,
+        &task.trajectory,
+        recorded.hand_params,
+        args.points,
+        0,
+    );
+    let demo = Demonstration {
+        hand_params: record.hand_params.clone(),
+        grasp_frame: record.stage_end_frames[0],
+        plan: record.plan.clone(),
+    };
+    let acceptance = Acceptance::default();
+    let verdict = score(&hand, &task, &demo, &acceptance);
+    record.meta.penetration_percent = verdict.report.penetration_percent;
+    record.meta.contact_movement = verdict.report.contact_movement;
+    record.meta.articulation = verdict.report.articulation;
+    let kinds = rejection_kinds(&verdict.report, verdict.within_limits, &acceptance);
+    if args.reject
+        && let Some(reason) = &verdict.rejection
+    {
+        anyhow::bail!("{}: rejected ({reason}); nothing written", args.input.display());
+    }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    cams_io::dataset::write_demo(&path, &record)?;
+    let r = &verdict.report;
+    let mut out = std::io::stdout().lock();
+    if global.json {
+        let value = serde_json::json!({
+            "output": path,
+            "category": record.meta.category.name(),
+            "frames": record.hand_params.len(),
+            "penetration_percent": r.penetration_percent,
+            "contact_movement": r.contact_movement,
+            "articulation": r.articulation,
+            "within_limits": verdict.within_limits,
+            "accepted": verdict.rejection.is_none(),
+            "rejections": kinds,
+        });
+        writeln!(out, "{value}")?;
+    } else if !global.quiet {
+        let verdict_text = verdict
+            .rejection
+            .as_deref()
+            .map_or("passes the thresholds".to_string(), |r| {
+                format!("below the thresholds: {r}")
+            });
+        writeln!(
+            out,
+            "wrote {}: {} frames, Pen {:.3} %  Mov {:.3}  Art {:.3}; {verdict_text}",
+            path.display(),
+            record.hand_params.len(),
+            r.penetration_percent,
+            r.contact_movement,
+            r.articulation
+        )?;
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,336 @@
+//! Recorded demonstrations in a neutral layout, for importing into a dataset.
+//!
+//! # The folder
+//!
+//! - `params.npz`: the motion in the layout `cams replay --params` writes
+//!   ([`crate::write_params`]): `hand_pose` `[T, 48]`, `hand_trans` `[T, 3]`, `obj_traj`
+//!   `[T, P, 6]` (each part's world pose: translation, then rotation vector), `fps`,
+//!   `part_names` `[P]`; `keypoints` may be present and is not needed.
+//! - `<part name>.obj` for every part, metres, in the category's canonical frame at joint
+//!   value 0 (what `cams example --meshes` writes).
+//! - `meta.toml`:
+//!
+//! ```toml
+//! category = "laptop"
+//! stage_end_frames = [29, 74]   # the last frame of each of the category's stages
+//! # Optional, one per non-root part; without them each moving part gets the category's
+//! # revolute joint (rest pose identity, the category's limits) with the axis and pivot
+//! # fitted to the recorded part motion.
+//! [[joint]]
+//! name = "hinge"
+//! parent = "base"
+//! child = "lid"
+//! kind = "revolute"           # or "prismatic", "fixed"
+//! axis = [1.0, 0.0, 0.0]      # parent frame
+//! pivot = [0.0, 0.01, -0.1]   # revolute: a point on the axis, parent frame, metres
+//! limits = [0.0, 2.356]       # radians (revolute) or metres (prismatic)
+//! ```
+
+use std::path::Path;
+
+use cams_core::hand::{HandParams, NUM_POSE};
+use cams_core::object::{ArticulatedObject, Category, Joint, JointKind, ObjectState, Part, Rigid};
+use cams_core::so3;
+use glam::{DQuat, DVec3};
+use serde::Deserialize;
+
+use crate::mano_npz::{expect_shape, floats, open_npz, read_array, read_typed};
+use crate::sequence::joint_kind_from;
+use crate::{Error, read_mesh};
+
+/// A recorded demonstration, read and checked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Recorded {
+    /// The category.
+    pub category: Category,
+    /// The object (meshes from the OBJ files, joints given or fitted).
+    pub object: ArticulatedObject,
+    /// Frames per second.
+    pub fps: f64,
+    /// The object on every frame.
+    pub object_states: Vec<ObjectState>,
+    /// The last frame of each stage.
+    pub stage_end_frames: Vec<usize>,
+    /// The hand on every frame.
+    pub hand_params: Vec<HandParams>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Meta {
+    category: String,
+    stage_end_frames: Vec<usize>,
+    #[serde(default)]
+    joint: Vec<JointMeta>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct JointMeta {
+    name: String,
+    parent: String,
+    child: String,
+    kind: String,
+    #[serde(default)]
+    axis: [f64; 3],
+    #[serde(default)]
+    pivot: [f64; 3],
+    #[serde(default)]
+    limits: [f64; 2],
+}
+
+/// Reads a recorded demonstration folder (layout in the module doc). Every part's
+/// recorded pose must follow its joint within [`cams_core::object::JOINT_ANGLE_TOLERANCE`]
+/// and [`cams_core::object::JOINT_DISTANCE_TOLERANCE`]; anything else is an
+/// [`Error::Invalid`] naming the file.
+pub fn read_recorded(dir: &Path) -> Result<Recorded, Error> {
+    let meta_path = dir.join("meta.toml");
+    let text = std::fs::read_to_string(&meta_path).map_err(|e| Error::io(&meta_path, e))?;
+    let meta: Meta = toml::from_str(&text).map_err(|e| Error::invalid(&meta_path, "meta.toml", e.to_string()))?;
+    let category = Category::from_name(&meta.category).ok_or_else(|| {
+        Error::invalid(
+            &meta_path,
+            "category",
+            format!(
+                "unknown category `{}` (laptop, bucket, scissors, pliers, kettle)",
+                meta.category
+            ),
+        )
+    })?;
+    let params_path = dir.join("params.npz");
+    let (fps, part_names, hand_params, part_poses) = read_params_npz(&params_path)?;
+    let info = category.info();
+    if part_names.iter().map(String::as_str).ne(info.parts.iter().copied()) {
+        return Err(Error::invalid(
+            &params_path,
+            "array `part_names`",
+            format!("is {part_names:?}; a {} has parts {:?}", info.name, info.parts),
+        ));
+    }
+    let t = hand_params.len();
+    let stages = info.stages.len();
+    let ends = &meta.stage_end_frames;
+    if ends.len() != stages || ends.windows(2).any(|w| w[1] <= w[0]) || ends.last().is_some_and(|e| *e >= t) {
+        return Err(Error::invalid(
+            &meta_path,
+            "stage_end_frames",
+            format!("{ends:?}: a {} needs {stages} increasing frames below {t}", info.name),
+        ));
+    }
+    let parts = part_names
+        .iter()
+        .map(|name| {
+            Ok(Part {
+                name: name.clone(),
+                mesh: read_mesh(&dir.join(format!("{name}.obj")))?,
+            })
+        })
+        .collect::<Result<Vec<_>, Error>>()?;
+    let joints = if meta.joint.is_empty() {
+        (1..parts.len())
+            .map(|child| fitted_joint(category, child, &part_poses))
+            .collect::<Result<Vec<_>, String>>()
+            .map_err(|m| Error::invalid(&params_path, "array `obj_traj`", m))?
+    } else {
+        meta.joint
+            .iter()
+            .map(|j| given_joint(j, &part_names))
+            .collect::<Result<Vec<_>, String>>()
+            .map_err(|m| Error::invalid(&meta_path, "joint", m))?
+    };
+    let object = ArticulatedObject {
+        category: Some(category),
+        parts,
+        joints,
+    };
+    object
+        .validate()
+        .map_err(|e| Error::invalid(&meta_path, "joint", e.to_string()))?;
+    let object_states = part_poses
+        .iter()
+        .enumerate()
+        .map(|(f, poses)| {
+            let joint_values = object
+                .joints
+                .iter()
+                .map(|j| {
+                    j.value_of(&(poses[j.parent].inverse() * poses[j.child]))
+                        .map_err(|(angle, dist)| {
+                            format!(
+                                "frame {f}: part `{}` is {angle:.2e} rad and {dist:.2e} m off joint `{}`",
+                                part_names[j.child], j.name
+                            )
+                        })
+                })
+                .collect::<Result<Vec<_>, String>>()?;
+            Ok(ObjectState {
+                world_from_root: poses[0],
+                joint_values,
+            })
+        })
+        .collect::<Result<Vec<_>, String>>()
+        .map_err(|m| Error::invalid(&params_path, "array `obj_traj`", m))?;
+    Ok(Recorded {
+        category,
+        object,
+        fps,
+        object_states,
+        stage_end_frames: meta.stage_end_frames,
+        hand_params,
+    })
+}
+
+type Params = (f64, Vec<String>, Vec<HandParams>, Vec<Vec<Rigid>>);
+
+fn read_params_npz(path: &Path) -> Result<Params, Error> {
+    let mut archive = open_npz(path)?;
+    let mut take = |key: &str, shape: &[Option<u64>]| -> Result<(Vec<u64>, Vec<f64>), Error> {
+        let array = read_array(&mut archive, path, key)?
+            .ok_or_else(|| Error::invalid(path, format!("array `{key}`"), "is missing"))?;
+        expect_shape(path, key, &array, shape)?;
+        Ok((array.shape.clone(), floats(array)))
+    };
+    let (shape, pose) = take("hand_pose", &[None, Some(NUM_POSE as u64)])?;
+    let t = shape[0];
+    if t == 0 {
+        return Err(Error::invalid(path, "array `hand_pose`", "has no frames"));
+    }
+    let (_, trans) = take("hand_trans", &[Some(t), Some(3)])?;
+    let (shape, traj) = take("obj_traj", &[Some(t), None, Some(6)])?;
+    let fps = take("fps", &[])?.1[0];
+    if !(fps > 0.0 && fps.is_finite()) {
+        return Err(Error::invalid(
+            path,
+            "array `fps`",
+            format!("{fps} is not a frame rate"),
+        ));
+    }
+    let p = shape[1] as usize;
+    let (names_shape, part_names) = read_typed::<String, _>(&mut archive, path, "part_names")?
+        .ok_or_else(|| Error::invalid(path, "array `part_names`", "is missing"))?;
+    if names_shape != [p as u64] {
+        return Err(Error::invalid(
+            path,
+            "array `part_names`",
+            format!("expected {p} names, found shape {names_shape:?}"),
+        ));
+    }
+    if pose.iter().chain(&trans).chain(&traj).any(|v| !v.is_finite()) {
+        return Err(Error::invalid(path, "arrays", "hold a non-finite number"));
+    }
+    let hand_params = pose
+        .chunks_exact(NUM_POSE)
+        .zip(trans.chunks_exact(3))
+        .map(|(pose, w)| HandParams {
+            pose: pose.try_into().expect("chunks of 48"),
+            wrist: DVec3::new(w[0], w[1], w[2]),
+        })
+        .collect();
+    let part_poses = traj
+        .chunks_exact(6 * p)
+        .map(|frame| {
+            frame
+                .chunks_exact(6)
+                .map(|c| {
+                    let rotation = DQuat::from_mat3(&so3::exp(DVec3::new(c[3], c[4], c[5]))).normalize();
+                    Rigid::new(rotation, DVec3::new(c[0], c[1], c[2]))
+                })
+                .collect()
+        })
+        .collect();
+    Ok((fps, part_names, hand_params, part_poses))
+}
+
+fn given_joint(j: &JointMeta, part_names: &[String]) -> Result<Joint, String> {
+    let index = |name: &str| {
+        part_names.iter().position(|n| n == name).ok_or_else(|| {
+            format!(
+                "joint `{}`: no part `{name}` (parts: {})",
+                j.name,
+                part_names.join(", ")
+            )
+        })
+    };
+    Ok(Joint {
+        name: j.name.clone(),
+        parent: index(&j.parent)?,
+        child: index(&j.child)?,
+        kind: joint_kind_from(&j.kind, DVec3::from_array(j.axis), DVec3::from_array(j.pivot), j.limits)
+            .map_err(|e| format!("joint `{}`: {e}", j.name))?,
+        parent_from_child_rest: Rigid::IDENTITY,
+    })
+}
+
+/// The category's joint for `child` (revolute from the root, rest pose identity, the
+/// category's limits), its axis and pivot fitted to the recorded relative motion at the
+/// frame where it turns furthest: the axis is that rotation's, the pivot the point on
+/// the axis nearest the part origin's fixed point.
+fn fitted_joint(category: Category, child: usize, poses: &[Vec<Rigid>]) -> Result<Joint, String> {
+    let info = category.info();
+    let limits = info.joint_limits.ok_or("a rigid category has no joints")?;
+    let relative: Vec<Rigid> = poses.iter().map(|p| p[0].inverse() * p[child]).collect();
+    let furthest = relative
+        .iter()
+        .max_by(|a, b| {
+            a.rotation
+                .angle_between(DQuat::IDENTITY)
+                .total_cmp(&b.rotation.angle_between(DQuat::IDENTITY))
+        })
+        .expect("frames present");
+    let (axis, angle) = furthest.rotation.to_axis_angle();
+    if angle < 1e-3 {
+        return Err(format!(
+            "part `{}` never turns, so its joint cannot be fitted; give it as [[joint]] in meta.toml",
+            info.parts[child]
+        ));
+    }
+    // Rotation by `angle` about the line through p: t = (I - R) p. For p on the plane
+    // through the origin perpendicular to the axis this inverts in closed form.
+    let t = furthest.translation - axis * furthest.translation.dot(axis);
+    let (c, s) = (1.0 - angle.cos(), angle.sin());
+    let pivot = (t * c + axis.cross(t) * s) / (c * c + s * s);
+    // The generator's names, so an imported instance reads like a generated one.
+    let name = match category {
+        Category::Laptop => "hinge",
+        Category::Bucket => "pivots",
+        _ => "pivot",
+    };
+    Ok(Joint {
+        name: name.into(),
+        parent: 0,
+        child,
+        kind: JointKind::Revolute { axis, pivot, limits },
+        parent_from_child_rest: Rigid::IDENTITY,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fitted_hinge_reproduces_the_motion() {
+        let axis = DVec3::new(1.0, 0.2, -0.1).normalize();
+        let pivot = DVec3::new(0.05, 0.01, -0.12);
+        let pivot = pivot - axis * pivot.dot(axis);
+        let root = Rigid::new(DQuat::from_rotation_y(0.4), DVec3::new(0.1, 0.0, 0.3));
+        let poses: Vec<Vec<Rigid>> = (0..10)
+            .map(|f| vec![root, root * Rigid::about_axis(axis, pivot, 0.2 * f as f64)])
+            .collect();
+        let joint = fitted_joint(Category::Laptop, 1, &poses).unwrap();
+        let JointKind::Revolute { axis: a, pivot: p, .. } = joint.kind else {
+            panic!("revolute")
+        };
+        assert!((a - axis).length() < 1e-9 && (p - pivot).length() < 1e-9, "{a} {p}");
+        for (f, pose) in poses.iter().enumerate() {
+            let v = joint.value_of(&(pose[0].inverse() * pose[1])).unwrap();
+            assert!((v - 0.2 * f as f64).abs() < 1e-9);
+        }
+        let still: Vec<Vec<Rigid>> = (0..3).map(|_| vec![root, root]).collect();
+        assert!(
+            fitted_joint(Category::Laptop, 1, &still)
+                .unwrap_err()
+                .contains("never turns")
+        );
+    }
+}
