@@ -111,13 +111,16 @@ fn read_entry_bytes<R: Read + std::io::Seek>(
     Ok(Some(bytes))
 }
 
+/// An array's shape and its values in C order.
+pub(crate) type Shaped<T> = (Vec<u64>, Vec<T>);
+
 /// An array of exactly the element type `T` (numpy's `<U` strings for `String`, `<u8`
 /// for `u64`), with its shape; `None` when the archive lacks it.
 pub(crate) fn read_typed<T: npyz::Deserialize, R: Read + std::io::Seek>(
     archive: &mut zip::ZipArchive<R>,
     path: &Path,
     key: &str,
-) -> Result<Option<(Vec<u64>, Vec<T>)>, Error> {
+) -> Result<Option<Shaped<T>>, Error> {
     let Some(bytes) = read_entry_bytes(archive, path, key)? else {
         return Ok(None);
     };

@@ -145,7 +145,7 @@ pub(crate) fn joint_kind_from(kind: &str, axis: DVec3, pivot: DVec3, limits: [f6
 /// A part from flattened vertex triples and triangle indices, checked to refer to its
 /// own vertices.
 pub(crate) fn part_from_arrays(name: String, vertices: &[f64], triangles: &[u32]) -> Result<Part, String> {
-    if vertices.len() % 3 != 0 || triangles.len() % 3 != 0 {
+    if !vertices.len().is_multiple_of(3) || !triangles.len().is_multiple_of(3) {
         return Err(format!("part `{name}`: vertex or triangle arrays are not triples"));
     }
     let vertices: Vec<DVec3> = vertices.chunks_exact(3).map(|c| DVec3::new(c[0], c[1], c[2])).collect();

@@ -23,7 +23,7 @@ pub fn npcs_point_cloud(mesh: &TriMesh, count: usize, seed: u64) -> Vec<[f64; 6]
         total += (b - a).cross(c - a).length();
         cumulative.push(total);
     }
-    if !(total > 0.0) {
+    if total.is_nan() || total <= 0.0 {
         return Vec::new();
     }
     let mut rng = Rng::new(seed ^ 0x9017_C10D_0000_0000);
