@@ -219,16 +219,16 @@ fn an_imported_recording_of_a_generated_demonstration_gives_the_same_training_da
     let stages = ["approach", "open"]
         .iter()
         .map(|s| s.to_string())
-        .zip(generated.stage_end_frames.clone())
+        .zip(generated.trajectory.stage_end_frames.clone())
         .collect();
     let seq = cams_core::sequence::ManipulationSequence::new(
-        generated.fps,
+        generated.trajectory.fps,
         Some(generated.meta.category),
         &hand,
         Vec::new(),
         generated.hand_params.clone(),
         generated.object.clone(),
-        generated.object_states.clone(),
+        generated.trajectory.states.clone(),
         stages,
     )
     .unwrap();
@@ -240,7 +240,7 @@ fn an_imported_recording_of_a_generated_demonstration_gives_the_same_training_da
         rec.join("meta.toml"),
         format!(
             "category = \"scissors\"\nstage_end_frames = {:?}\n",
-            generated.stage_end_frames
+            generated.trajectory.stage_end_frames
         ),
     )
     .unwrap();

@@ -45,14 +45,14 @@ use std::io::{Read, Seek};
 use std::path::Path;
 
 use cams_core::hand::{HandParams, NUM_KEYPOINTS, NUM_PARAMS, NUM_POSE};
-use cams_core::object::{ArticulatedObject, Category, Joint, ObjectState, Rigid};
+use cams_core::object::{ArticulatedObject, Category, Joint, ObjectState, ObjectTrajectory, Rigid};
 use cams_core::plan::{CONTACT_LEN, CamsPlan, ContactTarget, EMBEDDING_LEN, FingerEmbedding, FingerState, StagePlan};
 use cams_core::sequence::ride_with;
 use glam::DVec3;
 
 use crate::Error;
 use crate::mano_npz::{
-    expect_shape, floats, ints, npy_bytes, npy_strings, open_npz, read_array, read_typed, write_npz,
+    Shaped, expect_shape, floats, ints, npy_bytes, npy_strings, open_npz, read_array, read_typed, write_npz,
 };
 use crate::sequence::{joint_kind_from, joint_kind_parts, part_from_arrays, rigid_from_array, rigid_to_array};
 
@@ -89,14 +89,10 @@ pub struct DemoMeta {
 pub struct DemoRecord {
     /// Provenance and scores.
     pub meta: DemoMeta,
-    /// Frames per second.
-    pub fps: f64,
     /// The object, meshes in part frames.
     pub object: ArticulatedObject,
-    /// The object on every frame.
-    pub object_states: Vec<ObjectState>,
-    /// The last frame of each stage.
-    pub stage_end_frames: Vec<usize>,
+    /// The object on every frame, its frame rate and stage ends.
+    pub trajectory: ObjectTrajectory,
     /// The hand on every frame.
     pub hand_params: Vec<HandParams>,
     /// The hand's keypoints on every frame.
@@ -110,7 +106,11 @@ pub struct DemoRecord {
 impl DemoRecord {
     /// Every part's `world_from_part` on every frame.
     pub fn part_poses(&self) -> Vec<Vec<Rigid>> {
-        self.object_states.iter().map(|s| self.object.part_poses(s)).collect()
+        self.trajectory
+            .states
+            .iter()
+            .map(|s| self.object.part_poses(s))
+            .collect()
     }
 
     /// The frame-0 hand in each part's frame (the planner's control input): the wrist and
@@ -118,7 +118,7 @@ impl DemoRecord {
     pub fn control(&self) -> Vec<HandParams> {
         let first = &self.hand_params[0];
         self.object
-            .part_poses(&self.object_states[0])
+            .part_poses(&self.trajectory.states[0])
             .iter()
             .map(|world_from_part| ride_with(first, &world_from_part.inverse(), &Rigid::IDENTITY))
             .collect()
@@ -128,32 +128,27 @@ impl DemoRecord {
     pub fn check(&self) -> Result<(), String> {
         let t = self.hand_params.len();
         let p = self.object.parts.len();
-        if t == 0 || self.object_states.len() != t || self.keypoints.len() != t {
+        if t == 0 || self.trajectory.states.len() != t || self.keypoints.len() != t {
             return Err(format!(
                 "{t} hand frames, {} object states and {} keypoint frames (need the same, at least one)",
-                self.object_states.len(),
+                self.trajectory.states.len(),
                 self.keypoints.len()
             ));
         }
         self.object.validate().map_err(|e| e.to_string())?;
         if self
-            .object_states
+            .trajectory
+            .states
             .iter()
             .any(|s| s.joint_values.len() != self.object.joints.len())
         {
             return Err("an object state's joint values do not match the joints".into());
         }
-        if self.stage_end_frames.windows(2).any(|w| w[1] <= w[0])
-            || self.stage_end_frames.last().is_none_or(|e| *e >= t)
-        {
-            return Err(format!(
-                "stage ends {:?} must increase and stay below {t}",
-                self.stage_end_frames
-            ));
+        let ends = &self.trajectory.stage_end_frames;
+        if ends.windows(2).any(|w| w[1] <= w[0]) || ends.last().is_none_or(|e| *e >= t) {
+            return Err(format!("stage ends {:?} must increase and stay below {t}", ends));
         }
-        self.plan
-            .check(self.stage_end_frames.len(), p)
-            .map_err(|e| format!("plan: {e}"))?;
+        self.plan.check(ends.len(), p).map_err(|e| format!("plan: {e}"))?;
         if self.part_points.len() != p {
             return Err(format!("{} point clouds for {p} parts", self.part_points.len()));
         }
@@ -215,7 +210,7 @@ pub fn write_demo(path: &Path, record: &DemoRecord) -> Result<(), Error> {
             "articulation".into(),
             npy_bytes(&[], &[meta.articulation]).map_err(enc)?,
         ),
-        ("fps".into(), npy_bytes(&[], &[record.fps]).map_err(enc)?),
+        ("fps".into(), npy_bytes(&[], &[record.trajectory.fps]).map_err(enc)?),
     ];
     for (key, seed) in [
         ("instance_seed", meta.instance_seed),
@@ -228,10 +223,11 @@ pub fn write_demo(path: &Path, record: &DemoRecord) -> Result<(), Error> {
     let pose: Vec<f64> = record.hand_params.iter().flat_map(|h| h.pose).collect();
     let trans: Vec<f64> = record.hand_params.iter().flat_map(|h| h.wrist.to_array()).collect();
     let keypoints: Vec<f64> = record.keypoints.iter().flatten().flat_map(|k| k.to_array()).collect();
-    let ends: Vec<i64> = record.stage_end_frames.iter().map(|e| *e as i64).collect();
+    let ends: Vec<i64> = record.trajectory.stage_end_frames.iter().map(|e| *e as i64).collect();
     let poses: Vec<f64> = record.part_poses().iter().flatten().flat_map(rigid_to_array).collect();
     let joint_values: Vec<f64> = record
-        .object_states
+        .trajectory
+        .states
         .iter()
         .flat_map(|s| s.joint_values.clone())
         .collect();
@@ -343,10 +339,19 @@ pub fn write_demo(path: &Path, record: &DemoRecord) -> Result<(), Error> {
     write_npz(path, entries)
 }
 
-/// The archive of one demonstration being read, with its path for errors.
-struct Reader<R> {
+/// An `.npz` being read array by array, with its path for errors.
+pub(crate) struct Reader<R> {
     archive: zip::ZipArchive<R>,
     path: std::path::PathBuf,
+}
+
+impl Reader<std::io::BufReader<std::fs::File>> {
+    pub(crate) fn open(path: &Path) -> Result<Self, Error> {
+        Ok(Reader {
+            archive: open_npz(path)?,
+            path: path.to_path_buf(),
+        })
+    }
 }
 
 impl<R: Read + Seek> Reader<R> {
@@ -354,13 +359,15 @@ impl<R: Read + Seek> Reader<R> {
         Error::invalid(&self.path, format!("array `{key}`"), "is missing")
     }
 
-    fn floats(&mut self, key: &str, shape: &[Option<u64>]) -> Result<(Vec<u64>, Vec<f64>), Error> {
+    /// A float array of the given shape (`None`: any length on that axis).
+    pub(crate) fn floats(&mut self, key: &str, shape: &[Option<u64>]) -> Result<Shaped<f64>, Error> {
         let array = read_array(&mut self.archive, &self.path, key)?.ok_or_else(|| self.missing(key))?;
         expect_shape(&self.path, key, &array, shape)?;
         Ok((array.shape.clone(), floats(array)))
     }
 
-    fn scalar(&mut self, key: &str) -> Result<f64, Error> {
+    /// A 0-d float.
+    pub(crate) fn scalar(&mut self, key: &str) -> Result<f64, Error> {
         Ok(self.floats(key, &[])?.1[0])
     }
 
@@ -380,7 +387,8 @@ impl<R: Read + Seek> Reader<R> {
             .collect()
     }
 
-    fn strings(&mut self, key: &str, count: Option<u64>) -> Result<Vec<String>, Error> {
+    /// One string (`count` `None`) or `count` of them.
+    pub(crate) fn strings(&mut self, key: &str, count: Option<u64>) -> Result<Vec<String>, Error> {
         let (shape, values) =
             read_typed::<String, _>(&mut self.archive, &self.path, key)?.ok_or_else(|| self.missing(key))?;
         let ok = match count {
@@ -395,6 +403,21 @@ impl<R: Read + Seek> Reader<R> {
             ));
         }
         Ok(values)
+    }
+
+    /// MANO's parameters of every frame from `hand_pose` `[T, 48]` and `hand_trans`
+    /// `[T, 3]` (the layout of both the dataset and `write_params`).
+    pub(crate) fn hand_params(&mut self) -> Result<Vec<HandParams>, Error> {
+        let (shape, pose) = self.floats("hand_pose", &[None, Some(NUM_POSE as u64)])?;
+        let (_, trans) = self.floats("hand_trans", &[Some(shape[0]), Some(3)])?;
+        Ok(pose
+            .chunks_exact(NUM_POSE)
+            .zip(trans.chunks_exact(3))
+            .map(|(pose, w)| HandParams {
+                pose: pose.try_into().expect("chunks of 48"),
+                wrist: DVec3::new(w[0], w[1], w[2]),
+            })
+            .collect())
     }
 
     fn seed(&mut self, key: &str) -> Result<Option<u64>, Error> {
@@ -413,10 +436,7 @@ impl<R: Read + Seek> Reader<R> {
 /// Reads a demonstration written by [`write_demo`]; a file of another layout, a
 /// missing array or a wrong shape is an [`Error::Invalid`] naming the array.
 pub fn read_demo(path: &Path) -> Result<DemoRecord, Error> {
-    let mut r = Reader {
-        archive: open_npz(path)?,
-        path: path.to_path_buf(),
-    };
+    let mut r = Reader::open(path)?;
     let version = r.ints("format_version", &[])?[0];
     if version != DEMO_FORMAT_VERSION {
         return Err(Error::invalid(
@@ -438,17 +458,8 @@ pub fn read_demo(path: &Path) -> Result<DemoRecord, Error> {
         articulation: r.scalar("articulation")?,
     };
     let fps = r.scalar("fps")?;
-    let (shape, pose) = r.floats("hand_pose", &[None, Some(NUM_POSE as u64)])?;
-    let t = shape[0];
-    let (_, trans) = r.floats("hand_trans", &[Some(t), Some(3)])?;
-    let hand_params = pose
-        .chunks_exact(NUM_POSE)
-        .zip(trans.chunks_exact(3))
-        .map(|(pose, w)| HandParams {
-            pose: pose.try_into().expect("chunks of 48"),
-            wrist: DVec3::new(w[0], w[1], w[2]),
-        })
-        .collect();
+    let hand_params: Vec<HandParams> = r.hand_params()?;
+    let t = hand_params.len() as u64;
     let (_, keypoints) = r.floats("keypoints", &[Some(t), Some(NUM_KEYPOINTS as u64), Some(3)])?;
     let keypoints = keypoints
         .chunks_exact(NUM_KEYPOINTS * 3)
@@ -456,15 +467,11 @@ pub fn read_demo(path: &Path) -> Result<DemoRecord, Error> {
         .collect();
     let stage_end_frames = r.indices("stage_end_frames", &[None])?;
     let s = stage_end_frames.len() as u64;
-    let part_names = {
-        let (shape, names) =
-            read_typed::<String, _>(&mut r.archive, path, "part_names")?.ok_or_else(|| r.missing("part_names"))?;
-        if shape.len() != 1 || shape[0] == 0 {
-            return Err(Error::invalid(path, "array `part_names`", "expected one name per part"));
-        }
-        names
-    };
-    let p = part_names.len() as u64;
+    let p = r.floats("part_poses", &[Some(t), None, Some(7)])?.0[1];
+    if p == 0 {
+        return Err(Error::invalid(path, "array `part_poses`", "has no parts"));
+    }
+    let part_names = r.strings("part_names", Some(p))?;
     let j = p - 1;
     let (_, poses) = r.floats("part_poses", &[Some(t), Some(p), Some(7)])?;
     let (_, joint_values) = r.floats("joint_values", &[Some(t), Some(j)])?;
@@ -569,10 +576,12 @@ pub fn read_demo(path: &Path) -> Result<DemoRecord, Error> {
     }
     let record = DemoRecord {
         meta,
-        fps,
         object,
-        object_states,
-        stage_end_frames,
+        trajectory: ObjectTrajectory {
+            fps,
+            stage_end_frames,
+            states: object_states,
+        },
         hand_params,
         keypoints,
         plan: CamsPlan {
@@ -658,11 +667,14 @@ mod tests {
                 contact_movement: 0.987,
                 articulation: 1.0 / 3.0,
             },
-            fps: 30.0,
+
             keypoints: hand_params.iter().map(|h| hand.pose(h).keypoints()).collect(),
             hand_params,
-            object_states: states,
-            stage_end_frames: vec![2, frames - 1],
+            trajectory: ObjectTrajectory {
+                fps: 30.0,
+                stage_end_frames: vec![2, frames - 1],
+                states,
+            },
             plan: CamsPlan {
                 num_parts: p,
                 contacts,
@@ -707,7 +719,7 @@ mod tests {
         let poses = shape(&mut archive, "part_poses");
         assert_eq!(poses.shape, [7, 2, 7]);
         // The lid's pose on frame 3 is the object's, as translation + quaternion xyzw.
-        let lid = original.object.part_poses(&original.object_states[3])[1];
+        let lid = original.object.part_poses(&original.trajectory.states[3])[1];
         assert_eq!(floats(poses)[(3 * 2 + 1) * 7..(3 * 2 + 2) * 7], rigid_to_array(&lid));
         // Control: the frame-0 hand seen from each part; putting it back in the world
         // gives the frame-0 keypoints.
@@ -715,7 +727,7 @@ mod tests {
         let hand = Hand::open();
         for (k, pose) in original
             .object
-            .part_poses(&original.object_states[0])
+            .part_poses(&original.trajectory.states[0])
             .iter()
             .enumerate()
         {

@@ -28,13 +28,13 @@
 
 use std::path::Path;
 
-use cams_core::hand::{HandParams, NUM_POSE};
-use cams_core::object::{ArticulatedObject, Category, Joint, JointKind, ObjectState, Part, Rigid};
+use cams_core::hand::HandParams;
+use cams_core::object::{ArticulatedObject, Category, Joint, JointKind, ObjectState, ObjectTrajectory, Part, Rigid};
 use cams_core::so3;
 use glam::{DQuat, DVec3};
 use serde::Deserialize;
 
-use crate::mano_npz::{expect_shape, floats, open_npz, read_array, read_typed};
+use crate::dataset::Reader;
 use crate::sequence::joint_kind_from;
 use crate::{Error, read_mesh};
 
@@ -45,12 +45,8 @@ pub struct Recorded {
     pub category: Category,
     /// The object (meshes from the OBJ files, joints given or fitted).
     pub object: ArticulatedObject,
-    /// Frames per second.
-    pub fps: f64,
-    /// The object on every frame.
-    pub object_states: Vec<ObjectState>,
-    /// The last frame of each stage.
-    pub stage_end_frames: Vec<usize>,
+    /// The object on every frame (as recorded), the frame rate and the stage ends.
+    pub trajectory: ObjectTrajectory,
     /// The hand on every frame.
     pub hand_params: Vec<HandParams>,
 }
@@ -173,9 +169,11 @@ pub fn read_recorded(dir: &Path) -> Result<Recorded, Error> {
     Ok(Recorded {
         category,
         object,
-        fps,
-        object_states,
-        stage_end_frames: meta.stage_end_frames,
+        trajectory: ObjectTrajectory {
+            fps,
+            stage_end_frames: meta.stage_end_frames,
+            states: object_states,
+        },
         hand_params,
     })
 }
@@ -183,21 +181,14 @@ pub fn read_recorded(dir: &Path) -> Result<Recorded, Error> {
 type Params = (f64, Vec<String>, Vec<HandParams>, Vec<Vec<Rigid>>);
 
 fn read_params_npz(path: &Path) -> Result<Params, Error> {
-    let mut archive = open_npz(path)?;
-    let mut take = |key: &str, shape: &[Option<u64>]| -> Result<(Vec<u64>, Vec<f64>), Error> {
-        let array = read_array(&mut archive, path, key)?
-            .ok_or_else(|| Error::invalid(path, format!("array `{key}`"), "is missing"))?;
-        expect_shape(path, key, &array, shape)?;
-        Ok((array.shape.clone(), floats(array)))
-    };
-    let (shape, pose) = take("hand_pose", &[None, Some(NUM_POSE as u64)])?;
-    let t = shape[0];
+    let mut r = Reader::open(path)?;
+    let hand_params = r.hand_params()?;
+    let t = hand_params.len() as u64;
     if t == 0 {
         return Err(Error::invalid(path, "array `hand_pose`", "has no frames"));
     }
-    let (_, trans) = take("hand_trans", &[Some(t), Some(3)])?;
-    let (shape, traj) = take("obj_traj", &[Some(t), None, Some(6)])?;
-    let fps = take("fps", &[])?.1[0];
+    let (shape, traj) = r.floats("obj_traj", &[Some(t), None, Some(6)])?;
+    let fps = r.scalar("fps")?;
     if !(fps > 0.0 && fps.is_finite()) {
         return Err(Error::invalid(
             path,
@@ -206,26 +197,11 @@ fn read_params_npz(path: &Path) -> Result<Params, Error> {
         ));
     }
     let p = shape[1] as usize;
-    let (names_shape, part_names) = read_typed::<String, _>(&mut archive, path, "part_names")?
-        .ok_or_else(|| Error::invalid(path, "array `part_names`", "is missing"))?;
-    if names_shape != [p as u64] {
-        return Err(Error::invalid(
-            path,
-            "array `part_names`",
-            format!("expected {p} names, found shape {names_shape:?}"),
-        ));
-    }
-    if pose.iter().chain(&trans).chain(&traj).any(|v| !v.is_finite()) {
+    let part_names = r.strings("part_names", Some(p as u64))?;
+    let finite = hand_params.iter().all(HandParams::is_finite) && traj.iter().all(|v| v.is_finite());
+    if !finite {
         return Err(Error::invalid(path, "arrays", "hold a non-finite number"));
     }
-    let hand_params = pose
-        .chunks_exact(NUM_POSE)
-        .zip(trans.chunks_exact(3))
-        .map(|(pose, w)| HandParams {
-            pose: pose.try_into().expect("chunks of 48"),
-            wrist: DVec3::new(w[0], w[1], w[2]),
-        })
-        .collect();
     let part_poses = traj
         .chunks_exact(6 * p)
         .map(|frame| {

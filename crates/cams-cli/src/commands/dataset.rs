@@ -83,7 +83,7 @@ pub(super) fn build_record(
     hand: &Hand,
     meta: DemoMeta,
     object: ArticulatedObject,
-    trajectory: &ObjectTrajectory,
+    trajectory: ObjectTrajectory,
     hand_params: Vec<HandParams>,
     points: usize,
     point_seed: u64,
@@ -104,11 +104,9 @@ pub(super) fn build_record(
         .collect();
     DemoRecord {
         meta,
-        fps: trajectory.fps,
         keypoints: hand_params.iter().map(|p| hand.pose(p).keypoints()).collect(),
         hand_params,
-        object_states: trajectory.states.clone(),
-        stage_end_frames: trajectory.stage_end_frames.clone(),
+        trajectory,
         plan,
         part_points,
         object,
@@ -123,17 +121,17 @@ pub(super) fn sequence_of(record: &DemoRecord, hand: &Hand) -> anyhow::Result<Ma
         .info()
         .stages
         .iter()
-        .zip(&record.stage_end_frames)
+        .zip(&record.trajectory.stage_end_frames)
         .map(|(s, end)| (s.name.to_string(), *end))
         .collect();
     let mut seq = ManipulationSequence::new(
-        record.fps,
+        record.trajectory.fps,
         Some(record.meta.category),
         hand,
         Vec::new(),
         record.hand_params.clone(),
         record.object.clone(),
-        record.object_states.clone(),
+        record.trajectory.states.clone(),
         stages,
     )?;
     seq.plan = Some(record.plan.clone());
@@ -287,7 +285,7 @@ impl Plan<'_> {
                 self.hand,
                 meta,
                 task.object,
-                &task.trajectory,
+                task.trajectory,
                 demo.hand_params,
                 self.points,
                 instance_seed,

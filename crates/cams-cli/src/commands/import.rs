@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use cams_core::hand::Hand;
-use cams_core::object::{GoalSequence, ObjectTrajectory, StageGoal};
+use cams_core::object::{GoalSequence, StageGoal};
 use cams_io::dataset::DemoMeta;
 use cams_shapes::demo::{Acceptance, Demonstration, Task, score};
 
@@ -43,32 +43,27 @@ pub fn run(global: &GlobalArgs, args: &ImportArgs) -> anyhow::Result<ExitCode> {
     let stages = info
         .stages
         .iter()
-        .zip(&recorded.stage_end_frames)
+        .zip(&recorded.trajectory.stage_end_frames)
         .map(|(s, end)| {
             let goal = StageGoal {
                 name: s.name.to_string(),
-                duration_secs: (end - start) as f64 / recorded.fps,
-                end: recorded.object_states[*end].clone(),
+                duration_secs: (end - start) as f64 / recorded.trajectory.fps,
+                end: recorded.trajectory.states[*end].clone(),
             };
             start = *end;
             goal
         })
         .collect();
-    let trajectory = ObjectTrajectory {
-        fps: recorded.fps,
-        stage_end_frames: recorded.stage_end_frames.clone(),
-        states: recorded.object_states.clone(),
-    };
     let task = Task {
         category: recorded.category,
         instance_seed: 0,
         variation_seed: 0,
         object: recorded.object.clone(),
         goals: GoalSequence {
-            initial: recorded.object_states[0].clone(),
+            initial: recorded.trajectory.states[0].clone(),
             stages,
         },
-        trajectory,
+        trajectory: recorded.trajectory.clone(),
         initial_hand: recorded.hand_params[0],
         style: 0,
         jitter: Vec::new(),
@@ -86,14 +81,14 @@ pub fn run(global: &GlobalArgs, args: &ImportArgs) -> anyhow::Result<ExitCode> {
         &hand,
         meta,
         recorded.object,
-        &task.trajectory,
+        recorded.trajectory,
         recorded.hand_params,
         args.points,
         0,
     );
     let demo = Demonstration {
         hand_params: record.hand_params.clone(),
-        grasp_frame: record.stage_end_frames[0],
+        grasp_frame: record.trajectory.stage_end_frames[0],
         plan: record.plan.clone(),
     };
     let acceptance = Acceptance::default();
