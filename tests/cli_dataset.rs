@@ -1,7 +1,7 @@
 //! End to end: `cams dataset` writes the same demonstrations whatever `--jobs` and
 //! `--shard`, resumes without rewriting, keeps train and eval instances apart, refuses bad
 //! arguments with exit 2; `cams dataset import` turns a recorded demonstration back into
-//! the same training data.
+//! the same training data; numpy reads the layout (tools/check_dataset.py).
 
 mod support;
 
@@ -10,7 +10,7 @@ use std::path::Path;
 
 use cams_core::hand::Hand;
 use cams_io::dataset::read_demo;
-use support::{cams, ok};
+use support::{cams, ok, python_check};
 
 /// Every .npz in a folder, by name.
 fn demos(dir: &Path) -> BTreeMap<String, Vec<u8>> {
@@ -116,6 +116,10 @@ fn datasets_are_the_same_bytes_whatever_the_jobs_and_shards_and_resume() {
     }
     let hand = Hand::open();
     assert_eq!(record.keypoints[7], hand.pose(&record.hand_params[7]).keypoints());
+    // numpy reads the documented layout on its own.
+    if let Some(out) = python_check("check_dataset.py", &[&path]) {
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stdout));
+    }
 }
 
 #[test]
