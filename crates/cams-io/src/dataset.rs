@@ -467,13 +467,13 @@ pub fn read_demo(path: &Path) -> Result<DemoRecord, Error> {
         .collect();
     let stage_end_frames = r.indices("stage_end_frames", &[None])?;
     let s = stage_end_frames.len() as u64;
-    let p = r.floats("part_poses", &[Some(t), None, Some(7)])?.0[1];
+    let (shape, poses) = r.floats("part_poses", &[Some(t), None, Some(7)])?;
+    let p = shape[1];
     if p == 0 {
         return Err(Error::invalid(path, "array `part_poses`", "has no parts"));
     }
     let part_names = r.strings("part_names", Some(p))?;
     let j = p - 1;
-    let (_, poses) = r.floats("part_poses", &[Some(t), Some(p), Some(7)])?;
     let (_, joint_values) = r.floats("joint_values", &[Some(t), Some(j)])?;
     let j_len = j as usize;
     let object_states = poses
