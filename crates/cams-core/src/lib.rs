@@ -13,6 +13,7 @@
 //! - [`sequence`]: the result: a hand-object manipulation sequence, frame by frame.
 //! - [`mesh`]: triangle meshes and their facts (topology, volume, normals, defects).
 //! - [`so3`]: axis-angle rotations and their derivatives.
+//! - [`rng`]: SplitMix64, the seeded random source of every crate.
 //!
 //! Units: metres, seconds and radians throughout.
 
@@ -21,6 +22,7 @@ pub mod mesh;
 pub mod object;
 pub mod plan;
 pub mod request;
+pub mod rng;
 pub mod sequence;
 pub mod so3;
 

@@ -1,0 +1,40 @@
+//! `cams-planner`: the CAMS planner (paper 4.2), a conditional VAE in burn that maps an
+//! object's parts and an initial hand to a [`cams_core::plan::CamsPlan`].
+//!
+//! - Condition: per part a PointNet over NPCS points with normals, joined with the initial
+//!   hand seen from that part (51 numbers) into a condition embedding ([`Condition`]).
+//! - Motion encoder (training only): condition, every contact target and every stage's
+//!   sampled finger states -> `mu`, `logvar` of the latent `z`.
+//! - Decoder: per (transition, part) a head for the five fingers' contact rows
+//!   `[flag, NPCS point, NPCS normal]`; per (stage, part) a head that takes the condition,
+//!   `z` and the temporal encoding of a time in `[0, 1]` and gives the five fingers' two
+//!   embeddings (relative to the stage's start and end contacts) and contact / near flags.
+//!
+//! Data is plain Rust ([`TrainingSample::from_plan`] from a plan and its task), training
+//! is [`train`] (ndarray autodiff backend, AdamW, the six-term masked loss of
+//! [`LossWeights`]), inference is [`Planner::sample`] from weights saved by
+//! [`Planner::save`] and read by [`Planner::load`].
+
+mod data;
+mod error;
+mod loss;
+mod model;
+mod planner;
+mod plot;
+mod train;
+
+pub use data::{
+    CONTROL_LEN, Condition, DECODED_TIMES_PER_STAGE, POINT_CHANNELS, STATE_LEN, StageTargets, TRAINING_TIMES_PER_STAGE,
+    TrainingSample,
+};
+pub use error::PlannerError;
+pub use loss::LossWeights;
+pub use model::PlannerConfig;
+pub use planner::{Latent, Planner};
+pub use train::{EpochReport, History, LossParts, TrainConfig, train};
+
+/// burn's `Config` trait: `save` / `load` of [`PlannerConfig`] and [`TrainConfig`] as JSON.
+pub use burn::config::Config;
+
+#[cfg(test)]
+mod tests;
