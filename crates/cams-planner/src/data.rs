@@ -256,13 +256,16 @@ fn sample_surface(mesh: &cams_core::mesh::TriMesh, n: usize, rng: &mut Rng) -> V
         .collect()
 }
 
+/// Per time, part and finger: [`STATE_LEN`] numbers.
+pub(crate) type StateRows = Vec<Vec<[[f32; STATE_LEN]; 5]>>;
+
 /// The plan of a network's output for one condition: per transition, part and finger the
 /// contact row with its flag as a probability; per stage its decoded times and, per time,
 /// part and finger, [`STATE_LEN`] numbers with the flags as probabilities.
 pub(crate) fn plan_from_rows(
     num_parts: usize,
     contacts: &[Vec<[[f32; CONTACT_LEN]; 5]>],
-    stages: &[(Vec<f64>, Vec<Vec<[[f32; STATE_LEN]; 5]>>)],
+    stages: &[(Vec<f64>, StateRows)],
 ) -> CamsPlan {
     let contacts = contacts
         .iter()

@@ -14,6 +14,21 @@
 //! is [`train`] (ndarray autodiff backend, AdamW, the six-term masked loss of
 //! [`LossWeights`]), inference is [`Planner::sample`] from weights saved by
 //! [`Planner::save`] and read by [`Planner::load`].
+//!
+//! ```
+//! use cams_core::hand::HandParams;
+//! use cams_core::object::{Category, Rigid};
+//! use cams_planner::{Condition, Latent, Planner, PlannerConfig};
+//!
+//! let laptop = cams_shapes::generate(Category::Laptop, 7, &Default::default());
+//! let start = laptop.rest_state(Rigid::IDENTITY);
+//! let hand = HandParams::flat(glam::DVec3::new(0.0, 0.15, 0.1));
+//! let condition = Condition::new(&laptop, &start, &hand, 256, 0);
+//! // Untrained here; `Planner::load(config, path)` for trained weights.
+//! let planner = Planner::new(PlannerConfig::new(2, 2), 0);
+//! let plan = planner.sample(&condition, &Latent::Seed(1)).unwrap();
+//! assert!(plan.check(2, 2).is_ok());
+//! ```
 
 mod data;
 mod error;
