@@ -5,6 +5,7 @@ use cams_core::hand::HandParams;
 use cams_core::object::{ArticulatedObject, Category, Rigid};
 use cams_core::plan::{CamsPlan, ContactTarget, FingerEmbedding, FingerState, StagePlan};
 use cams_core::rng::Rng;
+use cams_core::so3;
 use glam::DVec3;
 
 use crate::data::STATE_LEN;
@@ -114,6 +115,9 @@ fn a_sample_holds_the_plans_numbers_and_the_hand_in_each_part_frame() {
         let c = &s.condition.control[p];
         let wrist = DVec3::new(c[48].into(), c[49].into(), c[50].into());
         assert!((pose.transform_point(wrist) - hand.wrist).length() < 1e-6);
+        let orient = DVec3::new(c[0].into(), c[1].into(), c[2].into());
+        let world = pose.rotation_matrix() * so3::exp(orient);
+        assert!(world.abs_diff_eq(so3::exp(hand.global_orient()), 1e-6));
         assert_eq!(
             c[3..48],
             hand.pose[3..48].iter().map(|v| *v as f32).collect::<Vec<_>>()[..]
