@@ -1,8 +1,9 @@
 //! The loss-curve picture: a small line renderer written straight to PNG (a plotting
 //! library would bring fonts and an image stack for two polylines).
 //!
-//! Training loss in blue, validation in orange, log-scaled loss against epochs; a grid
-//! line (labelled) at every power of ten, the first and last epoch numbers below.
+//! Training loss in blue, validation in orange (a legend names them), log-scaled loss
+//! against epochs; a grid line (labelled) at every power of ten, the first and last epoch
+//! numbers below.
 
 use std::path::Path;
 
@@ -32,6 +33,14 @@ fn glyph(c: char) -> Option<[u8; 5]> {
         '9' => [7, 5, 7, 1, 7],
         'e' => [0, 7, 7, 4, 7],
         '-' => [0, 0, 7, 0, 0],
+        't' => [2, 7, 2, 2, 3],
+        'r' => [0, 6, 5, 4, 4],
+        'a' => [0, 7, 1, 7, 7],
+        'i' => [2, 0, 2, 2, 2],
+        'n' => [0, 6, 5, 5, 5],
+        'v' => [0, 5, 5, 5, 2],
+        'l' => [6, 2, 2, 2, 7],
+        'd' => [1, 1, 7, 5, 7],
         _ => return None,
     })
 }
@@ -101,11 +110,14 @@ pub(crate) fn write_loss_curve(path: &Path, history: &History) -> Result<(), Pla
     let (w, h) = (WIDTH as f64 - left - right, HEIGHT as f64 - top - bottom);
     if lo.is_finite() {
         let (lo10, hi10) = (lo.log10().floor(), hi.log10().ceil().max(lo.log10().floor() + 1.0));
-        let y_of = |v: f64| top + h * (hi10 - v.max(lo).log10()) / (hi10 - lo10);
-        let last = train.len().saturating_sub(1).max(1) as f64;
-        let x_of = |i: usize| left + w * i as f64 / last;
+        let y_of_log = |l: f64| top + h * (hi10 - l) / (hi10 - lo10);
+        // A loss that is not positive (or not finite) sits at the bottom.
+        let y_of = |v: f64| y_of_log(if v.is_finite() && v > 0.0 { v.log10() } else { lo10 });
+        // Epochs count from 0; the axis ends at the last one.
+        let last = train.len().saturating_sub(1);
+        let x_of = |i: usize| left + w * i as f64 / last.max(1) as f64;
         for k in lo10 as i64..=hi10 as i64 {
-            let y = y_of(10f64.powi(k as i32));
+            let y = y_of_log(k as f64);
             canvas.line((left, y), (left + w, y), GRID);
             canvas.text(8, y as i64 - 5, &format!("1e{k}"));
         }
@@ -114,16 +126,17 @@ pub(crate) fn write_loss_curve(path: &Path, history: &History) -> Result<(), Pla
                 canvas.line((x_of(i), y_of(pair[0])), (x_of(i + 1), y_of(pair[1])), color);
             }
         }
-        // Legend swatches, top right: training, then validation.
-        for (row, color) in [TRAIN, VALIDATION].into_iter().enumerate() {
-            let y = top + 12.0 + 14.0 * row as f64;
-            canvas.line((left + w - 50.0, y), (left + w - 20.0, y), color);
+        // The legend, top right.
+        for (row, (color, name)) in [(TRAIN, "train"), (VALIDATION, "valid")].into_iter().enumerate() {
+            let y = top + 12.0 + 16.0 * row as f64;
+            canvas.line((left + w - 90.0, y), (left + w - 60.0, y), color);
+            canvas.text((left + w) as i64 - 50, y as i64 - 4, name);
         }
         canvas.text(left as i64 - 4, HEIGHT as i64 - bottom as i64 + 12, "0");
         canvas.text(
             (left + w) as i64 - 16,
             HEIGHT as i64 - bottom as i64 + 12,
-            &format!("{}", train.len()),
+            &format!("{last}"),
         );
     }
     canvas.line((left, top), (left, top + h), INK);
