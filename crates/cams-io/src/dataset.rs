@@ -684,7 +684,7 @@ mod tests {
                 .parts
                 .iter()
                 .enumerate()
-                .map(|(k, part)| cams_shapes::surface::npcs_point_cloud(&part.mesh, 64, k as u64))
+                .map(|(k, part)| cams_core::object::npcs_point_cloud(&part.mesh, 64, k as u64))
                 .collect(),
             object,
         }

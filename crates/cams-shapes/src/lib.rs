@@ -49,7 +49,6 @@ mod pliers;
 pub mod primitives;
 mod rng;
 mod scissors;
-pub mod surface;
 
 use rng::Rng;
 

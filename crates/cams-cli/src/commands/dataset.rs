@@ -100,7 +100,7 @@ pub(super) fn build_record(
         .parts
         .iter()
         .enumerate()
-        .map(|(k, part)| cams_shapes::surface::npcs_point_cloud(&part.mesh, points, point_seed.wrapping_add(k as u64)))
+        .map(|(k, part)| cams_core::object::npcs_point_cloud(&part.mesh, points, point_seed.wrapping_add(k as u64)))
         .collect();
     DemoRecord {
         meta,

@@ -11,7 +11,7 @@ pub use articulation::{
     Part,
 };
 pub use category::{Category, CategoryInfo, DefaultGoal, StageInfo};
-pub use npcs::Npcs;
+pub use npcs::{Npcs, npcs_point_cloud};
 pub use rigid::Rigid;
 pub use trajectory::{
     GoalSequence, ObjectTrajectory, StageGoal, TrajectoryError, bezier_ease, stage_end_frames, stage_of_frame,
