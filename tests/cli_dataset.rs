@@ -129,8 +129,9 @@ fn train_and_eval_never_share_an_instance_and_glb_carries_the_plan() {
     let args = |split: &'static str, out: &'static str| {
         vec![
             "dataset",
+            // The laptop's styles pass on these seeds, so both demonstrations exist.
             "--category",
-            "kettle",
+            "laptop",
             "--count",
             "2",
             "--out",
