@@ -8,7 +8,7 @@ use support::{cams, ok, root};
 #[test]
 fn eval_scores_a_replayed_sequence() {
     let dir = tempfile::tempdir().unwrap();
-    let goals = root().join("assets/examples/kettle/goals.toml");
+    let goals = root().join("assets/examples/kettle.toml");
     ok(&cams(
         dir.path(),
         &["replay", goals.to_str().unwrap(), "-q", "-o", "kettle.glb"],

@@ -53,7 +53,7 @@ fn an_example_with_meshes_checks_and_nothing_is_overwritten() {
 fn the_shipped_examples_are_what_cams_example_writes() {
     let dir = tempfile::tempdir().unwrap();
     for category in CATEGORIES {
-        let shipped = root().join("assets/examples").join(category).join("goals.toml");
+        let shipped = root().join("assets/examples").join(format!("{category}.toml"));
         let text = std::fs::read_to_string(&shipped).unwrap_or_else(|e| panic!("{}: {e}", shipped.display()));
         let seed = text
             .lines()
@@ -67,7 +67,7 @@ fn the_shipped_examples_are_what_cams_example_writes() {
         let fresh = std::fs::read_to_string(dir.path().join(category).join("goals.toml")).unwrap();
         assert_eq!(
             text, fresh,
-            "assets/examples/{category}/goals.toml is stale: rerun `cams example`"
+            "assets/examples/{category}.toml is stale: rerun `cams example`"
         );
         ok(&cams(dir.path(), &["check", "-q", shipped.to_str().unwrap()]));
     }
@@ -110,7 +110,7 @@ fn bad_goals_exit_2_with_the_file_line_and_key() {
 #[test]
 fn the_readme_shows_the_shipped_laptop_goals() {
     let readme = std::fs::read_to_string(root().join("README.md")).unwrap();
-    let laptop = std::fs::read_to_string(root().join("assets/examples/laptop/goals.toml")).unwrap();
+    let laptop = std::fs::read_to_string(root().join("assets/examples/laptop.toml")).unwrap();
     assert!(
         readme.contains(laptop.trim_end()),
         "README.md's laptop goals.toml is stale"

@@ -11,7 +11,7 @@ fn every_shipped_example_replays_to_a_valid_animated_glb() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     for category in ["laptop", "bucket", "scissors", "pliers", "kettle"] {
-        let goals = root().join("assets/examples").join(category).join("goals.toml");
+        let goals = root().join("assets/examples").join(format!("{category}.toml"));
         let goals = goals.to_str().unwrap();
         let glb = format!("{category}.glb");
         let stdout = ok(&cams(
@@ -61,7 +61,7 @@ fn every_shipped_example_replays_to_a_valid_animated_glb() {
 #[test]
 fn replay_refuses_a_part_the_object_lacks() {
     let dir = tempfile::tempdir().unwrap();
-    let goals = root().join("assets/examples/laptop/goals.toml");
+    let goals = root().join("assets/examples/laptop.toml");
     let out = cams(
         dir.path(),
         &["replay", goals.to_str().unwrap(), "--attach", "screen", "-o", "x.glb"],

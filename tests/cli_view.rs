@@ -59,7 +59,7 @@ fn screenshot(dir: &Path, args: &[&str]) -> Option<image::RgbaImage> {
 }
 
 fn replay_laptop(dir: &Path) {
-    let goals = root().join("assets/examples/laptop/goals.toml");
+    let goals = root().join("assets/examples/laptop.toml");
     ok(&cams(
         dir,
         &["replay", goals.to_str().unwrap(), "-q", "-o", "laptop.glb"],

@@ -30,6 +30,9 @@ pub struct GlobalArgs {
 /// The commands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// Synthesize the hand motion of a goals file: sample plans from the CAMS planner,
+    /// fit each (contacts, no penetration, smooth), write .glb files and score them.
+    Synth(SynthArgs),
     /// Write a posed hand (the open hand, or a MANO model) as a glTF mesh.
     Hand(HandArgs),
     /// Validate a goals.toml and print a summary of the task.
@@ -48,6 +51,123 @@ pub enum Command {
     /// Generate physically checked demonstrations (one .npz each, plus manifest.json),
     /// or import recorded ones with `cams dataset import`.
     Dataset(DatasetArgs),
+    /// Train the CAMS planner (the CVAE) of one category on `cams dataset` folders.
+    Train(TrainArgs),
+    /// Score the planner on held-out demonstrations in the paper's form: the
+    /// demonstrations themselves, cams without contact optimization, and cams.
+    Heldout(HeldoutArgs),
+}
+
+/// `cams heldout`.
+#[derive(Debug, Args)]
+pub struct HeldoutArgs {
+    /// A dataset folder of one category, normally `cams dataset --split eval` (instances
+    /// no training set has).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Planner weights from `cams train`; default: the shipped planner.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// The seed of the latent codes and shape points.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Only the first N demonstrations (by file name).
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// Synthesize the demonstrations' own plans instead of sampled ones (the synthesizer's
+    /// round trip: what a perfect planner would reach).
+    #[arg(long)]
+    pub ground_truth_plans: bool,
+    /// Also write each synthesized motion as `<demo>.glb` (and `<demo>-stage1.glb`,
+    /// without contact optimization) into this folder.
+    #[arg(long)]
+    pub save: Option<PathBuf>,
+}
+
+/// `cams synth`.
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// The goals file (see `cams example`).
+    pub goals: PathBuf,
+    /// Where to write the animated .glb; with several samples `<stem>-0.glb`,
+    /// `<stem>-1.glb`, ..
+    #[arg(long, short)]
+    pub output: PathBuf,
+    /// Plans to sample from the planner (different grasps of one task), each synthesized,
+    /// written and scored.
+    #[arg(long, default_value_t = 1)]
+    pub samples: usize,
+    /// The seed of the latent codes and the shape points: the same inputs and seed give
+    /// byte-identical files.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Also write MANO parameters as .npz or .json (numbered like the .glb).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    /// Skip the contact stage (contact, penetration, smoothing): the plan's fit only.
+    #[arg(long)]
+    pub no_contact_opt: bool,
+    /// Planner weights from `cams train` (`<stem>.bpk`, its `<stem>.json` beside);
+    /// default: the planner shipped for the category.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// A MANO model (.npz); default: the open hand.
+    #[arg(long)]
+    pub mano: Option<PathBuf>,
+    /// Worker threads for the samples; default: every core.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+/// `cams train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// The category: laptop, bucket, scissors, pliers or kettle.
+    #[arg(long, value_parser = ["laptop", "bucket", "scissors", "pliers", "kettle"])]
+    pub category: String,
+    /// Dataset folders (as `cams dataset` writes); several are pooled.
+    #[arg(long, required = true, num_args = 1..)]
+    pub data: Vec<PathBuf>,
+    /// Held-out demonstrations to validate on each epoch (e.g. a `cams dataset --split eval`
+    /// folder); default: every tenth demonstration of --data is held out.
+    #[arg(long)]
+    pub validation: Option<PathBuf>,
+    /// The model's path: `<stem>.bpk` (weights), `<stem>.json` (configuration),
+    /// `<stem>.train.json` (how it was trained) and `<stem>.loss.png` are written.
+    #[arg(long, short)]
+    pub out: PathBuf,
+    /// Passes over the training samples.
+    #[arg(long, default_value_t = 120)]
+    pub epochs: usize,
+    /// Weights, shuffling and noise follow from this seed (same inputs and seed: the same
+    /// weights, bit for bit).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// AdamW's learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    pub learning_rate: f64,
+    /// Samples per optimizer step.
+    #[arg(long, default_value_t = 32)]
+    pub batch_size: usize,
+    /// The KL divergence's weight in the loss (after annealing).
+    #[arg(long, default_value_t = 1.0)]
+    pub kl_weight: f64,
+    /// Epochs over which the KL weight ramps up to its full value (0: none).
+    #[arg(long, default_value_t = 10)]
+    pub kl_warmup_epochs: usize,
+    /// Shape points sampled per part.
+    #[arg(long, default_value_t = 256)]
+    pub points: usize,
+    /// Training samples drawn per demonstration (each with its own shape points and
+    /// time samples).
+    #[arg(long, default_value_t = 2)]
+    pub draws: usize,
+    /// Save the weights every this many epochs into `<stem>.checkpoints/` (0: never).
+    #[arg(long, default_value_t = 0)]
+    pub checkpoint_every: usize,
+    /// Replace the model's files when they exist.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `cams view`.

@@ -145,6 +145,9 @@ impl StageReport {
 pub struct Synthesis {
     /// The hand on every frame.
     pub hand_params: Vec<HandParams>,
+    /// Stage 1's motion, the plan's fit alone (equal to `hand_params` without stage 2):
+    /// what "without contact optimization" scores.
+    pub stage1_hand_params: Vec<HandParams>,
     /// Per frame, which fingers the plan puts in contact (and stage 2 pulled to a patch).
     pub contacts: Vec<[bool; 5]>,
     /// Stage 1.
@@ -529,7 +532,8 @@ pub fn synthesize(
         .collect();
     if !settings.contact_stage {
         return Ok(Synthesis {
-            hand_params: stage1_params,
+            hand_params: stage1_params.clone(),
+            stage1_hand_params: stage1_params,
             contacts,
             stage1,
             stage2: None,
@@ -541,6 +545,7 @@ pub fn synthesize(
     }
     Ok(Synthesis {
         hand_params,
+        stage1_hand_params: stage1_params,
         contacts,
         stage1,
         stage2: Some(stage2),

@@ -36,6 +36,7 @@ mod loss;
 mod model;
 mod planner;
 mod plot;
+pub mod shipped;
 mod train;
 
 pub use data::{
@@ -46,6 +47,7 @@ pub use error::PlannerError;
 pub use loss::LossWeights;
 pub use model::PlannerConfig;
 pub use planner::{Latent, Planner};
+pub use plot::loss_curve_png;
 pub use train::{EpochReport, History, LossParts, TrainConfig, train};
 
 /// burn's `Config` trait: `save` / `load` of [`PlannerConfig`] and [`TrainConfig`] as JSON.

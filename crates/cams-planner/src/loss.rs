@@ -8,7 +8,8 @@ use crate::PlannerError;
 use crate::data::{STATE_LEN, TRAINING_TIMES_PER_STAGE, TrainingSample, shape, temporal_encoding};
 use crate::model::{Decoded, PlannerConfig};
 
-/// The weights of the six loss terms (the paper's reference values by default).
+/// The weights of the six loss terms: the paper's reference values, except the tip offset's
+/// and the KL divergence's (see [`LossWeights::tip`] and [`LossWeights::kl`]).
 #[derive(Config, Debug, PartialEq)]
 pub struct LossWeights {
     /// Binary cross-entropy of all flags.
@@ -20,14 +21,21 @@ pub struct LossWeights {
     /// Contact normal in NPCS (where the true contact flag is 1).
     #[config(default = 100.0)]
     pub normal: f64,
-    /// Tip offset (where that end's true contact flag and the near flag are 1).
-    #[config(default = 100.0)]
+    /// Tip offset (where that end's true contact flag and the near flag are 1). Offsets are
+    /// in metres, so the reference's 100 leaves a 2 cm error costing 0.04, which the
+    /// planner then ignores (measured: 2.5 cm held-out error, fingertips planned inside a
+    /// 1 cm laptop lid); 20,000 weighs a 2 cm error like the contact position's typical
+    /// error.
+    #[config(default = 20000.0)]
     pub tip: f64,
     /// The four directions (same mask as the tip).
     #[config(default = 1.0)]
     pub directions: f64,
-    /// KL divergence (before annealing).
-    #[config(default = 5.0)]
+    /// KL divergence (before annealing). 1 rather than the reference's 5: at 5 the latent
+    /// code carries too little for the decoder to commit to one grasp, and the averaged
+    /// plans held (measured on held-out laptops) Art 0.80 against 0.97 at 1, and on
+    /// kettles Mov 0.70 against 0.97.
+    #[config(default = 1.0)]
     pub kl: f64,
 }
 

@@ -30,6 +30,10 @@ pub struct PlannerConfig {
     /// Hidden widths of every decoder head.
     #[config(default = "vec![256, 256]")]
     pub decoder_widths: Vec<usize>,
+    /// Shape points per part the model is trained and sampled with (the PointNet's max
+    /// pool takes any count; this keeps inference on the training distribution).
+    #[config(default = 256)]
+    pub points_per_part: usize,
     /// Size of the latent code `z`.
     #[config(default = 64)]
     pub latent: usize,

@@ -1,9 +1,11 @@
 //! Inference: a trained CVAE that samples CAMS plans.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
+use burn::module::{ModuleMapper, Param, ParamId};
 use burn::prelude::*;
-use burn::store::RecordError;
+use burn::store::{ModuleRecord, RecordError};
+use burn::tensor::Bytes;
 use cams_core::plan::{CONTACT_LEN, CamsPlan};
 use cams_core::rng::Rng;
 
@@ -58,10 +60,24 @@ impl Planner {
         self.model.num_params()
     }
 
-    /// Writes the weights as burnpack (a path without extension gets `.bpk`). The
-    /// configuration is not in the file: save it beside with burn's `Config::save`.
+    /// The weights as burnpack bytes (what [`Planner::save`] writes), for callers that
+    /// write files their own way (atomically, into an archive).
+    /// The same weights give the same bytes: burn's parameter ids (random per run, and
+    /// written into the file) are renumbered in module order first.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, PlannerError> {
+        let numbered = self.model.clone().map(&mut NumberedIds(0));
+        let bytes = numbered.into_record().into_bytes().map_err(|e| PlannerError::File {
+            path: PathBuf::from("<memory>"),
+            message: e.to_string(),
+        })?;
+        Ok(bytes.to_vec())
+    }
+
+    /// Writes the weights as burnpack. The configuration is not in the file: save it
+    /// beside with burn's `Config::save`.
     pub fn save(&self, path: &Path) -> Result<(), PlannerError> {
-        self.model.clone().save_file(path).map_err(|e| PlannerError::File {
+        let bytes = self.to_bytes()?;
+        std::fs::write(path, bytes).map_err(|e| PlannerError::File {
             path: path.to_path_buf(),
             message: e.to_string(),
         })
@@ -70,27 +86,40 @@ impl Planner {
     /// The planner of `config` with the weights in `path`; weights saved from another
     /// configuration (part or stage count, widths) are refused with what did not fit.
     pub fn load(config: PlannerConfig, path: &Path) -> Result<Self, PlannerError> {
-        let model = config.init(&cpu(), 0).try_load_file(path).map_err(|e| match e {
-            RecordError::Io(message) => PlannerError::File {
-                path: path.to_path_buf(),
-                message,
-            },
-            RecordError::Validation(message) => PlannerError::Weights {
-                path: path.to_path_buf(),
-                config: format!(
-                    "{} parts, {} stages, points {:?}, condition {}, encoder {:?}, decoder {:?}, latent {}, K {}",
-                    config.num_parts,
-                    config.num_stages,
-                    config.point_widths,
-                    config.condition_width,
-                    config.encoder_widths,
-                    config.decoder_widths,
-                    config.latent,
-                    config.temporal_frequencies
-                ),
-                message,
-            },
+        let bytes = std::fs::read(path).map_err(|e| PlannerError::File {
+            path: path.to_path_buf(),
+            message: e.to_string(),
         })?;
+        Self::from_bytes(config, &bytes, path)
+    }
+
+    /// The planner of `config` with burnpack weights `bytes` (as [`Planner::to_bytes`]
+    /// gives); `origin` names them in errors.
+    pub fn from_bytes(config: PlannerConfig, bytes: &[u8], origin: &Path) -> Result<Self, PlannerError> {
+        let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes.to_vec()));
+        let model = record
+            .and_then(|record| config.init(&cpu(), 0).try_load_record(record))
+            .map_err(|e| match e {
+                RecordError::Validation(message) => PlannerError::Weights {
+                    path: origin.to_path_buf(),
+                    config: format!(
+                        "{} parts, {} stages, points {:?}, condition {}, encoder {:?}, decoder {:?}, latent {}, K {}",
+                        config.num_parts,
+                        config.num_stages,
+                        config.point_widths,
+                        config.condition_width,
+                        config.encoder_widths,
+                        config.decoder_widths,
+                        config.latent,
+                        config.temporal_frequencies
+                    ),
+                    message,
+                },
+                RecordError::Io(message) => PlannerError::File {
+                    path: origin.to_path_buf(),
+                    message,
+                },
+            })?;
         Ok(Self { config, model })
     }
 
@@ -175,6 +204,17 @@ impl Planner {
             })
             .collect::<Vec<_>>();
         plan_from_rows(c.num_parts, &contact_rows, &stages)
+    }
+}
+
+/// Gives parameters the ids 0, 1, 2, .. in visiting order.
+struct NumberedIds(u64);
+
+impl ModuleMapper for NumberedIds {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let (_, tensor, _) = param.consume();
+        self.0 += 1;
+        Param::initialized(ParamId::from(self.0 - 1), tensor)
     }
 }
 

@@ -93,6 +93,15 @@ impl Canvas {
 
 /// Writes the training and validation totals of `history` as a PNG.
 pub(crate) fn write_loss_curve(path: &Path, history: &History) -> Result<(), PlannerError> {
+    let png = loss_curve_png(history)?;
+    std::fs::write(path, png).map_err(|e| PlannerError::File {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })
+}
+
+/// The training and validation totals of `history` on a log scale, as PNG bytes.
+pub fn loss_curve_png(history: &History) -> Result<Vec<u8>, PlannerError> {
     let train: Vec<f64> = history.epochs.iter().map(|e| e.train.total).collect();
     let validation: Vec<f64> = history
         .epochs
@@ -141,14 +150,13 @@ pub(crate) fn write_loss_curve(path: &Path, history: &History) -> Result<(), Pla
     }
     canvas.line((left, top), (left, top + h), INK);
     canvas.line((left, top + h), (left + w, top + h), INK);
-    let fail = |message: String| PlannerError::File {
-        path: path.to_path_buf(),
-        message,
-    };
-    let file = std::fs::File::create(path).map_err(|e| fail(e.to_string()))?;
-    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), WIDTH as u32, HEIGHT as u32);
+    let fail = |e: png::EncodingError| PlannerError::Data(format!("encoding the loss curve: {e}"));
+    let mut png = Vec::new();
+    let mut encoder = png::Encoder::new(&mut png, WIDTH as u32, HEIGHT as u32);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);
-    let mut writer = encoder.write_header().map_err(|e| fail(e.to_string()))?;
-    writer.write_image_data(&canvas.rgb).map_err(|e| fail(e.to_string()))
+    let mut writer = encoder.write_header().map_err(fail)?;
+    writer.write_image_data(&canvas.rgb).map_err(fail)?;
+    writer.finish().map_err(fail)?;
+    Ok(png)
 }

@@ -326,3 +326,56 @@ fn training_refuses_samples_of_another_shape() {
         "{err}"
     );
 }
+
+#[test]
+fn weights_round_trip_through_bytes_and_garbage_is_refused() {
+    let data = samples(2, 2);
+    let (a, _) = train(&quick(tiny(2), 1), &data, &[], 5, |_| {}).unwrap();
+    let bytes = a.to_bytes().unwrap();
+    let (again, _) = train(&quick(tiny(2), 1), &data, &[], 5, |_| {}).unwrap();
+    assert!(
+        again.to_bytes().unwrap() == bytes,
+        "the same training, the same file bytes"
+    );
+    let origin = std::path::Path::new("in-memory.bpk");
+    let back = Planner::from_bytes(tiny(2), &bytes, origin).unwrap();
+    let z = Latent::Seed(11);
+    assert_eq!(
+        back.sample(&data[0].condition, &z).unwrap(),
+        a.sample(&data[0].condition, &z).unwrap()
+    );
+    let err = Planner::from_bytes(tiny(2), b"not burnpack", origin).unwrap_err();
+    assert!(matches!(err, PlannerError::File { .. }), "{err}");
+    assert!(err.to_string().contains("in-memory.bpk"), "{err}");
+}
+
+#[test]
+fn every_category_ships_a_planner_that_fits_its_objects() {
+    for category in [
+        Category::Laptop,
+        Category::Bucket,
+        Category::Scissors,
+        Category::Pliers,
+        Category::Kettle,
+    ] {
+        let planner = crate::shipped::planner(category).unwrap();
+        let object = cams_shapes::generate(category, 1, &Default::default());
+        let stages = category.info().stages.len();
+        let c = planner.config();
+        assert_eq!(
+            (c.num_parts, c.num_stages),
+            (object.parts.len(), stages),
+            "{category:?}"
+        );
+        let start = object.rest_state(Rigid::IDENTITY);
+        let hand = HandParams::flat(glam::DVec3::new(0.0, 0.15, 0.2));
+        let condition = Condition::new(&object, &start, &hand, c.points_per_part, 0);
+        let plan = planner.sample(&condition, &Latent::Seed(0)).unwrap();
+        plan.check(stages, object.parts.len()).unwrap();
+        // A trained planner puts some finger in contact at the grasp.
+        assert!(
+            plan.contact_fingers(0).iter().any(|f| *f),
+            "{category:?}: no contact at the grasp"
+        );
+    }
+}

@@ -20,6 +20,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::import;
+use super::shared::{progress_bar, worker_pool};
 use crate::cli::{DatasetArgs, DatasetCommand, GenerateArgs, GlobalArgs};
 use crate::exit::InputError;
 
@@ -115,27 +116,13 @@ pub(super) fn build_record(
 
 /// The record as a viewable sequence, its plan attached.
 pub(super) fn sequence_of(record: &DemoRecord, hand: &Hand) -> anyhow::Result<ManipulationSequence> {
-    let stages = record
-        .meta
-        .category
-        .info()
-        .stages
-        .iter()
-        .zip(&record.trajectory.stage_end_frames)
-        .map(|(s, end)| (s.name.to_string(), *end))
-        .collect();
-    let mut seq = ManipulationSequence::new(
-        record.trajectory.fps,
-        Some(record.meta.category),
+    let task = super::synth::Task {
         hand,
-        Vec::new(),
-        record.hand_params.clone(),
-        record.object.clone(),
-        record.trajectory.states.clone(),
-        stages,
-    )?;
-    seq.plan = Some(record.plan.clone());
-    Ok(seq)
+        object: &record.object,
+        trajectory: &record.trajectory,
+        initial_hand: &record.hand_params[0],
+    };
+    super::synth::sequence_of(&task, record.meta.category, &record.hand_params, None, &record.plan)
 }
 
 /// Why a scored demonstration fails the thresholds, by kind.
@@ -398,11 +385,7 @@ fn generate(global: &GlobalArgs, args: &GenerateArgs) -> anyhow::Result<ExitCode
     if (count as u64).saturating_mul(args.tries as u64) > u64::from(u32::MAX) {
         return Err(InputError("--count x --tries must stay below 2^32 attempts".into()).into());
     }
-    let jobs = match args.jobs {
-        Some(0) => return Err(InputError("--jobs must be at least 1".into()).into()),
-        Some(j) => j,
-        None => std::thread::available_parallelism().map_or(1, usize::from),
-    };
+    let (pool, jobs) = worker_pool(args.jobs)?;
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     let manifest_name = match shard {
         Some((k, n)) => format!("manifest-shard-{k}-of-{n}.json"),
@@ -427,19 +410,11 @@ fn generate(global: &GlobalArgs, args: &GenerateArgs) -> anyhow::Result<ExitCode
     let demos: Vec<usize> = (0..count)
         .filter(|d| shard.is_none_or(|(k, n)| d % n == k - 1))
         .collect();
-    let progress = if global.quiet || global.json {
-        indicatif::ProgressBar::hidden()
-    } else {
-        indicatif::ProgressBar::new(demos.len() as u64)
-    };
-    progress.set_style(
-        indicatif::ProgressStyle::with_template("{bar:30} {pos}/{len} demonstrations  {elapsed} (eta {eta})  {msg}")
-            .expect("a valid template"),
+    let progress = progress_bar(
+        global,
+        demos.len(),
+        "{bar:30} {pos}/{len} demonstrations  {elapsed} (eta {eta})  {msg}",
     );
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(jobs)
-        .build()
-        .context("starting the worker threads")?;
     let outcomes: Vec<Outcome> = pool.install(|| {
         demos
             .par_iter()

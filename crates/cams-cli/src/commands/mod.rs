@@ -5,9 +5,13 @@ mod dataset;
 mod eval;
 mod example;
 mod hand;
+mod heldout;
 mod import;
+mod models;
 mod replay;
 mod shared;
+mod synth;
+mod train;
 mod view;
 
 use std::process::ExitCode;
@@ -24,5 +28,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Eval(args) => eval::run(&cli.global, &args),
         Command::View(args) => view::run(&cli.global, &args),
         Command::Dataset(args) => dataset::run(&cli.global, &args),
+        Command::Train(args) => train::run(&cli.global, &args),
+        Command::Synth(args) => synth::run(&cli.global, &args),
+        Command::Heldout(args) => heldout::run(&cli.global, &args),
     }
 }

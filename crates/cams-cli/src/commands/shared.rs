@@ -45,3 +45,28 @@ pub fn load_request(goals: &Path, mano: Option<&Path>) -> anyhow::Result<(Hand, 
     let request = cams_io::read_goals(goals, &ctx)?;
     Ok((hand, request))
 }
+
+/// A progress bar of `len` steps drawn with `template`, hidden under `--quiet` or `--json`.
+pub fn progress_bar(global: &crate::cli::GlobalArgs, len: usize, template: &str) -> indicatif::ProgressBar {
+    let bar = if global.quiet || global.json {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(len as u64)
+    };
+    bar.set_style(indicatif::ProgressStyle::with_template(template).expect("a valid template"));
+    bar
+}
+
+/// The worker threads of `--jobs` (default: every core), with their count.
+pub fn worker_pool(jobs: Option<usize>) -> anyhow::Result<(rayon::ThreadPool, usize)> {
+    let jobs = match jobs {
+        Some(0) => return Err(crate::exit::InputError("--jobs must be at least 1".into()).into()),
+        Some(j) => j,
+        None => std::thread::available_parallelism().map_or(1, usize::from),
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .context("starting the worker threads")?;
+    Ok((pool, jobs))
+}

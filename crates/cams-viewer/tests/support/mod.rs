@@ -11,7 +11,7 @@ use cams_viewer::{Headless, SceneInputs};
 
 /// The laptop example's sequence, with the hand riding on the lid.
 pub fn laptop() -> ManipulationSequence {
-    let goals = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/examples/laptop/goals.toml");
+    let goals = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../assets/examples/laptop.toml");
     let hand = Hand::open();
     let generate = |category, seed, _size| {
         Ok(cams_shapes::generate(

@@ -1,0 +1,268 @@
+//! End to end: `cams synth` on the shipped laptop example with the shipped planner writes
+//! valid, scored, byte-deterministic sequences; several samples are numbered and differ;
+//! `cams eval` agrees with the scores it prints; bad models and arguments exit 2 with a
+//! one-line error that says how to train; `cams train` and `cams heldout` run the loop from
+//! a small dataset to weights that `cams synth --model` loads.
+
+mod support;
+
+use std::path::Path;
+
+use support::{cams, ok, root, validate_gltf};
+
+fn laptop() -> String {
+    root()
+        .join("assets/examples/laptop.toml")
+        .to_string_lossy()
+        .into_owned()
+}
+
+fn json(out: &str) -> serde_json::Value {
+    serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}"))
+}
+
+fn fails_with_input_error(out: &std::process::Output) -> String {
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!err.contains("panicked"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "one line: {err}");
+    err
+}
+
+#[test]
+fn synth_writes_scored_deterministic_samples_that_eval_agrees_with() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    let first = json(&ok(&cams(
+        d,
+        &[
+            "synth",
+            &laptop(),
+            "-o",
+            "a.glb",
+            "--samples",
+            "2",
+            "--seed",
+            "4",
+            "--json",
+            "--params",
+            "a.npz",
+        ],
+    )));
+    let samples = first["samples"].as_array().unwrap();
+    assert_eq!(samples.len(), 2);
+    for (k, s) in samples.iter().enumerate() {
+        assert_eq!(s["output"], format!("a-{k}.glb"));
+        assert!(d.join(format!("a-{k}.glb")).exists() && d.join(format!("a-{k}.npz")).exists());
+        assert!(!s["grasp"].as_array().unwrap().is_empty(), "{s}");
+        // The file's own score is the printed one.
+        let eval = json(&ok(&cams(d, &["eval", &format!("a-{k}.glb"), "--json"])));
+        for key in ["penetration_percent", "contact_movement", "articulation"] {
+            assert_eq!(eval[key], s[key], "{key}");
+        }
+    }
+    assert_ne!(samples[0]["latent_seed"], samples[1]["latent_seed"]);
+    assert_ne!(
+        std::fs::read(d.join("a-0.glb")).unwrap(),
+        std::fs::read(d.join("a-1.glb")).unwrap(),
+        "two latent codes, two motions"
+    );
+    assert!(first["plan_sampling_seconds"].as_f64().unwrap() > 0.0);
+
+    // The same inputs and seed give the same bytes, whatever the thread count; one sample
+    // is written under the name given.
+    ok(&cams(
+        d,
+        &[
+            "synth",
+            &laptop(),
+            "-o",
+            "b.glb",
+            "--samples",
+            "2",
+            "--seed",
+            "4",
+            "--jobs",
+            "1",
+            "-q",
+        ],
+    ));
+    for k in 0..2 {
+        assert_eq!(
+            std::fs::read(d.join(format!("a-{k}.glb"))).unwrap(),
+            std::fs::read(d.join(format!("b-{k}.glb"))).unwrap()
+        );
+    }
+    let text = ok(&cams(d, &["synth", &laptop(), "-o", "one.glb", "--seed", "4"]));
+    assert!(text.contains("one.glb: Pen"), "{text}");
+    assert_eq!(
+        std::fs::read(d.join("one.glb")).unwrap(),
+        std::fs::read(d.join("a-0.glb")).unwrap(),
+        "sample 0 does not depend on how many are drawn"
+    );
+    if let Some(reports) = validate_gltf(&[&d.join("one.glb")]) {
+        assert_eq!(reports[0]["errors"], 0, "{}", reports[0]);
+        assert_eq!(reports[0]["warnings"], 0, "{}", reports[0]);
+    }
+
+    // Without the contact stage: the plan's fit only, a different motion.
+    ok(&cams(
+        d,
+        &[
+            "synth",
+            &laptop(),
+            "-o",
+            "fit.glb",
+            "--seed",
+            "4",
+            "--no-contact-opt",
+            "-q",
+        ],
+    ));
+    assert_ne!(
+        std::fs::read(d.join("fit.glb")).unwrap(),
+        std::fs::read(d.join("one.glb")).unwrap()
+    );
+}
+
+#[test]
+fn synth_refuses_models_that_do_not_fit_and_bad_arguments() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // The kettle's weights (one part) for the laptop (two).
+    let kettle = root().join("assets/models/kettle.bpk");
+    let err = fails_with_input_error(&cams(
+        d,
+        &["synth", &laptop(), "-o", "x.glb", "--model", kettle.to_str().unwrap()],
+    ));
+    assert!(
+        err.contains("1 part(s)") && err.contains("cams train --category laptop"),
+        "{err}"
+    );
+    let err = fails_with_input_error(&cams(d, &["synth", &laptop(), "-o", "x.glb", "--model", "nowhere.bpk"]));
+    assert!(err.contains("nowhere.json"), "{err}");
+    let err = fails_with_input_error(&cams(d, &["synth", &laptop(), "-o", "x.glb", "--samples", "0"]));
+    assert!(err.contains("--samples"), "{err}");
+    assert!(!d.join("x.glb").exists(), "nothing written on refusal");
+    // Never over the goals file.
+    std::fs::copy(laptop(), d.join("goals.toml")).unwrap();
+    let before = std::fs::read(d.join("goals.toml")).unwrap();
+    let err = fails_with_input_error(&cams(d, &["synth", "goals.toml", "-o", "goals.toml"]));
+    assert!(err.contains("goals file"), "{err}");
+    assert_eq!(std::fs::read(d.join("goals.toml")).unwrap(), before);
+}
+
+fn write_dataset(d: &Path, out: &str, split: &str) {
+    ok(&cams(
+        d,
+        &[
+            "dataset",
+            "--category",
+            "laptop",
+            "--count",
+            "3",
+            "--seed",
+            "2",
+            "--split",
+            split,
+            "--out",
+            out,
+            "-q",
+        ],
+    ));
+}
+
+#[test]
+fn train_heldout_and_synth_close_the_loop_on_a_small_dataset() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    write_dataset(d, "train", "train");
+    write_dataset(d, "eval", "eval");
+    let train = |out: &str| {
+        cams(
+            d,
+            &[
+                "train",
+                "--category",
+                "laptop",
+                "--data",
+                "train",
+                "--validation",
+                "eval",
+                "--out",
+                out,
+                "--epochs",
+                "3",
+                "--json",
+            ],
+        )
+    };
+    let report = json(&ok(&train("models/laptop")));
+    assert_eq!(report["epochs"], 3);
+    assert_eq!(report["validation_samples"], 3);
+    for name in ["laptop.bpk", "laptop.json", "laptop.train.json", "laptop.loss.png"] {
+        assert!(d.join("models").join(name).exists(), "{name}");
+    }
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("models/laptop.train.json")).unwrap()).unwrap();
+    assert_eq!(record["data"][0]["dataset_seed"], 2);
+    assert_eq!(record["history"].as_array().unwrap().len(), 3);
+    assert!(record["final"]["validation"]["total"].as_f64().unwrap().is_finite());
+
+    // Training is deterministic; existing files are kept unless --force.
+    let weights = std::fs::read(d.join("models/laptop.bpk")).unwrap();
+    let err = fails_with_input_error(&train("models/laptop"));
+    assert!(err.contains("--force"), "{err}");
+    ok(&train("models/again"));
+    assert_eq!(std::fs::read(d.join("models/again.bpk")).unwrap(), weights);
+    // A dataset of another category is refused, naming the file.
+    let err = fails_with_input_error(&cams(
+        d,
+        &[
+            "train",
+            "--category",
+            "kettle",
+            "--data",
+            "train",
+            "--out",
+            "models/kettle",
+        ],
+    ));
+    assert!(err.contains("demo_000000.npz") && err.contains("laptop"), "{err}");
+
+    // The trained weights drive synthesis and the held-out comparison.
+    let out = json(&ok(&cams(
+        d,
+        &[
+            "synth",
+            &laptop(),
+            "-o",
+            "l.glb",
+            "--model",
+            "models/laptop.bpk",
+            "--json",
+        ],
+    )));
+    assert_eq!(out["planner"], "models/laptop.bpk");
+    assert!(d.join("l.glb").exists());
+    let table = json(&ok(&cams(
+        d,
+        &[
+            "heldout",
+            "--data",
+            "eval",
+            "--model",
+            "models/laptop.bpk",
+            "--save",
+            "seen",
+            "--json",
+        ],
+    )));
+    assert_eq!(table["demonstrations"], 3);
+    assert_eq!(table["rows"].as_array().unwrap().len(), 3);
+    assert!(d.join("seen/demo_000000.glb").exists() && d.join("seen/demo_000000-stage1.glb").exists());
+    // The demonstrations passed acceptance when they were made; scored again they still do.
+    let demo = &table["mean"]["demonstration"];
+    assert!(demo["penetration_percent"].as_f64().unwrap() <= 0.5, "{demo}");
+    assert!(demo["contact_movement"].as_f64().unwrap() >= 0.95, "{demo}");
+}
