@@ -106,10 +106,11 @@ fn losses_json(l: &LossParts) -> serde_json::Value {
     })
 }
 
-fn folder_json(f: &Folder, used: usize) -> serde_json::Value {
+/// A dataset folder as the training record names it.
+fn folder_json(f: &Folder) -> serde_json::Value {
     json!({
         "dir": f.dir,
-        "demonstrations": used,
+        "demonstrations": f.demos.len(),
         "dataset_seed": f.manifest.get("seed"),
         "split": f.manifest.get("split"),
         "dataset_command": f.manifest.get("command_line"),
@@ -221,12 +222,9 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         "category": category.name(),
         "command_line": std::env::args().collect::<Vec<_>>(),
         "seed": args.seed,
-        "data": folders.iter().map(|f| {
-            let used = f.demos.len();
-            folder_json(f, used)
-        }).collect::<Vec<_>>(),
+        "data": folders.iter().map(folder_json).collect::<Vec<_>>(),
         "validation": match &held_out {
-            Some(f) => folder_json(f, f.demos.len()),
+            Some(f) => folder_json(f),
             None => json!({ "held_out_every": HOLD_OUT_EVERY, "demonstrations": valid_demos.len() }),
         },
         "training_demonstrations": train_demos.len(),
