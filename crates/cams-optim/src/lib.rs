@@ -9,7 +9,8 @@
 //!    smoothness; frame 0 fixed to the initial hand; finger DOFs within their limits.
 //! 3. **Stage 2** ([`contact_stage`]): in-contact fingers' distal vertices onto their
 //!    patches, penetrating vertices out to the surface, the wrist near stage 1, velocity
-//!    and acceleration smoothness, in rounds of rising smoothing with targets recomputed.
+//!    and acceleration smoothness, in rounds of rising smoothing with targets recomputed,
+//!    then a light one that re-seats the fingers.
 //!
 //! Both stages are nonlinear least squares over the anatomical coordinates of every frame
 //! (26 numbers). [`Method::LevenbergMarquardt`] solves them with analytic Jacobians on the

@@ -34,9 +34,12 @@ pub struct SynthSettings {
     /// Stage 2's weights.
     pub stage2: Stage2Weights,
     /// Stage 2's rounds with Levenberg-Marquardt: the smoothing multiplier of each (targets
-    /// are recomputed per round). The reference's six rounds (1, 1, 10, 10, 500, 500) give
-    /// the same metrics as these three on the laptop benchmark at half the time;
-    /// [`Method::ReferenceAdam`] always runs the reference's six.
+    /// are recomputed per round). Rising smoothing (1, 10, 500) irons out what the early
+    /// rounds add, but on its own it also lets a grip go slack where the plan is off by a
+    /// few millimetres (a kettle's handle: held-out Mov 0.92); a last light round (10)
+    /// re-seats the fingers on their patches from the smooth motion (Mov 0.97), at a
+    /// quarter more stage-2 time. The reference's six rounds (1, 1, 10, 10, 500, 500) give
+    /// no better metrics at half again the time; [`Method::ReferenceAdam`] always runs them.
     pub smoothing: Vec<f64>,
     /// Run stage 2 at all (`false`: the plan's fit only, "without contact optimization").
     pub contact_stage: bool,
@@ -61,7 +64,7 @@ impl Default for SynthSettings {
             method: Method::LevenbergMarquardt,
             stage1: Stage1Weights::default(),
             stage2: Stage2Weights::default(),
-            smoothing: vec![1.0, 10.0, 500.0],
+            smoothing: vec![1.0, 10.0, 500.0, 10.0],
             contact_stage: true,
             lm: LmSettings::default(),
             round_lm: LmSettings {

@@ -440,6 +440,17 @@ fn solve_grasp(
     Ok(out.hand_params[1])
 }
 
+/// The synthesizer settings that turn a scripted motion's plan into a demonstration. They
+/// are fixed here rather than taken from [`SynthSettings::default`], so that tuning the
+/// synthesizer leaves every dataset, and the planners trained on them, reproducible: a
+/// `cams dataset` run gives the same files as the one the shipped weights were trained on.
+fn demonstration_settings() -> SynthSettings {
+    SynthSettings {
+        smoothing: vec![1.0, 10.0, 500.0],
+        ..SynthSettings::default()
+    }
+}
+
 /// A demonstration of `style` on an object motion, its contacts moved by `jitter` (NPCS
 /// offsets, one per contact of the style; missing entries are zero). The hand approaches through a
 /// pre-grasp 4 cm back from the contacts with the fingers a little open, grasps at the
@@ -543,7 +554,7 @@ pub fn demonstrate(
         initial_hand,
         plan: &plan,
     };
-    let out = synthesize(input, &SynthSettings::default(), &mut Silent).map_err(|source| DemoError::Synth {
+    let out = synthesize(input, &demonstration_settings(), &mut Silent).map_err(|source| DemoError::Synth {
         style: style.name,
         source,
     })?;
