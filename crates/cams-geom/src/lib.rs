@@ -75,6 +75,12 @@ use glam::{DVec3, Vec4};
 
 pub use batch::QueryScratch;
 
+/// The closest point on triangle `abc` to `p`, exactly as the BVH's queries compute it: for
+/// a handful of triangles, or one pass over a set, where building a BVH would not pay.
+pub fn closest_point_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
+    exact::closest_on_triangle(p, a, b, c).point
+}
+
 /// A mesh with its BVH, built once per part mesh and shared between threads for queries.
 #[derive(Clone, Debug)]
 pub struct MeshBvh {

@@ -1,8 +1,12 @@
 //! Symmetric block-banded matrices and their Cholesky solve.
 //!
 //! The Gauss-Newton matrix of a motion couples a frame only with its two neighbours on
-//! each side (velocity and acceleration terms), so it is block-banded with bandwidth two.
-//! Factoring it block by block costs `O(T d^3)` instead of `O((T d)^3)`.
+//! each side, and only through the velocity and acceleration terms, which tie each
+//! variable to the same variable of the nearby frames. So the matrix is block-banded
+//! with bandwidth two, dense `d x d` blocks on the diagonal and *diagonal* blocks off
+//! it. Factoring it block by block costs `O(T d^3)` instead of `O((T d)^3)`, and the
+//! diagonal couplings cut that work further: `L(f, f-2)` is a row-scaled copy of
+//! `L(f-2, f-2)^{-T}` and needs no solve at all.
 
 // Dense kernels over small fixed blocks read best with explicit indices.
 #![allow(clippy::needless_range_loop)]
@@ -13,14 +17,16 @@ use crate::vars::{NUM_VARS, Vars};
 pub type Block = [[f64; NUM_VARS]; NUM_VARS];
 
 const ZERO_BLOCK: Block = [[0.0; NUM_VARS]; NUM_VARS];
+const ZERO_VARS: Vars = [0.0; NUM_VARS];
 
-/// A symmetric matrix of `n x n` blocks, nonzero only within two blocks of the diagonal;
-/// the lower half is stored: `diag[f] = H(f, f)`, `sub1[f] = H(f, f - 1)`, `sub2[f] = H(f, f - 2)`.
+/// A symmetric matrix of `n x n` blocks with dense diagonal blocks and diagonal blocks
+/// one and two off the diagonal: `diag[f] = H(f, f)` (lower triangle used),
+/// `sub1[f]` the diagonal of `H(f, f - 1)`, `sub2[f]` the diagonal of `H(f, f - 2)`.
 #[derive(Clone, Debug)]
 pub struct BlockBanded {
     pub(crate) diag: Vec<Block>,
-    pub(crate) sub1: Vec<Block>,
-    pub(crate) sub2: Vec<Block>,
+    pub(crate) sub1: Vec<Vars>,
+    pub(crate) sub2: Vec<Vars>,
 }
 
 /// The matrix is not positive definite (a pivot block failed to factor).
@@ -35,8 +41,8 @@ impl BlockBanded {
     pub fn zeros(n: usize) -> Self {
         Self {
             diag: vec![ZERO_BLOCK; n],
-            sub1: vec![ZERO_BLOCK; n],
-            sub2: vec![ZERO_BLOCK; n],
+            sub1: vec![ZERO_VARS; n],
+            sub2: vec![ZERO_VARS; n],
         }
     }
 
@@ -52,9 +58,9 @@ impl BlockBanded {
 
     /// Sets every entry to zero.
     pub fn clear(&mut self) {
-        for b in self.diag.iter_mut().chain(&mut self.sub1).chain(&mut self.sub2) {
-            *b = ZERO_BLOCK;
-        }
+        self.diag.fill(ZERO_BLOCK);
+        self.sub1.fill(ZERO_VARS);
+        self.sub2.fill(ZERO_VARS);
     }
 
     /// Mirrors the diagonal blocks' lower triangles into their upper halves (sinks fill
@@ -69,124 +75,237 @@ impl BlockBanded {
         }
     }
 
-    /// Mutable access to block `(row, col)` with `col` in `row - 2 ..= row`.
-    pub fn block_mut(&mut self, row: usize, col: usize) -> &mut Block {
-        match row - col {
-            0 => &mut self.diag[row],
-            1 => &mut self.sub1[row],
-            2 => &mut self.sub2[row],
-            _ => panic!("block ({row}, {col}) is outside the band"),
+    /// Adds `value` at scalar position `(row_block, a)`, `(col_block, b)` of the lower
+    /// half. Off the diagonal only `a == b` is representable.
+    ///
+    /// # Panics
+    /// Outside the band, or off the diagonal with `a != b`.
+    pub fn add(&mut self, row_block: usize, a: usize, col_block: usize, b: usize, value: f64) {
+        match row_block - col_block {
+            0 => self.diag[row_block][a][b] += value,
+            k @ (1 | 2) => {
+                assert_eq!(a, b, "blocks off the diagonal are diagonal");
+                let sub = if k == 1 { &mut self.sub1 } else { &mut self.sub2 };
+                sub[row_block][a] += value;
+            }
+            _ => panic!("block ({row_block}, {col_block}) is outside the band"),
         }
     }
 
-    /// Adds `value` at scalar position `(row_block, a)`, `(col_block, b)` (lower half).
-    pub fn add(&mut self, row_block: usize, a: usize, col_block: usize, b: usize, value: f64) {
-        self.block_mut(row_block, col_block)[a][b] += value;
+    /// Zeroes row and column `v` of block row `f` and puts 1 on the diagonal: the
+    /// variable is held fixed by a solve.
+    pub fn pin(&mut self, f: usize, v: usize) {
+        let n = self.len();
+        let d = &mut self.diag[f];
+        d[v] = ZERO_VARS;
+        for row in d.iter_mut() {
+            row[v] = 0.0;
+        }
+        d[v][v] = 1.0;
+        self.sub1[f][v] = 0.0;
+        self.sub2[f][v] = 0.0;
+        if f + 1 < n {
+            self.sub1[f + 1][v] = 0.0;
+        }
+        if f + 2 < n {
+            self.sub2[f + 2][v] = 0.0;
+        }
     }
 
-    /// The product `H x` of the full symmetric matrix.
+    /// The product `H x` of the full symmetric matrix (diagonal blocks symmetrized).
     pub fn mul(&self, x: &[Vars]) -> Vec<Vars> {
         let n = self.len();
-        let mut out = vec![[0.0; NUM_VARS]; n];
+        let mut out = vec![ZERO_VARS; n];
         for f in 0..n {
-            mat_vec_add(&self.diag[f], &x[f], &mut out[f]);
-            for (k, blocks) in [(1, &self.sub1), (2, &self.sub2)] {
+            for (o, row) in out[f].iter_mut().zip(&self.diag[f]) {
+                *o += dot(row, &x[f]);
+            }
+            for (k, sub) in [(1, &self.sub1), (2, &self.sub2)] {
                 if f >= k {
-                    mat_vec_add(&blocks[f], &x[f - k], &mut out[f]);
-                    mat_t_vec_add(&blocks[f], &x[f], &mut out[f - k]);
+                    for v in 0..NUM_VARS {
+                        out[f][v] += sub[f][v] * x[f - k][v];
+                        out[f - k][v] += sub[f][v] * x[f][v];
+                    }
                 }
             }
         }
         out
     }
 
-    /// Solves `H x = b` by a block Cholesky factorization `H = L L^T` that keeps the band.
+    /// Solves `H x = b` (allocating a factorization; solvers that solve many systems of
+    /// one size keep a [`BandedCholesky`] instead).
     pub fn solve(&self, b: &[Vars]) -> Result<Vec<Vars>, NotPositiveDefinite> {
-        let mut factor = self.clone();
+        let mut factor = BandedCholesky::new(self.len());
+        factor.factor(self)?;
         let mut x = b.to_vec();
-        factor.factor_and_solve(&mut x)?;
+        factor.solve_in_place(&mut x);
         Ok(x)
     }
+}
 
-    /// Solves `H x = b` in place: the matrix is overwritten by its Cholesky factor `L`
-    /// (same band: `diag` lower triangular, `sub1 = L(f, f-1)`, `sub2 = L(f, f-2)`) and
-    /// `b` by `x`. Allocates nothing, for solvers that solve many systems of one size.
-    pub fn factor_and_solve(&mut self, b: &mut [Vars]) -> Result<(), NotPositiveDefinite> {
-        let n = self.len();
+/// The block Cholesky factorization `H = L L^T` of a [`BlockBanded`], with its buffers,
+/// reusable for many matrices of one size. It keeps, per block row, `L(f, f)^{-T}`
+/// (upper triangular: products with it have no dependency chains, unlike substitution)
+/// and `L(f, f - 1)`; `L(f, f - 2)` is `diag(H(f, f - 2)) L(f-2, f-2)^{-T}`, formed
+/// where it is used.
+#[derive(Clone, Debug)]
+pub struct BandedCholesky {
+    /// `L(f, f)^{-T}`, upper triangular.
+    inv_t: Vec<Block>,
+    /// `L(f, f - 1)`, dense.
+    sub1: Vec<Block>,
+    /// The diagonal of `H(f, f - 2)`.
+    scale2: Vec<Vars>,
+}
+
+impl BandedCholesky {
+    /// Buffers for matrices of `n` block rows.
+    pub fn new(n: usize) -> Self {
+        Self {
+            inv_t: vec![ZERO_BLOCK; n],
+            sub1: vec![ZERO_BLOCK; n],
+            scale2: vec![ZERO_VARS; n],
+        }
+    }
+
+    /// Factors `h` (which must have the size given to [`BandedCholesky::new`]).
+    pub fn factor(&mut self, h: &BlockBanded) -> Result<(), NotPositiveDefinite> {
+        let n = h.len();
+        assert_eq!(n, self.inv_t.len(), "the factorization's size");
+        self.scale2.copy_from_slice(&h.sub2);
+        // `L(f-1, f-2)^T` and `L(f, f-1)^T`: transposed so that products are axpys.
+        let mut prev_sub1_t = ZERO_BLOCK;
+        let mut sub1_t = ZERO_BLOCK;
         for f in 0..n {
-            if f >= 2 {
-                // L(f,f-2) L(f-2,f-2)^T = H(f,f-2).
-                solve_right_lower_t(&self.diag[f - 2], &mut self.sub2[f]);
-            }
+            let mut d = h.diag[f];
+            let has2 = f >= 2 && h.sub2[f].iter().any(|&c| c != 0.0);
             if f >= 1 {
-                // L(f,f-1) L(f-1,f-1)^T = H(f,f-1) - L(f,f-2) L(f-1,f-2)^T.
-                if f >= 2 {
-                    let (before, from_f) = self.sub1.split_at_mut(f);
-                    sub_mul_t(&self.sub2[f], &before[f - 1], &mut from_f[0]);
+                let c1 = &h.sub1[f];
+                let u1 = &self.inv_t[f - 1];
+                let l1 = &mut self.sub1[f];
+                if has2 {
+                    // M = diag(c1) - L(f,f-2) L(f-1,f-2)^T, then L(f,f-1) = M L(f-1,f-1)^{-T}.
+                    let c2 = &h.sub2[f];
+                    let u2 = &self.inv_t[f - 2];
+                    let mut m = ZERO_BLOCK;
+                    for i in 0..NUM_VARS {
+                        let mut row = ZERO_VARS;
+                        for k in 0..NUM_VARS {
+                            axpy(u2[i][k], &prev_sub1_t[k], &mut row);
+                        }
+                        for j in 0..NUM_VARS {
+                            m[i][j] = -c2[i] * row[j];
+                        }
+                        m[i][i] += c1[i];
+                    }
+                    for i in 0..NUM_VARS {
+                        let mut row = ZERO_VARS;
+                        for k in 0..NUM_VARS {
+                            axpy(m[i][k], &u1[k], &mut row);
+                        }
+                        l1[i] = row;
+                    }
+                } else {
+                    // No second neighbour: L(f,f-1) = diag(c1) L(f-1,f-1)^{-T}, upper triangular.
+                    for i in 0..NUM_VARS {
+                        l1[i] = ZERO_VARS;
+                        for j in i..NUM_VARS {
+                            l1[i][j] = c1[i] * u1[i][j];
+                        }
+                    }
                 }
-                solve_right_lower_t(&self.diag[f - 1], &mut self.sub1[f]);
+                transpose(l1, &mut sub1_t);
+                // d -= L(f,f-1) L(f,f-1)^T (lower triangle).
+                for i in 0..NUM_VARS {
+                    let mut row = ZERO_VARS;
+                    for k in 0..NUM_VARS {
+                        axpy(l1[i][k], &sub1_t[k], &mut row);
+                    }
+                    for j in 0..=i {
+                        d[i][j] -= row[j];
+                    }
+                }
             }
-            let d = &mut self.diag[f];
-            if f >= 1 {
-                sub_mul_t_sym(&self.sub1[f], d);
+            if has2 {
+                // d -= L(f,f-2) L(f,f-2)^T = diag(c2) U U^T diag(c2), U = L(f-2,f-2)^{-T}.
+                let c2 = &h.sub2[f];
+                let u2 = &self.inv_t[f - 2];
+                for i in 0..NUM_VARS {
+                    for j in 0..=i {
+                        d[i][j] -= c2[i] * c2[j] * dot(&u2[i], &u2[j]);
+                    }
+                }
             }
-            if f >= 2 {
-                sub_mul_t_sym(&self.sub2[f], d);
-            }
-            cholesky_in_place(d).map_err(|()| NotPositiveDefinite { block: f })?;
-        }
-        // Forward: L y = b.
-        for f in 0..n {
-            let mut r = b[f];
-            if f >= 1 {
-                mat_vec_sub(&self.sub1[f], &b[f - 1], &mut r);
-            }
-            if f >= 2 {
-                mat_vec_sub(&self.sub2[f], &b[f - 2], &mut r);
-            }
-            forward_lower(&self.diag[f], &mut r);
-            b[f] = r;
-        }
-        // Backward: L^T x = y.
-        for f in (0..n).rev() {
-            let mut r = b[f];
-            if f + 1 < n {
-                mat_t_vec_sub(&self.sub1[f + 1], &b[f + 1], &mut r);
-            }
-            if f + 2 < n {
-                mat_t_vec_sub(&self.sub2[f + 2], &b[f + 2], &mut r);
-            }
-            backward_lower_t(&self.diag[f], &mut r);
-            b[f] = r;
+            cholesky_in_place(&mut d).map_err(|()| NotPositiveDefinite { block: f })?;
+            inverse_transpose_lower(&d, &mut self.inv_t[f]);
+            std::mem::swap(&mut prev_sub1_t, &mut sub1_t);
         }
         Ok(())
     }
-}
 
-fn mat_vec_add(m: &Block, x: &Vars, out: &mut Vars) {
-    for (o, row) in out.iter_mut().zip(m) {
-        *o += dot(row, x);
-    }
-}
-
-fn mat_vec_sub(m: &Block, x: &Vars, out: &mut Vars) {
-    for (o, row) in out.iter_mut().zip(m) {
-        *o -= dot(row, x);
-    }
-}
-
-fn mat_t_vec_add(m: &Block, x: &Vars, out: &mut Vars) {
-    for (row, xi) in m.iter().zip(x) {
-        for (o, v) in out.iter_mut().zip(row) {
-            *o += v * xi;
+    /// Solves `H x = b` in place with the last factorization.
+    pub fn solve_in_place(&self, b: &mut [Vars]) {
+        let n = b.len();
+        assert_eq!(n, self.inv_t.len(), "the factorization's size");
+        // Forward: y(f) = L(f,f)^{-1} (b(f) - L(f,f-1) y(f-1) - L(f,f-2) y(f-2)).
+        for f in 0..n {
+            let mut r = b[f];
+            if f >= 1 {
+                for (ri, row) in r.iter_mut().zip(&self.sub1[f]) {
+                    *ri -= dot(row, &b[f - 1]);
+                }
+            }
+            if f >= 2 {
+                let u2 = &self.inv_t[f - 2];
+                for (i, ri) in r.iter_mut().enumerate() {
+                    let c = self.scale2[f][i];
+                    if c != 0.0 {
+                        *ri -= c * dot(&u2[i], &b[f - 2]);
+                    }
+                }
+            }
+            // L^{-1} r = U^T r for U = L^{-T}.
+            let mut y = ZERO_VARS;
+            for (k, rk) in r.iter().enumerate() {
+                axpy(*rk, &self.inv_t[f][k], &mut y);
+            }
+            b[f] = y;
+        }
+        // Backward: x(f) = L(f,f)^{-T} (y(f) - L(f+1,f)^T x(f+1) - L(f+2,f)^T x(f+2)).
+        for f in (0..n).rev() {
+            let mut r = b[f];
+            if f + 1 < n {
+                for (k, xk) in b[f + 1].iter().enumerate() {
+                    axpy(-xk, &self.sub1[f + 1][k], &mut r);
+                }
+            }
+            if f + 2 < n {
+                // L(f+2,f)^T x = U^T diag(c2) x, U = L(f,f)^{-T}.
+                let u = &self.inv_t[f];
+                for (k, xk) in b[f + 2].iter().enumerate() {
+                    let c = self.scale2[f + 2][k] * xk;
+                    if c != 0.0 {
+                        axpy(-c, &u[k], &mut r);
+                    }
+                }
+            }
+            let u = &self.inv_t[f];
+            b[f] = std::array::from_fn(|i| dot(&u[i], &r));
         }
     }
 }
 
-fn mat_t_vec_sub(m: &Block, x: &Vars, out: &mut Vars) {
-    for (row, xi) in m.iter().zip(x) {
-        for (o, v) in out.iter_mut().zip(row) {
-            *o -= v * xi;
+/// `out += a x`.
+fn axpy(a: f64, x: &Vars, out: &mut Vars) {
+    for (o, v) in out.iter_mut().zip(x) {
+        *o += a * v;
+    }
+}
+
+fn transpose(m: &Block, out: &mut Block) {
+    for i in 0..NUM_VARS {
+        for j in 0..NUM_VARS {
+            out[j][i] = m[i][j];
         }
     }
 }
@@ -210,24 +329,6 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     sum
 }
 
-/// `m -= a b^T`.
-fn sub_mul_t(a: &Block, b: &Block, m: &mut Block) {
-    for (mi, ai) in m.iter_mut().zip(a) {
-        for (mij, bj) in mi.iter_mut().zip(b) {
-            *mij -= dot(ai, bj);
-        }
-    }
-}
-
-/// `m -= a a^T`, lower triangle only (the factorization reads no more).
-fn sub_mul_t_sym(a: &Block, m: &mut Block) {
-    for i in 0..NUM_VARS {
-        for j in 0..=i {
-            m[i][j] -= dot(&a[i], &a[j]);
-        }
-    }
-}
-
 /// The lower Cholesky factor of a symmetric block (lower triangle read), in place.
 fn cholesky_in_place(m: &mut Block) -> Result<(), ()> {
     for j in 0..NUM_VARS {
@@ -247,37 +348,32 @@ fn cholesky_in_place(m: &mut Block) -> Result<(), ()> {
     Ok(())
 }
 
-/// `x <- x L^{-T}` for lower-triangular `l` (each row of `x` solves `L y = x_row`).
-fn solve_right_lower_t(l: &Block, x: &mut Block) {
-    for row in x.iter_mut() {
-        forward_lower(l, row);
-    }
-}
-
-/// `r <- L^{-1} r`.
-fn forward_lower(l: &Block, r: &mut Vars) {
+/// `out = L^{-T}` for lower-triangular `l` (upper triangular).
+fn inverse_transpose_lower(l: &Block, out: &mut Block) {
+    // Rows of L^{-1}: inv[i] = (e_i - sum_{k<i} L[i][k] inv[k]) / L[i][i].
+    let mut inv = ZERO_BLOCK;
     for i in 0..NUM_VARS {
-        r[i] = (r[i] - dot(&l[i][..i], &r[..i])) / l[i][i];
-    }
-}
-
-/// `r <- L^{-T} r`.
-fn backward_lower_t(l: &Block, r: &mut Vars) {
-    for i in (0..NUM_VARS).rev() {
-        let mut s = r[i];
-        for k in i + 1..NUM_VARS {
-            s -= l[k][i] * r[k];
+        let mut row = ZERO_VARS;
+        for k in 0..i {
+            axpy(-l[i][k], &inv[k], &mut row);
         }
-        r[i] = s / l[i][i];
+        row[i] += 1.0;
+        let s = 1.0 / l[i][i];
+        for v in &mut row[..=i] {
+            *v *= s;
+        }
+        inv[i] = row;
     }
+    transpose(&inv, out);
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    /// A random symmetric positive definite band matrix from a deterministic generator.
-    fn random_band(n: usize, seed: u64) -> BlockBanded {
+    /// A random symmetric positive definite band matrix from a deterministic generator:
+    /// dense data blocks per frame and per-variable temporal couplings up to two frames.
+    fn random_band(n: usize, seed: u64, second: bool) -> BlockBanded {
         let mut state = seed;
         let mut next = || {
             state = state
@@ -286,19 +382,24 @@ mod tests {
             ((state >> 11) as f64 / (1u64 << 53) as f64) - 0.5
         };
         let mut h = BlockBanded::zeros(n);
-        // H = sum of rank-one terms over rows touching up to three consecutive blocks, plus
-        // a small ridge: positive definite with the band's pattern.
         for f in 0..n {
-            for _ in 0..40 {
-                let first = f.saturating_sub(2);
-                let row: Vec<(usize, usize, f64)> = (first..=f)
-                    .flat_map(|b| (0..NUM_VARS).map(move |a| (b, a)))
-                    .map(|(b, a)| (b, a, next()))
-                    .collect();
-                for &(bi, ai, vi) in &row {
-                    for &(bj, aj, vj) in &row {
-                        if bj < bi || (bj == bi && aj <= ai) {
-                            h.add(bi, ai, bj, aj, vi * vj);
+            // Rank-one data terms within the frame.
+            for _ in 0..10 {
+                let row: Vec<f64> = (0..NUM_VARS).map(|_| next()).collect();
+                for a in 0..NUM_VARS {
+                    for b in 0..=a {
+                        h.diag[f][a][b] += row[a] * row[b];
+                    }
+                }
+            }
+            // Temporal rows of each variable over two or three frames.
+            let order = if second { 2 } else { 1 };
+            if f >= order {
+                for v in 0..NUM_VARS {
+                    let coeffs: Vec<f64> = (0..=order).map(|_| next() * 3.0).collect();
+                    for (i, ci) in coeffs.iter().enumerate() {
+                        for (j, cj) in coeffs.iter().enumerate().take(i + 1) {
+                            h.add(f - order + i, v, f - order + j, v, ci * cj);
                         }
                     }
                 }
@@ -313,21 +414,63 @@ mod tests {
 
     #[test]
     fn solve_inverts_mul() {
-        for n in [1, 2, 3, 7] {
-            let h = random_band(n, n as u64);
-            let x: Vec<Vars> = (0..n)
-                .map(|f| std::array::from_fn(|a| ((f * 31 + a * 7) % 11) as f64 - 5.0))
-                .collect();
-            let b = h.mul(&x);
-            let solved = h.solve(&b).unwrap();
-            let err = solved
+        for second in [false, true] {
+            for n in [1, 2, 3, 7, 40] {
+                let h = random_band(n, n as u64, second);
+                let x: Vec<Vars> = (0..n)
+                    .map(|f| std::array::from_fn(|a| ((f * 31 + a * 7) % 11) as f64 - 5.0))
+                    .collect();
+                let b = h.mul(&x);
+                let solved = h.solve(&b).unwrap();
+                let err = solved
+                    .iter()
+                    .flatten()
+                    .zip(x.iter().flatten())
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(err < 1e-8, "n = {n}, second = {second}: error {err}");
+            }
+        }
+    }
+
+    #[test]
+    fn one_factorization_serves_many_matrices() {
+        let mut factor = BandedCholesky::new(9);
+        for seed in 0..3 {
+            // A first-order matrix after a second-order one leaves no stale couplings.
+            let h = random_band(9, seed, seed % 2 == 0);
+            let x: Vec<Vars> = (0..9).map(|f| std::array::from_fn(|a| (f + a) as f64)).collect();
+            let mut b = h.mul(&x);
+            factor.factor(&h).unwrap();
+            factor.solve_in_place(&mut b);
+            let err = b
                 .iter()
                 .flatten()
                 .zip(x.iter().flatten())
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0, f64::max);
-            assert!(err < 1e-8, "n = {n}: error {err}");
+            assert!(err < 1e-8, "seed {seed}: error {err}");
         }
+    }
+
+    #[test]
+    fn pinned_variables_stay_put() {
+        let mut h = random_band(6, 5, true);
+        h.pin(3, 7);
+        h.pin(0, 0);
+        let mut b = vec![[1.0; NUM_VARS]; 6];
+        b[3][7] = 0.0;
+        b[0][0] = 0.0;
+        let x = h.solve(&b).unwrap();
+        assert!(x[3][7].abs() < 1e-12 && x[0][0].abs() < 1e-12);
+        let hx = h.mul(&x);
+        let err = hx
+            .iter()
+            .flatten()
+            .zip(b.iter().flatten())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 1e-8, "error {err}");
     }
 
     #[test]

@@ -7,7 +7,7 @@ use cams_core::hand::{Finger, Hand, HandParams, HandPart, NUM_KEYPOINTS};
 use cams_core::mesh::TriMesh;
 use cams_core::object::{ArticulatedObject, Npcs, ObjectState, Rigid, stage_of_frame};
 use cams_core::plan::{CamsPlan, ContactTarget, FingerEmbedding, FingerState, StagePlan};
-use cams_geom::MeshBvh;
+use cams_geom::{MeshBvh, closest_point_on_triangle};
 use glam::DVec3;
 
 /// The hand's vertices by finger segment.
@@ -124,8 +124,18 @@ impl ContactPatch {
         if candidates.is_empty() {
             return None;
         }
-        let candidate_bvh = MeshBvh::new(&surface.mesh.submesh(&candidates));
-        let seed = candidates[candidate_bvh.closest_point(point)?.triangle as usize];
+        // One pass over the candidates (a BVH over them would cost more to build than it
+        // saves on one query); the lowest index wins ties, as in the BVH's queries.
+        let mut seed = None;
+        let mut best = f64::INFINITY;
+        for &t in &candidates {
+            let [a, b, c] = surface.mesh.triangles[t].map(|i| surface.mesh.vertices[i as usize]);
+            let d = closest_point_on_triangle(point, a, b, c).distance_squared(point);
+            if d < best {
+                (best, seed) = (d, Some(t));
+            }
+        }
+        let seed = seed?;
         // Flood fill over edge neighbours that also face the right way.
         let mut in_patch = vec![false; surface.face_normals.len()];
         in_patch[seed] = true;

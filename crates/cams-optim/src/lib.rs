@@ -28,7 +28,7 @@ mod synth;
 mod terms;
 mod vars;
 
-pub use banded::{Block, BlockBanded, NotPositiveDefinite};
+pub use banded::{BandedCholesky, Block, BlockBanded, NotPositiveDefinite};
 pub use contact::{ContactPatch, ExtractSettings, HandRegions, PartSurface, extract_plan, extract_plan_with};
 pub use objective::{NormalSink, Objective, PosedFrame, Sink, Term, difference_terms, unit_direction};
 pub use solver::{AdamSettings, LmSettings, SolveStats, adam, levenberg_marquardt};

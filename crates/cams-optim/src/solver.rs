@@ -3,7 +3,7 @@
 
 use cams_core::hand::DOF_LIMITS;
 
-use crate::banded::BlockBanded;
+use crate::banded::BandedCholesky;
 use crate::objective::{NormalSink, Objective, Term};
 use crate::vars::{FIRST_DOF, NUM_VARS, Vars, clamp_to_limits};
 
@@ -74,27 +74,6 @@ fn blocked(x: &Vars, g: &Vars, v: usize) -> bool {
     (x[v] <= lo && g[v] > 0.0) || (x[v] >= hi && g[v] < 0.0)
 }
 
-/// Pins variable `v` of frame `f`: identity row and column in the (lower-stored) matrix.
-fn pin(h: &mut BlockBanded, f: usize, v: usize) {
-    let n = h.len();
-    let diag = h.block_mut(f, f);
-    diag[v] = [0.0; NUM_VARS];
-    for row in diag.iter_mut() {
-        row[v] = 0.0;
-    }
-    diag[v][v] = 1.0;
-    for below in [f + 1, f + 2] {
-        if below < n {
-            for row in h.block_mut(below, f).iter_mut() {
-                row[v] = 0.0;
-            }
-        }
-    }
-    for above in [f.checked_sub(1), f.checked_sub(2)].into_iter().flatten() {
-        h.block_mut(f, above)[v] = [0.0; NUM_VARS];
-    }
-}
-
 /// Minimizes `objective` from `x` (updated in place) by Levenberg-Marquardt. Frame 0 stays
 /// fixed when `fix_first`; finger DOFs stay within their limits (projected steps, with
 /// variables held at a limit they are pushed against).
@@ -118,9 +97,10 @@ pub fn levenberg_marquardt<O: Objective>(
         costs: current.costs,
         converged: false,
     };
-    // Buffers reused by every step: the damped matrix (factored in place), the step, the
+    // Buffers reused by every step: the damped matrix, its factorization, the step, the
     // trial point and its evaluation.
     let mut h = current.hess.clone().expect("asked for the matrix");
+    let mut factor = BandedCholesky::new(n);
     let mut step: Vec<Vars> = vec![[0.0; NUM_VARS]; n];
     let mut trial: Vec<Vars> = x.to_vec();
     let mut candidate = NormalSink::new(n, true);
@@ -132,7 +112,7 @@ pub fn levenberg_marquardt<O: Objective>(
             let frozen = fix_first && f == 0;
             for (v, s) in step[f].iter_mut().enumerate() {
                 if frozen || blocked(&x[f], &current.grad[f], v) {
-                    pin(&mut h, f, v);
+                    h.pin(f, v);
                     *s = 0.0;
                 }
             }
@@ -141,10 +121,11 @@ pub fn levenberg_marquardt<O: Objective>(
                 h.diag[f][v][v] = d + lambda * d.max(1e-6);
             }
         }
-        if h.factor_and_solve(&mut step).is_err() {
+        if factor.factor(&h).is_err() {
             lambda *= 10.0;
             continue;
         }
+        factor.solve_in_place(&mut step);
         for ((t, xf), df) in trial.iter_mut().zip(x.iter()).zip(&step) {
             *t = std::array::from_fn(|k| xf[k] + df[k]);
             clamp_to_limits(t);

@@ -208,22 +208,23 @@ impl Objective for Stage2<'_> {
             }
             let mut frame = PosedFrame::new(self.hand, &x[f]);
             for t in targets {
-                let (v, jv) = frame.vertex(t.vertex as usize);
-                let e = v - t.point;
                 let n = t.normal;
                 match t.kind {
                     PlaneKind::Contact { tangential } => {
+                        let (v, jv) = frame.vertex(t.vertex as usize);
                         let map = |d: DVec3| {
                             let along = n * n.dot(d);
                             (along + (d - along) * tangential) * t.sqrt_weight
                         };
                         // The Huber delta is in metres of offset; the residual carries the weight.
                         let delta = self.weights.contact_huber_m * t.sqrt_weight;
-                        sink.point(Term::Contact, f, map(e), &jv.map(map), delta);
+                        sink.point(Term::Contact, f, map(v - t.point), &jv.map(map), delta);
                     }
                     PlaneKind::Penetration => {
-                        let s = n.dot(e);
+                        // Most guarded vertices are outside: their derivative is not needed.
+                        let s = n.dot(frame.posed.vertex(t.vertex as usize) - t.point);
                         if s < 0.0 {
+                            let (_, jv) = frame.vertex(t.vertex as usize);
                             let jac: Vars = std::array::from_fn(|k| n.dot(jv[k]) * t.sqrt_weight);
                             sink.scalar(Term::Penetration, f, s * t.sqrt_weight, &jac);
                         }
