@@ -46,3 +46,16 @@ fn eval_refuses_files_that_are_not_sequences() {
     let out = cams(dir.path(), &["eval", "junk.glb"]);
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+#[test]
+fn a_missing_file_is_one_line_that_names_it_and_says_why_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = cams(dir.path(), &["eval", "absent.glb"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(err.contains("absent.glb"), "{err}");
+    // The OS's reason, once: reporters that print an error's chain must not repeat it.
+    let reason = std::fs::read(dir.path().join("absent.glb")).unwrap_err().to_string();
+    assert_eq!(err.matches(reason.as_str()).count(), 1, "{err}");
+}

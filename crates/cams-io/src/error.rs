@@ -4,12 +4,13 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// The operating system refused (missing file, permissions, disk full).
-    #[error("{path}: {source}")]
+    #[error("{path}: {error}")]
     Io {
         /// The file.
         path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
+        /// The OS error. Not a `source()`: the message already says it, and error
+        /// reporters that print the chain would say it twice.
+        error: std::io::Error,
     },
     /// The file is not valid for its format; `place` says where (line and column, key,
     /// array, face).
@@ -54,15 +55,15 @@ impl Error {
     pub fn is_input_error(&self) -> bool {
         match self {
             Error::Invalid { .. } | Error::Goals { .. } => true,
-            Error::Io { source, .. } => source.kind() == std::io::ErrorKind::NotFound,
+            Error::Io { error, .. } => error.kind() == std::io::ErrorKind::NotFound,
             Error::Encode { .. } => false,
         }
     }
 
-    pub(crate) fn io(path: &std::path::Path, source: std::io::Error) -> Self {
+    pub(crate) fn io(path: &std::path::Path, error: std::io::Error) -> Self {
         Error::Io {
             path: path.to_path_buf(),
-            source,
+            error,
         }
     }
 
