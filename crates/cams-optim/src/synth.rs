@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use cams_core::hand::{Finger, Hand, HandParams};
+use cams_core::hand::{Finger, Hand, HandParams, SkinGroups};
 use cams_core::object::{ArticulatedObject, ObjectState, Rigid, stage_of_frame};
 use cams_core::plan::{CamsPlan, PlanError};
 use glam::{DAffine3, DVec3};
@@ -251,6 +251,8 @@ pub struct Scene<'a> {
     part_from_world: Vec<Vec<DAffine3>>,
     /// Each part's world bounding box per frame.
     world_bounds: Vec<Vec<(DVec3, DVec3)>>,
+    /// The hand's vertex groups for culling (`None` where skinning admits no bound).
+    skin_groups: Option<SkinGroups>,
 }
 
 /// The reference implementation's stage-1 schedule.
@@ -333,6 +335,7 @@ impl<'a> Scene<'a> {
         Ok(Self {
             surfaces,
             regions: HandRegions::new(input.hand),
+            skin_groups: SkinGroups::new(input.hand),
             world_from_part,
             part_from_world,
             world_bounds,
@@ -424,6 +427,7 @@ impl<'a> Scene<'a> {
         let hand = self.input.hand;
         let sqrt_contact = settings.stage2.contact.sqrt();
         let sqrt_penetration = settings.stage2.penetration.sqrt();
+        let mut group_boxes = Vec::new();
         (0..self.num_frames())
             .map(|f| {
                 let mut targets = Vec::new();
@@ -431,14 +435,17 @@ impl<'a> Scene<'a> {
                     return targets;
                 }
                 let posed = hand.pose(&params_from_vars(hand.anatomical_frames(), &x[f]));
-                let vertices = posed.vertices();
+                // Most of the hand is nowhere near a part: skin a vertex only when a
+                // contact finger owns it or its group's box meets a part.
+                let mut skinned = vec![None; hand.num_vertices()];
+                let mut vertex = |i: usize| *skinned[i].get_or_insert_with(|| posed.vertex(i));
                 for (p, fi, patch) in self.contact_fingers(matched, f) {
                     let pose = &self.world_from_part[f][p];
                     let to_part = self.part_from_world[f][p];
                     let distal = self.regions.distal(Finger::ALL[fi]);
                     let local: Vec<DVec3> = distal
                         .iter()
-                        .map(|&i| to_part.transform_point3(vertices[i as usize]))
+                        .map(|&i| to_part.transform_point3(vertex(i as usize)))
                         .collect();
                     // Vertices far beyond the nearest one get no weight: search within a
                     // cap first, and everywhere only when the whole finger is farther.
@@ -472,17 +479,28 @@ impl<'a> Scene<'a> {
                         }
                     }
                 }
+                if let Some(groups) = &self.skin_groups {
+                    posed.group_boxes(groups, &mut group_boxes);
+                }
                 for (p, surface) in self.surfaces.iter().enumerate() {
                     let pose = &self.world_from_part[f][p];
                     let (lo, hi) = self.world_bounds[f][p];
                     let (lo, hi) = (lo - settings.guard_m, hi + settings.guard_m);
+                    let meets = |(a, b): &(DVec3, DVec3)| a.cmple(hi).all() && b.cmpge(lo).all();
+                    let groups_near: Vec<bool> = group_boxes.iter().map(meets).collect();
                     let to_part = self.part_from_world[f][p];
-                    for (i, v) in vertices.iter().enumerate() {
-                        // The world box first: most of the hand is nowhere near a part.
+                    for i in 0..hand.num_vertices() {
+                        if let Some(groups) = &self.skin_groups
+                            && !groups_near[groups.group_of(i)]
+                        {
+                            continue;
+                        }
+                        let v = vertex(i);
+                        // Then the vertex's own world box test.
                         if !(v.cmpge(lo).all() && v.cmple(hi).all()) {
                             continue;
                         }
-                        let local = to_part.transform_point3(*v);
+                        let local = to_part.transform_point3(v);
                         if !surface.near_bounds(local, settings.guard_m) {
                             continue;
                         }

@@ -16,6 +16,7 @@
 //! ```
 
 mod anatomy;
+mod bounds;
 mod kinematics;
 mod mesh;
 mod model;
@@ -26,6 +27,7 @@ mod skeleton;
 pub use anatomy::{
     AnatomicalFrames, AnatomicalJacobian, AnatomicalPose, Axis, DOF_LIMITS, DOFS, NUM_ANATOMICAL_PARAMS, NUM_DOFS,
 };
+pub use bounds::SkinGroups;
 pub use kinematics::{Hand, PointJacobian, PosedHand};
 pub use mesh::{OpenHandMesh, open_hand_mesh};
 pub use model::{HandKind, HandModel, HandModelError, HandPart, ManoArrays, NUM_POSE_FEATURES, PosePca, SkinWeights};

@@ -1,0 +1,148 @@
+//! Conservative bounds of the skinned hand without skinning it: vertices grouped by the
+//! bones that move them, so that a query can skip every group whose box misses what it
+//! looks for.
+
+use glam::DVec3;
+
+use super::kinematics::{Hand, PosedHand};
+
+/// Slack added to every group's radius, metres: covers weights that sum to one only to
+/// rounding (a vertex is then off the convex combination by far less than this).
+const SLACK_M: f64 = 1e-6;
+
+/// The hand's vertices grouped by the set of bones that skin them, each group with the
+/// sphere around its rest vertices.
+///
+/// Skinning moves a vertex `x` to `sum_k w_k T_k x`, a convex combination of its bones'
+/// rigid images of `x`. A rigid motion keeps distances, so every `T_k x` of a group lies
+/// within the group's radius of `T_k c` (its rest centre moved by bone `k`), and so does the
+/// vertex: [`PosedHand::group_boxes`] gives boxes that hold every vertex of the group.
+#[derive(Clone, Debug)]
+pub struct SkinGroups {
+    groups: Vec<Group>,
+    group_of_vertex: Vec<u16>,
+}
+
+#[derive(Clone, Debug)]
+struct Group {
+    bones: Vec<u8>,
+    rest_centre: DVec3,
+    radius: f64,
+}
+
+impl SkinGroups {
+    /// The groups of a hand; `None` when the bound does not hold: pose correctives move
+    /// the rest vertices with the pose, or some vertex's weights are negative or do not
+    /// sum to one.
+    pub fn new(hand: &Hand) -> Option<Self> {
+        let model = hand.model();
+        if model.has_pose_correctives() {
+            return None;
+        }
+        let skin = model.skin();
+        let rest = hand.rest_vertices();
+        let mut groups: Vec<Group> = Vec::new();
+        let mut members: Vec<Vec<usize>> = Vec::new();
+        let mut group_of_vertex = Vec::with_capacity(rest.len());
+        for i in 0..rest.len() {
+            let weights = skin.vertex(i);
+            let sum: f64 = weights.iter().map(|(_, w)| w).sum();
+            if weights.iter().any(|(_, w)| *w < 0.0) || (sum - 1.0).abs() > 1e-9 {
+                return None;
+            }
+            let mut bones: Vec<u8> = weights.iter().map(|(j, _)| *j).collect();
+            bones.sort_unstable();
+            let g = match groups.iter().position(|g| g.bones == bones) {
+                Some(g) => g,
+                None => {
+                    groups.push(Group {
+                        bones,
+                        rest_centre: DVec3::ZERO,
+                        radius: 0.0,
+                    });
+                    members.push(Vec::new());
+                    groups.len() - 1
+                }
+            };
+            members[g].push(i);
+            group_of_vertex.push(u16::try_from(g).ok()?);
+        }
+        for (group, vertices) in groups.iter_mut().zip(&members) {
+            let (lo, hi) = vertices
+                .iter()
+                .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &i| {
+                    (lo.min(rest[i]), hi.max(rest[i]))
+                });
+            group.rest_centre = (lo + hi) * 0.5;
+            group.radius = vertices
+                .iter()
+                .map(|&i| rest[i].distance(group.rest_centre))
+                .fold(0.0, f64::max)
+                + SLACK_M;
+        }
+        Some(Self {
+            groups,
+            group_of_vertex,
+        })
+    }
+
+    /// Number of groups.
+    pub fn len(&self) -> usize {
+        self.groups.len()
+    }
+
+    /// Whether there are no groups (a hand without vertices).
+    pub fn is_empty(&self) -> bool {
+        self.groups.is_empty()
+    }
+
+    /// The group vertex `i` belongs to.
+    pub fn group_of(&self, i: usize) -> usize {
+        self.group_of_vertex[i] as usize
+    }
+}
+
+impl PosedHand<'_> {
+    /// One box `(min, max)` per group of `groups` (world frame) that holds every vertex of
+    /// the group in this pose; costs a few bone transforms per group, no skinning.
+    pub fn group_boxes(&self, groups: &SkinGroups, out: &mut Vec<(DVec3, DVec3)>) {
+        out.clear();
+        out.extend(groups.groups.iter().map(|g| {
+            let (lo, hi) = g
+                .bones
+                .iter()
+                .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &k| {
+                    let c = self.world_from_rest(k as usize, g.rest_centre);
+                    (lo.min(c), hi.max(c))
+                });
+            (lo - g.radius, hi + g.radius)
+        }));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hand::Preset;
+
+    #[test]
+    fn every_vertex_lies_in_its_group_box() {
+        let hand = Hand::open();
+        let groups = SkinGroups::new(&hand).expect("the open hand's weights are a partition of unity");
+        assert!(groups.len() > 5 && groups.len() < hand.num_vertices());
+        let mut boxes = Vec::new();
+        let mut tight = 0.0f64;
+        for preset in Preset::ALL {
+            let pose = preset.pose(DVec3::new(0.4, -1.1, 0.7), DVec3::new(0.1, -0.2, 0.3));
+            let posed = hand.pose(&hand.anatomical_frames().to_params(&pose));
+            posed.group_boxes(&groups, &mut boxes);
+            for (i, v) in posed.vertices().iter().enumerate() {
+                let (lo, hi) = boxes[groups.group_of(i)];
+                assert!(v.cmpge(lo).all() && v.cmple(hi).all(), "vertex {i} outside its box");
+                tight = tight.max((hi - lo).max_element());
+            }
+        }
+        // The bound is useful: no group's box is larger than a hand.
+        assert!(tight < 0.25, "largest box {tight} m");
+    }
+}
