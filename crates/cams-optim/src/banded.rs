@@ -412,6 +412,14 @@ mod tests {
         h
     }
 
+    fn max_difference(a: &[Vars], b: &[Vars]) -> f64 {
+        a.iter()
+            .flatten()
+            .zip(b.iter().flatten())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    }
+
     #[test]
     fn solve_inverts_mul() {
         for second in [false, true] {
@@ -422,12 +430,7 @@ mod tests {
                     .collect();
                 let b = h.mul(&x);
                 let solved = h.solve(&b).unwrap();
-                let err = solved
-                    .iter()
-                    .flatten()
-                    .zip(x.iter().flatten())
-                    .map(|(a, b)| (a - b).abs())
-                    .fold(0.0, f64::max);
+                let err = max_difference(&solved, &x);
                 assert!(err < 1e-8, "n = {n}, second = {second}: error {err}");
             }
         }
@@ -443,12 +446,7 @@ mod tests {
             let mut b = h.mul(&x);
             factor.factor(&h).unwrap();
             factor.solve_in_place(&mut b);
-            let err = b
-                .iter()
-                .flatten()
-                .zip(x.iter().flatten())
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
+            let err = max_difference(&b, &x);
             assert!(err < 1e-8, "seed {seed}: error {err}");
         }
     }
@@ -464,12 +462,7 @@ mod tests {
         let x = h.solve(&b).unwrap();
         assert!(x[3][7].abs() < 1e-12 && x[0][0].abs() < 1e-12);
         let hx = h.mul(&x);
-        let err = hx
-            .iter()
-            .flatten()
-            .zip(b.iter().flatten())
-            .map(|(a, b)| (a - b).abs())
-            .fold(0.0, f64::max);
+        let err = max_difference(&hx, &b);
         assert!(err < 1e-8, "error {err}");
     }
 
