@@ -295,7 +295,9 @@ impl BandedCholesky {
     }
 }
 
-/// `out += a x`.
+/// `out += a x`, over the whole row even where `x` is known to be zero (triangular
+/// factors): a fixed length lets the compiler keep `out` in registers across a loop of
+/// these, which measured faster than skipping the zeros.
 fn axpy(a: f64, x: &Vars, out: &mut Vars) {
     for (o, v) in out.iter_mut().zip(x) {
         *o += a * v;
