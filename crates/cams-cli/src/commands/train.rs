@@ -54,7 +54,9 @@ pub(super) fn read_folder(dir: &Path, category: Option<Category>) -> anyhow::Res
         Some(c) => c,
         None => read_demo(first)?.meta.category,
     };
-    let demos = files
+    // Read in parallel, then report the first bad file in name order (rayon's own
+    // collect into a Result returns whichever error a thread met first).
+    let demos: Vec<anyhow::Result<_>> = files
         .par_iter()
         .map(|path| {
             let record = read_demo(path)?;
@@ -69,7 +71,8 @@ pub(super) fn read_folder(dir: &Path, category: Option<Category>) -> anyhow::Res
             }
             Ok(record)
         })
-        .collect::<anyhow::Result<Vec<_>>>()?;
+        .collect();
+    let demos = demos.into_iter().collect::<anyhow::Result<Vec<_>>>()?;
     // The manifest is a record of provenance only; a folder of imported files has none.
     let manifest = std::fs::read_to_string(dir.join("manifest.json"))
         .ok()
