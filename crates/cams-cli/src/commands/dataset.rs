@@ -20,7 +20,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::import;
-use super::shared::{progress_bar, worker_pool};
+use super::shared::{in_order, progress_bar, worker_pool};
 use crate::cli::{DatasetArgs, DatasetCommand, GenerateArgs, GlobalArgs};
 use crate::exit::InputError;
 
@@ -415,7 +415,7 @@ fn generate(global: &GlobalArgs, args: &GenerateArgs) -> anyhow::Result<ExitCode
         demos.len(),
         "{bar:30} {pos}/{len} demonstrations  {elapsed} (eta {eta})  {msg}",
     );
-    let outcomes: Vec<Outcome> = pool.install(|| {
+    let outcomes: Vec<Outcome> = in_order(pool.install(|| {
         demos
             .par_iter()
             .map(|d| {
@@ -423,8 +423,8 @@ fn generate(global: &GlobalArgs, args: &GenerateArgs) -> anyhow::Result<ExitCode
                 progress.inc(1);
                 outcome
             })
-            .collect::<anyhow::Result<Vec<_>>>()
-    })?;
+            .collect()
+    }))?;
     progress.finish_and_clear();
 
     let mut entries = Vec::new();

@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
 
-use super::shared::progress_bar;
+use super::shared::{in_order, progress_bar};
 use super::synth::{Task, grasp_of, latent_seed, load_planner, realize, sequence_of};
 use super::train::read_folder;
 use crate::cli::{GlobalArgs, HeldoutArgs};
@@ -94,7 +94,7 @@ pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> 
         records.len(),
         "{bar:30} {pos}/{len} demonstrations  {elapsed} (eta {eta})",
     );
-    let rows = files
+    let rows: Vec<anyhow::Result<Row>> = files
         .par_iter()
         .zip(records)
         .map(|(file, record)| {
@@ -143,7 +143,8 @@ pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> 
             progress.inc(1);
             Ok(row)
         })
-        .collect::<anyhow::Result<Vec<Row>>>()?;
+        .collect();
+    let rows = in_order(rows)?;
     progress.finish_and_clear();
 
     let demonstrations = Scores::mean(rows.iter().map(|r| r.demonstration));

@@ -70,3 +70,10 @@ pub fn worker_pool(jobs: Option<usize>) -> anyhow::Result<(rayon::ThreadPool, us
         .context("starting the worker threads")?;
     Ok((pool, jobs))
 }
+
+/// The results of a parallel map in order, or the error of the first item that failed.
+/// Collecting a parallel iterator straight into a `Result` returns whichever error a
+/// thread met first, so the message would vary from run to run.
+pub fn in_order<T>(results: Vec<anyhow::Result<T>>) -> anyhow::Result<Vec<T>> {
+    results.into_iter().collect()
+}

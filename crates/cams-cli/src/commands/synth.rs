@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use super::models::ModelFiles;
-use super::shared::{load_request, progress_bar, worker_pool};
+use super::shared::{in_order, load_request, progress_bar, worker_pool};
 use crate::cli::{GlobalArgs, SynthArgs};
 use crate::exit::InputError;
 
@@ -230,7 +230,7 @@ pub fn run(global: &GlobalArgs, args: &SynthArgs) -> anyhow::Result<ExitCode> {
         args.samples,
         "{bar:30} {pos}/{len} samples synthesized  {elapsed}",
     );
-    let samples: Vec<Sample> = pool.install(|| {
+    let samples: Vec<Sample> = in_order(pool.install(|| {
         plans
             .par_iter()
             .zip(&outputs)
@@ -253,8 +253,8 @@ pub fn run(global: &GlobalArgs, args: &SynthArgs) -> anyhow::Result<ExitCode> {
                     stage2_secs: realized.stage2.map_or(0.0, |r| r.seconds),
                 })
             })
-            .collect::<anyhow::Result<Vec<_>>>()
-    })?;
+            .collect()
+    }))?;
     progress.finish_and_clear();
     report(
         global,

@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use super::models::ModelFiles;
-use super::shared::progress_bar;
+use super::shared::{in_order, progress_bar};
 use crate::cli::{GlobalArgs, TrainArgs};
 use crate::exit::InputError;
 
@@ -54,9 +54,7 @@ pub(super) fn read_folder(dir: &Path, category: Option<Category>) -> anyhow::Res
         Some(c) => c,
         None => read_demo(first)?.meta.category,
     };
-    // Read in parallel, then report the first bad file in name order (rayon's own
-    // collect into a Result returns whichever error a thread met first).
-    let demos: Vec<anyhow::Result<_>> = files
+    let demos = files
         .par_iter()
         .map(|path| {
             let record = read_demo(path)?;
@@ -72,7 +70,7 @@ pub(super) fn read_folder(dir: &Path, category: Option<Category>) -> anyhow::Res
             Ok(record)
         })
         .collect();
-    let demos = demos.into_iter().collect::<anyhow::Result<Vec<_>>>()?;
+    let demos = in_order(demos)?;
     // The manifest is a record of provenance only; a folder of imported files has none.
     let manifest = std::fs::read_to_string(dir.join("manifest.json"))
         .ok()
@@ -182,10 +180,12 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         return Err(InputError("--data: every demonstration went to validation; give more".into()).into());
     }
     let build = |demos: &[(usize, &DemoRecord)], draws: usize| -> anyhow::Result<Vec<TrainingSample>> {
-        let nested = demos
-            .par_iter()
-            .map(|(i, d)| samples_of(d, args.points, draws, args.seed ^ *i as u64))
-            .collect::<anyhow::Result<Vec<_>>>()?;
+        let nested = in_order(
+            demos
+                .par_iter()
+                .map(|(i, d)| samples_of(d, args.points, draws, args.seed ^ *i as u64))
+                .collect(),
+        )?;
         Ok(nested.into_iter().flatten().collect())
     };
     let samples = build(&train_demos, args.draws)?;
