@@ -10,7 +10,7 @@ use std::path::Path;
 
 use cams_core::hand::Hand;
 use cams_io::dataset::read_demo;
-use support::{cams, ok, python_check};
+use support::{cams, ok, python_check, small_laptop_dataset};
 
 /// Every .npz in a folder, by name.
 fn demos(dir: &Path) -> BTreeMap<String, Vec<u8>> {
@@ -32,20 +32,7 @@ fn manifest(path: &Path) -> serde_json::Value {
 }
 
 fn generate(dir: &Path, out: &str, extra: &[&str]) -> String {
-    let mut args = vec![
-        "dataset",
-        "--category",
-        "laptop",
-        "--count",
-        "3",
-        "--seed",
-        "5",
-        "--out",
-        out,
-        "-q",
-    ];
-    args.extend_from_slice(extra);
-    ok(&cams(dir, &args))
+    small_laptop_dataset(dir, out, 5, extra)
 }
 
 #[test]

@@ -8,7 +8,7 @@ mod support;
 
 use std::path::Path;
 
-use support::{cams, ok, root, validate_gltf};
+use support::{cams, ok, root, small_laptop_dataset, validate_gltf};
 
 fn laptop() -> String {
     root()
@@ -153,23 +153,7 @@ fn synth_refuses_models_that_do_not_fit_and_bad_arguments() {
 }
 
 fn write_dataset(d: &Path, out: &str, split: &str) {
-    ok(&cams(
-        d,
-        &[
-            "dataset",
-            "--category",
-            "laptop",
-            "--count",
-            "3",
-            "--seed",
-            "2",
-            "--split",
-            split,
-            "--out",
-            out,
-            "-q",
-        ],
-    ));
+    small_laptop_dataset(d, out, 2, &["--split", split]);
 }
 
 #[test]

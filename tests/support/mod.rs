@@ -23,6 +23,26 @@ pub fn cams(dir: &Path, args: &[&str]) -> Output {
         .expect("cams runs")
 }
 
+/// Makes a three-demonstration laptop dataset of `seed` in `dir/out` (quietly, plus
+/// `extra` arguments) and returns stdout.
+pub fn small_laptop_dataset(dir: &Path, out: &str, seed: u64, extra: &[&str]) -> String {
+    let seed = seed.to_string();
+    let mut args = vec![
+        "dataset",
+        "--category",
+        "laptop",
+        "--count",
+        "3",
+        "--seed",
+        &seed,
+        "--out",
+        out,
+        "-q",
+    ];
+    args.extend_from_slice(extra);
+    ok(&cams(dir, &args))
+}
+
 /// Asserts success and returns stdout.
 pub fn ok(out: &Output) -> String {
     assert!(
