@@ -16,6 +16,8 @@ pub struct QueryScratch {
     stack: Vec<Entry>,
     keys: Vec<u64>,
     tmp: Vec<u64>,
+    /// The points in visiting order.
+    sorted: Vec<DVec3>,
 }
 
 /// Spreads the low 10 bits of `x` to every third bit.
@@ -74,20 +76,29 @@ impl MeshBvh {
         scratch: &mut QueryScratch,
         mut done: impl FnMut(usize, Option<Hit>, &mut [Entry]),
     ) {
-        let QueryScratch { stack, keys, tmp } = scratch;
+        let QueryScratch {
+            stack,
+            keys,
+            tmp,
+            sorted,
+        } = scratch;
         stack.resize(self.stack + self.stack_len(), Entry::default());
         let (walk_stack, rest) = stack.split_at_mut(self.stack);
         order(self.lo, self.hi, points, keys, tmp);
+        // Gathered in one pass, whose loads overlap; read inside the search loop, each
+        // one waited for its cache miss.
+        sorted.clear();
+        sorted.extend(keys.iter().map(|k| points[(k & 0xffff_ffff) as usize]));
         let mut w = Walk::idle();
         let mut seed = refs::EMPTY;
-        for k in keys.iter() {
+        for (k, &p) in keys.iter().zip(sorted.iter()) {
             let i = (k & 0xffff_ffff) as usize;
             let mut hit = None;
-            if w.start(self, self.root, points[i], upper) {
+            if w.start(self, self.root, p, upper) {
                 if seed != refs::EMPTY {
                     w.seed(self, seed);
                 }
-                while w.step(self, walk_stack) {}
+                w.run(self, walk_stack);
                 hit = w.s.finish(self, upper);
             }
             if let Some(h) = &hit {

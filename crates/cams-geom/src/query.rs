@@ -236,12 +236,11 @@ impl Search {
     }
 }
 
-/// A nearest-triangle traversal advanced one node or leaf at a time; a batch reuses one
-/// across its points and starts each from a seed leaf.
+/// A nearest-triangle traversal; a batch reuses one across its points and starts each
+/// from a seed leaf.
 pub(crate) struct Walk {
     pub s: Search,
     cur: u32,
-    sp: usize,
     /// A leaf estimated before the traversal (the seed), skipped when reached.
     seen: u32,
 }
@@ -261,7 +260,6 @@ impl Walk {
                 spill: None,
             },
             cur: refs::EMPTY,
-            sp: 0,
             seen: refs::EMPTY,
         }
     }
@@ -275,7 +273,6 @@ impl Walk {
         }
         self.s.reset(bvh, p, upper);
         self.cur = root;
-        self.sp = 0;
         self.seen = refs::EMPTY;
         true
     }
@@ -288,56 +285,68 @@ impl Walk {
         self.seen = leaf;
     }
 
-    /// Visits the current node or leaf and moves on; false once the search is over.
+    /// Runs the traversal to the end. The bound and the stack pointer are locals here
+    /// (registers): as the walk's fields, the bound went through memory at every node,
+    /// a 16-byte reload of a 4-byte store, which waits for the store to complete.
     #[inline(always)]
-    pub fn step(&mut self, bvh: &MeshBvh, stack: &mut [Entry]) -> bool {
-        let cur = self.cur;
-        let s = &mut self.s;
-        if refs::is_node(cur) {
-            let n = &bvh.oriented[cur as usize];
-            let lb = oriented_dist2(n, s.px, s.py, s.pz);
-            let mask = lb.cmple(Vec4::splat(s.t2)).bitmask();
-            if mask != 0 {
-                if mask & (mask - 1) != 0 {
-                    // Descend into the nearest child; the others wait on the stack (each
-                    // is re-checked against the bound when popped).
-                    let masked = Vec4::select(lb.cmple(Vec4::splat(s.t2)), lb, Vec4::INFINITY);
-                    let nearest = masked.cmpeq(Vec4::splat(masked.min_element())).bitmask() & mask;
-                    let first = nearest.trailing_zeros();
-                    let lbs = lb.to_array();
-                    let mut m = mask & !(1 << first);
-                    while m != 0 {
-                        let i = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        stack[self.sp] = Entry {
-                            bound: lbs[i],
-                            r: n.child[i],
-                        };
-                        self.sp += 1;
+    pub fn run(&mut self, bvh: &MeshBvh, stack: &mut [Entry]) {
+        let (px, py, pz) = (self.s.px, self.s.py, self.s.pz);
+        let mut t2 = self.s.t2;
+        let mut cur = self.cur;
+        let mut sp = 0usize;
+        loop {
+            if refs::is_node(cur) {
+                let n = &bvh.oriented[cur as usize];
+                let lb = oriented_dist2(n, px, py, pz);
+                let within = lb.cmple(Vec4::splat(t2));
+                let mask = within.bitmask();
+                if mask != 0 {
+                    if mask & (mask - 1) != 0 {
+                        // Descend into the nearest child; the others wait on the stack
+                        // (each is re-checked against the bound when popped).
+                        let masked = Vec4::select(within, lb, Vec4::INFINITY);
+                        let nearest = masked.cmpeq(Vec4::splat(masked.min_element())).bitmask() & mask;
+                        let first = nearest.trailing_zeros();
+                        let lbs = lb.to_array();
+                        let mut m = mask & !(1 << first);
+                        while m != 0 {
+                            let i = m.trailing_zeros() as usize;
+                            m &= m - 1;
+                            stack[sp] = Entry {
+                                bound: lbs[i],
+                                r: n.child[i],
+                            };
+                            sp += 1;
+                        }
+                        cur = n.child[first as usize];
+                    } else {
+                        cur = n.child[mask.trailing_zeros() as usize];
                     }
-                    self.cur = n.child[first as usize];
-                } else {
-                    self.cur = n.child[mask.trailing_zeros() as usize];
+                    continue;
                 }
-                return true;
+            } else if cur & refs::PACK != 0 {
+                if cur != self.seen {
+                    self.s.t2 = t2;
+                    self.s.leaf(bvh, cur);
+                    t2 = self.s.t2;
+                }
+            } else {
+                cur = bvh.shells[(cur & refs::INDEX) as usize].root;
+                continue;
             }
-        } else if cur & refs::PACK != 0 {
-            if cur != self.seen {
-                s.leaf(bvh, cur);
+            loop {
+                if sp == 0 {
+                    self.s.t2 = t2;
+                    return;
+                }
+                sp -= 1;
+                let it = stack[sp];
+                if it.bound <= t2 {
+                    cur = it.r;
+                    break;
+                }
             }
-        } else {
-            self.cur = bvh.shells[(cur & refs::INDEX) as usize].root;
-            return true;
         }
-        while self.sp > 0 {
-            self.sp -= 1;
-            let it = stack[self.sp];
-            if it.bound <= s.t2 {
-                self.cur = it.r;
-                return true;
-            }
-        }
-        false
     }
 }
 
@@ -372,7 +381,7 @@ impl MeshBvh {
         if !w.start(self, root, p, upper) {
             return None;
         }
-        while w.step(self, stack) {}
+        w.run(self, stack);
         w.s.finish(self, upper)
     }
 
