@@ -1,6 +1,7 @@
 //! Query throughput on a ~10k-triangle closed mesh, 100k fixed points within 2 cm of its
 //! surface, single thread: cams-geom against parry3d's `project_local_point` on the
-//! same points, and against brute force on a subset.
+//! same points (and its bounded `project_local_point_with_max_dist` beside the bounded
+//! search), and against brute force on a subset.
 //!
 //! Rows named `..._batched` use the batched API (the points visited in Morton order,
 //! each search seeded with the previous answer); the others are one independent call
@@ -124,6 +125,14 @@ fn queries(c: &mut Criterion) {
         b.iter(|| {
             for p in &parry_points {
                 black_box(parry_mesh.project_local_point(*p, true));
+            }
+        })
+    });
+    // The same bounded question as `closest_point_within_5mm` (the synthesizer's kind).
+    g.bench_function("parry3d/project_local_point_with_max_dist_5mm", |b| {
+        b.iter(|| {
+            for p in &parry_points {
+                black_box(parry_mesh.project_local_point_with_max_dist(*p, false, 0.005));
             }
         })
     });
