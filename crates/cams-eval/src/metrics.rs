@@ -176,21 +176,33 @@ fn frame_contacts(
     poses: &[Rigid],
     hand: &[DVec3],
     config: &EvalConfig,
-    scratch: &mut (QueryScratch, Vec<DVec3>, Vec<f64>),
+    scratch: &mut (QueryScratch, Vec<DVec3>, Vec<f64>, Vec<usize>),
 ) -> (FrameReport, Vec<Contact>) {
     let mut deepest = vec![f64::INFINITY; hand.len()];
     let mut contacts = Vec::new();
-    let (qs, local, sd) = scratch;
+    let (qs, local, sd, index) = scratch;
+    let margin = DVec3::splat(config.contact_distance_m.max(0.0));
     for (k, (part, pose)) in parts.iter().zip(poses).enumerate() {
         let part_from_world = pose.inverse();
+        let (lo, hi) = part.bvh.bounds();
+        let (lo, hi) = (lo - margin, hi + margin);
         local.clear();
-        local.extend(hand.iter().map(|v| part_from_world.transform_point(*v)));
+        index.clear();
+        for (i, v) in hand.iter().enumerate() {
+            let p = part_from_world.transform_point(*v);
+            // Beyond the part's box by more than the contact distance a vertex is outside
+            // the part and touches nothing: no query (most of the hand, most frames).
+            if p.cmpge(lo).all() && p.cmple(hi).all() {
+                local.push(p);
+                index.push(i);
+            }
+        }
         sd.resize(local.len(), 0.0);
         part.bvh.signed_distances(local, qs, sd);
-        for (i, d) in sd.iter().enumerate() {
+        for ((&i, p), d) in index.iter().zip(local.iter()).zip(sd.iter()) {
             deepest[i] = deepest[i].min(*d);
             if *d < config.contact_distance_m
-                && let Some(cp) = part.bvh.closest_point(local[i])
+                && let Some(cp) = part.bvh.closest_point(*p)
             {
                 contacts.push(Contact {
                     part: k,
@@ -447,7 +459,7 @@ pub fn evaluate_vertices(
             .flat_map(|(p, pose)| p.mesh.vertices.iter().map(|v| pose.transform_point(*v).y))
             .fold(f64::INFINITY, f64::min)
     });
-    let mut scratch = (QueryScratch::default(), Vec::new(), Vec::new());
+    let mut scratch = (QueryScratch::default(), Vec::new(), Vec::new(), Vec::new());
     let mut frames = Vec::with_capacity(n);
     let mut all_contacts = Vec::with_capacity(n);
     for f in 0..n {

@@ -237,3 +237,75 @@ fn a_closed_laptop_at_rest_passes_mov_with_no_hand() {
     let report = evaluate_vertices(&object, &vec![open; 6], 30.0, &far, &EvalConfig::default());
     assert_eq!(report.contact_movement, 0.0, "{}", report.to_table());
 }
+
+#[test]
+fn penetration_and_contacts_count_every_vertex_near_or_far() {
+    // Points far from the parts, just off and just inside their surfaces, and deep inside,
+    // on a laptop at three angles: the per-frame figures must be those of a signed
+    // distance asked for every vertex and part (the evaluation skips vertices beyond a
+    // part's box, which must not change any figure).
+    let object = laptop();
+    let mut rng = cams_core::rng::Rng::new(3);
+    let bvhs: Vec<cams_geom::MeshBvh> = object.parts.iter().map(|p| cams_geom::MeshBvh::new(&p.mesh)).collect();
+    let states: Vec<ObjectState> = [0.0, 0.8, 1.6]
+        .map(|angle| ObjectState {
+            world_from_root: Rigid::IDENTITY,
+            joint_values: vec![angle],
+        })
+        .to_vec();
+    let frames: Vec<Vec<DVec3>> = states
+        .iter()
+        .map(|state| {
+            let poses = object.part_poses(state);
+            (0..3000)
+                .map(|i| {
+                    let k = i % 2;
+                    let mesh = &object.parts[k].mesh;
+                    let t = mesh.triangles[(rng.next_u64() % mesh.triangles.len() as u64) as usize];
+                    let [a, b, c] = t.map(|v| mesh.vertices[v as usize]);
+                    let (u, v) = (rng.unit(), rng.unit());
+                    let (u, v) = if u + v > 1.0 { (1.0 - u, 1.0 - v) } else { (u, v) };
+                    let on = a + u * (b - a) + v * (c - a);
+                    let n = (b - a).cross(c - a).normalize();
+                    let local = match i % 3 {
+                        0 => on + n * rng.range(-0.004, 0.004),
+                        1 => on - n * rng.range(0.004, 0.01),
+                        _ => DVec3::new(rng.range(-0.4, 0.4), rng.range(-0.2, 0.4), rng.range(-0.4, 0.4)),
+                    };
+                    poses[k].transform_point(local)
+                })
+                .collect()
+        })
+        .collect();
+    let config = EvalConfig::default();
+    let report = evaluate_vertices(&object, &states, 30.0, &frames, &config);
+    for (f, (state, hand)) in states.iter().zip(&frames).enumerate() {
+        let poses = object.part_poses(state);
+        let mut deepest = vec![f64::INFINITY; hand.len()];
+        let mut contacts = 0;
+        for (bvh, pose) in bvhs.iter().zip(&poses) {
+            for (i, v) in hand.iter().enumerate() {
+                let d = bvh.signed_distance(pose.inverse().transform_point(*v));
+                deepest[i] = deepest[i].min(d);
+                contacts += usize::from(d < config.contact_distance_m);
+            }
+        }
+        let penetrating = deepest.iter().filter(|d| **d < -config.penetration_depth_m).count();
+        let got = &report.per_frame[f];
+        assert!(
+            penetrating > 0 && contacts > 0,
+            "frame {f}: the case has no penetration or contact"
+        );
+        assert_eq!(
+            got.penetration_percent,
+            100.0 * penetrating as f64 / hand.len() as f64,
+            "frame {f}"
+        );
+        assert_eq!(
+            got.max_depth_m,
+            deepest.iter().fold(0.0f64, |m, d| m.max(-d)),
+            "frame {f}"
+        );
+        assert_eq!(got.contacts, contacts, "frame {f}");
+    }
+}
