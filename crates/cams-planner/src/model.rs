@@ -163,13 +163,21 @@ impl PlannerConfig {
     pub(crate) fn init(&self, device: &Device, seed: u64) -> Cvae {
         let _guard = INIT_LOCK.lock().unwrap_or_else(|e| e.into_inner());
         device.seed(seed);
+        let model = self.lazy(device);
+        model.visit(&mut Materialize);
+        model
+    }
+
+    /// The model with its parameters not drawn yet: the shape to load weights into,
+    /// which replace them without a single random draw.
+    pub(crate) fn lazy(&self, device: &Device) -> Cvae {
         let feature = self.point_widths.last().copied().unwrap_or(POINT_CHANNELS);
         let cond = self.condition_len();
         let heads = self.num_stages * self.num_parts;
         let states = self.num_stages * TRAINING_TIMES_PER_STAGE * self.num_parts * 5 * STATE_LEN;
         let encoder_in = cond + self.contact_rows() * CONTACT_LEN + states;
         let encoder_out = self.encoder_widths.last().copied().unwrap_or(encoder_in);
-        let model = Cvae {
+        Cvae {
             point_nets: (0..self.num_parts)
                 .map(|_| PointNet {
                     layers: blocks(POINT_CHANNELS, &self.point_widths, device),
@@ -190,9 +198,7 @@ impl PlannerConfig {
                     Mlp::new(input, &self.decoder_widths, 5 * STATE_LEN, device)
                 })
                 .collect(),
-        };
-        model.visit(&mut Materialize);
-        model
+        }
     }
 }
 

@@ -98,7 +98,7 @@ impl Planner {
     pub fn from_bytes(config: PlannerConfig, bytes: &[u8], origin: &Path) -> Result<Self, PlannerError> {
         let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes.to_vec()));
         let model = record
-            .and_then(|record| config.init(&cpu(), 0).try_load_record(record))
+            .and_then(|record| config.lazy(&cpu()).try_load_record(record))
             .map_err(|e| match e {
                 RecordError::Validation(message) => PlannerError::Weights {
                     path: origin.to_path_buf(),
