@@ -51,11 +51,13 @@ impl Rigid {
     }
 
     /// Maps a point.
+    #[inline]
     pub fn transform_point(&self, p: DVec3) -> DVec3 {
         self.rotation * p + self.translation
     }
 
     /// Maps a direction (rotation only).
+    #[inline]
     pub fn transform_vector(&self, v: DVec3) -> DVec3 {
         self.rotation * v
     }
