@@ -20,5 +20,5 @@
 mod metrics;
 mod nnls;
 
-pub use metrics::{EvalConfig, FrameReport, Report, evaluate, evaluate_vertices};
+pub use metrics::{EvalConfig, Evaluator, FrameReport, Report, evaluate, evaluate_vertices};
 pub use nnls::{Columns, NnlsSolution, nnls};

@@ -4,6 +4,8 @@ use cams_core::hand::Hand;
 use cams_core::object::{ArticulatedObject, JointKind, ObjectState, Rigid};
 use cams_core::sequence::ManipulationSequence;
 use cams_core::so3;
+use std::borrow::Cow;
+
 use cams_geom::{MeshBvh, QueryScratch};
 use glam::{DMat3, DVec3};
 
@@ -117,8 +119,8 @@ impl Report {
 }
 
 /// A part's geometry and mass properties (the reference's: unit mass per mesh vertex).
-struct PartModel {
-    bvh: MeshBvh,
+struct PartModel<'a> {
+    bvh: Cow<'a, MeshBvh>,
     mass: f64,
     /// Centre of mass, part frame.
     com: DVec3,
@@ -128,8 +130,8 @@ struct PartModel {
     length: f64,
 }
 
-impl PartModel {
-    fn new(mesh: &cams_core::mesh::TriMesh) -> Self {
+impl<'a> PartModel<'a> {
+    fn new(mesh: &cams_core::mesh::TriMesh, bvh: Cow<'a, MeshBvh>) -> Self {
         let n = mesh.vertices.len().max(1) as f64;
         let com = mesh.vertices.iter().copied().sum::<DVec3>() / n;
         let mut inertia = DMat3::ZERO;
@@ -142,7 +144,7 @@ impl PartModel {
             .sqrt()
             / n.sqrt();
         Self {
-            bvh: MeshBvh::new(mesh),
+            bvh,
             mass: n,
             com,
             inertia,
@@ -172,7 +174,7 @@ struct Contact {
 
 /// Per frame: penetration numbers and contacts.
 fn frame_contacts(
-    parts: &[PartModel],
+    parts: &[PartModel<'_>],
     poses: &[Rigid],
     hand: &[DVec3],
     config: &EvalConfig,
@@ -239,7 +241,7 @@ struct PartContact {
 
 fn part_contacts(
     object: &ArticulatedObject,
-    parts: &[PartModel],
+    parts: &[PartModel<'_>],
     poses: &[Rigid],
     config: &EvalConfig,
 ) -> Vec<PartContact> {
@@ -264,7 +266,7 @@ fn part_contacts(
 }
 
 /// Linear and angular acceleration of each part at frame `f` (central differences).
-fn required_wrench(parts: &[PartModel], poses: [&[Rigid]; 3], fps: f64, k: usize) -> (DVec3, DVec3) {
+fn required_wrench(parts: &[PartModel<'_>], poses: [&[Rigid]; 3], fps: f64, k: usize) -> (DVec3, DVec3) {
     let [prev, now, next] = poses;
     let c = |p: &Rigid| p.transform_point(parts[k].com);
     let a = (c(&next[k]) - 2.0 * c(&now[k]) + c(&prev[k])) * fps * fps;
@@ -283,7 +285,7 @@ fn required_wrench(parts: &[PartModel], poses: [&[Rigid]; 3], fps: f64, k: usize
 #[allow(clippy::too_many_arguments)]
 fn mov_frame(
     object: &ArticulatedObject,
-    parts: &[PartModel],
+    parts: &[PartModel<'_>],
     poses: [&[Rigid]; 3],
     contacts: &[Contact],
     resting: &[PartContact],
@@ -396,7 +398,7 @@ fn extent_along(object: &ArticulatedObject, poses: &[Rigid], k: usize, pivot: DV
 #[allow(clippy::too_many_arguments)]
 fn art_frame(
     object: &ArticulatedObject,
-    parts: &[PartModel],
+    parts: &[PartModel<'_>],
     poses: &[Rigid],
     ji: usize,
     direction: f64,
@@ -447,79 +449,134 @@ pub fn evaluate_vertices(
     hand_vertices: &[Vec<DVec3>],
     config: &EvalConfig,
 ) -> Report {
-    let parts: Vec<PartModel> = object.parts.iter().map(|p| PartModel::new(&p.mesh)).collect();
-    let poses: Vec<Vec<Rigid>> = states.iter().map(|s| object.part_poses(s)).collect();
-    let n = states.len().min(hand_vertices.len());
-    // The table is where the object's lowest point is at frame 0.
-    let table_height = poses.first().map_or(0.0, |first| {
-        object
-            .parts
-            .iter()
-            .zip(first)
-            .flat_map(|(p, pose)| p.mesh.vertices.iter().map(|v| pose.transform_point(*v).y))
-            .fold(f64::INFINITY, f64::min)
-    });
-    let mut scratch = (QueryScratch::default(), Vec::new(), Vec::new(), Vec::new());
-    let mut frames = Vec::with_capacity(n);
-    let mut all_contacts = Vec::with_capacity(n);
-    for f in 0..n {
-        let (report, contacts) = frame_contacts(&parts, &poses[f], &hand_vertices[f], config, &mut scratch);
-        frames.push(report);
-        all_contacts.push(contacts);
-    }
-    for f in 1..n.saturating_sub(1) {
-        let residual = mov_frame(
-            object,
-            &parts,
-            [&poses[f - 1], &poses[f], &poses[f + 1]],
-            &all_contacts[f],
-            &part_contacts(object, &parts, &poses[f], config),
-            table_height,
-            fps,
-            config,
-        );
-        frames[f].mov_residual = Some(residual);
-        frames[f].mov_pass = Some(residual < config.mov_residual);
-        for (ji, joint) in object.joints.iter().enumerate() {
-            if !matches!(joint.kind, JointKind::Revolute { .. }) {
-                continue;
-            }
-            let delta = states[f + 1].joint_values[ji] - states[f].joint_values[ji];
-            if delta.abs() > config.motion_epsilon {
-                let pass = art_frame(
-                    object,
-                    &parts,
-                    &poses[f],
-                    ji,
-                    delta.signum(),
-                    &all_contacts[f],
-                    table_height,
-                    config,
-                );
-                let previous = frames[f].art_pass.unwrap_or(true);
-                frames[f].art_pass = Some(previous && pass);
-            }
-        }
-    }
-    let fraction = |values: Vec<bool>| {
-        if values.is_empty() {
-            1.0
-        } else {
-            values.iter().filter(|v| **v).count() as f64 / values.len() as f64
-        }
-    };
-    Report {
-        frames: n,
-        penetration_percent: frames.iter().map(|f| f.penetration_percent).sum::<f64>() / n.max(1) as f64,
-        max_penetration_m: frames.iter().fold(0.0, |m, f| m.max(f.max_depth_m)),
-        contact_movement: fraction(frames.iter().filter_map(|f| f.mov_pass).collect()),
-        articulation: fraction(frames.iter().filter_map(|f| f.art_pass).collect()),
-        per_frame: frames,
-    }
+    Evaluator::new(object).evaluate_vertices(states, fps, hand_vertices, config)
 }
 
 /// The metrics of a sequence, posing `hand` (the model it was made with) on every frame.
 pub fn evaluate(seq: &ManipulationSequence, hand: &Hand, config: &EvalConfig) -> Report {
-    let vertices: Vec<Vec<DVec3>> = seq.hand_params.iter().map(|p| hand.pose(p).vertices()).collect();
-    evaluate_vertices(&seq.object, &seq.object_states, seq.fps, &vertices, config)
+    Evaluator::new(&seq.object).evaluate(seq, hand, config)
+}
+
+/// An object prepared for its metrics (each part's BVH and mass properties): prepared
+/// once, it evaluates any number of motions of that object.
+pub struct Evaluator<'a> {
+    object: &'a ArticulatedObject,
+    parts: Vec<PartModel<'a>>,
+}
+
+impl<'a> Evaluator<'a> {
+    /// Prepares `object`, building a BVH per part.
+    pub fn new(object: &'a ArticulatedObject) -> Self {
+        Self::with_parts(
+            object,
+            object.parts.iter().map(|p| Cow::Owned(MeshBvh::new(&p.mesh))).collect(),
+        )
+    }
+
+    /// Prepares `object` with its parts' BVHs already built (one per part, in order,
+    /// each [`MeshBvh::new`] of that part's mesh), to share them with other work.
+    ///
+    /// # Panics
+    /// If there is not one BVH per part.
+    pub fn with_bvhs(object: &'a ArticulatedObject, bvhs: &[&'a MeshBvh]) -> Self {
+        assert_eq!(bvhs.len(), object.parts.len(), "one BVH per part");
+        Self::with_parts(object, bvhs.iter().map(|b| Cow::Borrowed(*b)).collect())
+    }
+
+    fn with_parts(object: &'a ArticulatedObject, bvhs: Vec<Cow<'a, MeshBvh>>) -> Self {
+        let parts = object
+            .parts
+            .iter()
+            .zip(bvhs)
+            .map(|(p, bvh)| PartModel::new(&p.mesh, bvh))
+            .collect();
+        Self { object, parts }
+    }
+
+    /// The metrics of a sequence of this object, posing `hand` (the model it was made
+    /// with) on every frame.
+    pub fn evaluate(&self, seq: &ManipulationSequence, hand: &Hand, config: &EvalConfig) -> Report {
+        let vertices: Vec<Vec<DVec3>> = seq.hand_params.iter().map(|p| hand.pose(p).vertices()).collect();
+        self.evaluate_vertices(&seq.object_states, seq.fps, &vertices, config)
+    }
+
+    /// The metrics of a motion of this object with hand vertices given per frame
+    /// (world, metres).
+    pub fn evaluate_vertices(
+        &self,
+        states: &[ObjectState],
+        fps: f64,
+        hand_vertices: &[Vec<DVec3>],
+        config: &EvalConfig,
+    ) -> Report {
+        let (object, parts) = (self.object, &self.parts);
+        let poses: Vec<Vec<Rigid>> = states.iter().map(|s| object.part_poses(s)).collect();
+        let n = states.len().min(hand_vertices.len());
+        // The table is where the object's lowest point is at frame 0.
+        let table_height = poses.first().map_or(0.0, |first| {
+            object
+                .parts
+                .iter()
+                .zip(first)
+                .flat_map(|(p, pose)| p.mesh.vertices.iter().map(|v| pose.transform_point(*v).y))
+                .fold(f64::INFINITY, f64::min)
+        });
+        let mut scratch = (QueryScratch::default(), Vec::new(), Vec::new(), Vec::new());
+        let mut frames = Vec::with_capacity(n);
+        let mut all_contacts = Vec::with_capacity(n);
+        for f in 0..n {
+            let (report, contacts) = frame_contacts(&parts, &poses[f], &hand_vertices[f], config, &mut scratch);
+            frames.push(report);
+            all_contacts.push(contacts);
+        }
+        for f in 1..n.saturating_sub(1) {
+            let residual = mov_frame(
+                object,
+                &parts,
+                [&poses[f - 1], &poses[f], &poses[f + 1]],
+                &all_contacts[f],
+                &part_contacts(object, &parts, &poses[f], config),
+                table_height,
+                fps,
+                config,
+            );
+            frames[f].mov_residual = Some(residual);
+            frames[f].mov_pass = Some(residual < config.mov_residual);
+            for (ji, joint) in object.joints.iter().enumerate() {
+                if !matches!(joint.kind, JointKind::Revolute { .. }) {
+                    continue;
+                }
+                let delta = states[f + 1].joint_values[ji] - states[f].joint_values[ji];
+                if delta.abs() > config.motion_epsilon {
+                    let pass = art_frame(
+                        object,
+                        &parts,
+                        &poses[f],
+                        ji,
+                        delta.signum(),
+                        &all_contacts[f],
+                        table_height,
+                        config,
+                    );
+                    let previous = frames[f].art_pass.unwrap_or(true);
+                    frames[f].art_pass = Some(previous && pass);
+                }
+            }
+        }
+        let fraction = |values: Vec<bool>| {
+            if values.is_empty() {
+                1.0
+            } else {
+                values.iter().filter(|v| **v).count() as f64 / values.len() as f64
+            }
+        };
+        Report {
+            frames: n,
+            penetration_percent: frames.iter().map(|f| f.penetration_percent).sum::<f64>() / n.max(1) as f64,
+            max_penetration_m: frames.iter().fold(0.0, |m, f| m.max(f.max_depth_m)),
+            contact_movement: fraction(frames.iter().filter_map(|f| f.mov_pass).collect()),
+            articulation: fraction(frames.iter().filter_map(|f| f.art_pass).collect()),
+            per_frame: frames,
+        }
+    }
 }

@@ -34,7 +34,7 @@ pub use objective::{NormalSink, Objective, PosedFrame, Sink, Term, difference_te
 pub use solver::{AdamSettings, LmSettings, SolveStats, adam, levenberg_marquardt};
 pub use synth::{
     MatchedContacts, Method, Reporter, Scene, Silent, StageReport, SynthError, SynthInput, SynthSettings, Synthesis,
-    contact_stage, fit_plan, synthesize,
+    contact_stage, fit_plan, synthesize, synthesize_in,
 };
 pub use terms::{FingerTarget, PlaneKind, PlaneTarget, Stage1, Stage1Weights, Stage2, Stage2Weights};
 pub use vars::{

@@ -1,6 +1,7 @@
 //! The two-stage synthesizer: contact matching, stage 1 (fit the plan's finger
 //! embeddings), stage 2 (contact and penetration, in rounds of rising smoothing).
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use cams_core::hand::{Finger, Hand, HandParams, SkinGroups};
@@ -241,10 +242,12 @@ impl MatchedContacts {
     }
 }
 
-/// Prepared once per object: the part surfaces and the hand regions.
+/// Prepared once per task: the part surfaces (shared by every plan of the task, see
+/// [`Scene::for_plan`]), the parts' poses and the hand regions.
+#[derive(Clone)]
 pub struct Scene<'a> {
     input: SynthInput<'a>,
-    surfaces: Vec<PartSurface>,
+    surfaces: Arc<[PartSurface]>,
     regions: HandRegions,
     world_from_part: Vec<Vec<Rigid>>,
     /// The inverses, as matrices (the hot loops transform many points).
@@ -333,7 +336,7 @@ impl<'a> Scene<'a> {
             })
             .collect();
         Ok(Self {
-            surfaces,
+            surfaces: surfaces.into(),
             regions: HandRegions::new(input.hand),
             skin_groups: SkinGroups::new(input.hand),
             world_from_part,
@@ -341,6 +344,18 @@ impl<'a> Scene<'a> {
             world_bounds,
             input,
         })
+    }
+
+    /// The same task with another plan, sharing this scene's part surfaces (their BVHs
+    /// are built once for all the plans of a task).
+    pub fn for_plan<'b>(&self, plan: &'b CamsPlan) -> Result<Scene<'b>, SynthError>
+    where
+        'a: 'b,
+    {
+        plan.check(self.input.stage_end_frames.len(), self.input.object.parts.len())?;
+        let mut scene: Scene<'b> = self.clone();
+        scene.input.plan = plan;
+        Ok(scene)
     }
 
     /// The prepared part surfaces.
@@ -536,9 +551,18 @@ pub fn synthesize(
     settings: &SynthSettings,
     reporter: &mut dyn Reporter,
 ) -> Result<Synthesis, SynthError> {
-    let scene = Scene::new(input)?;
-    let matched = MatchedContacts::new(input.plan, &scene.surfaces, settings.patch_angle, reporter);
-    let (stage1_params, stage1) = fit_plan(&scene, &matched, settings);
+    synthesize_in(&Scene::new(input)?, settings, reporter)
+}
+
+/// [`synthesize`] on a prepared scene (its plan): for several plans of one task, prepare
+/// the scene once and give each plan [`Scene::for_plan`].
+pub fn synthesize_in(
+    scene: &Scene<'_>,
+    settings: &SynthSettings,
+    reporter: &mut dyn Reporter,
+) -> Result<Synthesis, SynthError> {
+    let matched = MatchedContacts::new(scene.input.plan, &scene.surfaces, settings.patch_angle, reporter);
+    let (stage1_params, stage1) = fit_plan(scene, &matched, settings);
     if !stage1.converged {
         reporter.warn("stage 1 stopped at its iteration cap before converging");
     }
@@ -560,7 +584,7 @@ pub fn synthesize(
             stage2: None,
         });
     }
-    let (hand_params, stage2) = contact_stage(&scene, &matched, &stage1_params, settings);
+    let (hand_params, stage2) = contact_stage(scene, &matched, &stage1_params, settings);
     if !stage2.converged {
         reporter.warn("stage 2 stopped at its iteration cap in some round before converging");
     }

@@ -12,7 +12,7 @@ use cams_core::hand::{Finger, Hand, HandParams};
 use cams_core::object::{ArticulatedObject, Category, ObjectTrajectory};
 use cams_core::plan::CamsPlan;
 use cams_core::sequence::ManipulationSequence;
-use cams_optim::{SynthInput, SynthSettings, Synthesis};
+use cams_optim::{Scene, SynthInput, SynthSettings, Synthesis};
 use cams_planner::{Condition, Config, Latent, Planner};
 use rayon::prelude::*;
 use serde_json::json;
@@ -80,19 +80,29 @@ pub(super) struct Task<'a> {
 
 /// Synthesizes `plan` for `task` (stage 2 unless `contact_stage` is false).
 pub(super) fn realize(task: &Task<'_>, plan: &CamsPlan, contact_stage: bool) -> anyhow::Result<Synthesis> {
-    let input = SynthInput {
+    realize_in(&scene_of(task, plan)?, contact_stage)
+}
+
+/// The prepared synthesis of `plan` for `task`; [`Scene::for_plan`] gives the task's
+/// other plans without preparing its parts again.
+pub(super) fn scene_of<'a>(task: &Task<'a>, plan: &'a CamsPlan) -> anyhow::Result<Scene<'a>> {
+    Ok(Scene::new(SynthInput {
         hand: task.hand,
         object: task.object,
         states: &task.trajectory.states,
         stage_end_frames: &task.trajectory.stage_end_frames,
         initial_hand: task.initial_hand,
         plan,
-    };
+    })?)
+}
+
+/// Synthesizes a prepared scene's plan (stage 2 unless `contact_stage` is false).
+pub(super) fn realize_in(scene: &Scene<'_>, contact_stage: bool) -> anyhow::Result<Synthesis> {
     let settings = SynthSettings {
         contact_stage,
         ..SynthSettings::default()
     };
-    Ok(cams_optim::synthesize(input, &settings, &mut cams_optim::Silent)?)
+    Ok(cams_optim::synthesize_in(scene, &settings, &mut cams_optim::Silent)?)
 }
 
 /// The sequence of a motion, with its plan and (when known) the frames' contacts.
@@ -230,14 +240,18 @@ pub fn run(global: &GlobalArgs, args: &SynthArgs) -> anyhow::Result<ExitCode> {
         args.samples,
         "{bar:30} {pos}/{len} samples synthesized  {elapsed}",
     );
+    // The parts are prepared once (their BVHs serve every sample and the scoring).
+    let base = scene_of(&task, &plans[0].1)?;
+    let part_bvhs: Vec<_> = base.surfaces().iter().map(|s| &s.bvh).collect();
+    let evaluator = cams_eval::Evaluator::with_bvhs(object, &part_bvhs);
     let samples: Vec<Sample> = in_order(pool.install(|| {
         plans
             .par_iter()
             .zip(&outputs)
             .map(|((latent_seed, plan), (output, params))| {
-                let realized = realize(&task, plan, !args.no_contact_opt)?;
+                let realized = realize_in(&base.for_plan(plan)?, !args.no_contact_opt)?;
                 let seq = sequence_of(&task, category, &realized.hand_params, Some(&realized.contacts), plan)?;
-                let report = cams_eval::evaluate(&seq, &hand, &cams_eval::EvalConfig::default());
+                let report = evaluator.evaluate(&seq, &hand, &cams_eval::EvalConfig::default());
                 cams_io::write_sequence_glb(output, &seq, &hand)?;
                 if let Some(path) = params {
                     cams_io::write_params(path, &seq)?;
