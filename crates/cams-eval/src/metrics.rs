@@ -509,7 +509,7 @@ impl<'a> Evaluator<'a> {
         hand_vertices: &[Vec<DVec3>],
         config: &EvalConfig,
     ) -> Report {
-        let (object, parts) = (self.object, &self.parts);
+        let (object, parts) = (self.object, self.parts.as_slice());
         let poses: Vec<Vec<Rigid>> = states.iter().map(|s| object.part_poses(s)).collect();
         let n = states.len().min(hand_vertices.len());
         // The table is where the object's lowest point is at frame 0.
@@ -525,17 +525,17 @@ impl<'a> Evaluator<'a> {
         let mut frames = Vec::with_capacity(n);
         let mut all_contacts = Vec::with_capacity(n);
         for f in 0..n {
-            let (report, contacts) = frame_contacts(&parts, &poses[f], &hand_vertices[f], config, &mut scratch);
+            let (report, contacts) = frame_contacts(parts, &poses[f], &hand_vertices[f], config, &mut scratch);
             frames.push(report);
             all_contacts.push(contacts);
         }
         for f in 1..n.saturating_sub(1) {
             let residual = mov_frame(
                 object,
-                &parts,
+                parts,
                 [&poses[f - 1], &poses[f], &poses[f + 1]],
                 &all_contacts[f],
-                &part_contacts(object, &parts, &poses[f], config),
+                &part_contacts(object, parts, &poses[f], config),
                 table_height,
                 fps,
                 config,
@@ -550,7 +550,7 @@ impl<'a> Evaluator<'a> {
                 if delta.abs() > config.motion_epsilon {
                     let pass = art_frame(
                         object,
-                        &parts,
+                        parts,
                         &poses[f],
                         ji,
                         delta.signum(),
