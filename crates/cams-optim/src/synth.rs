@@ -293,6 +293,17 @@ const CONTACT_SEARCH_M: f64 = 0.015;
 impl<'a> Scene<'a> {
     /// Checks the input and prepares the parts.
     pub fn new(input: SynthInput<'a>) -> Result<Self, SynthError> {
+        let surfaces = input.object.parts.iter().map(|p| PartSurface::new(&p.mesh)).collect();
+        Self::with_surfaces(input, surfaces)
+    }
+
+    /// [`Scene::new`] with the parts' surfaces already prepared (one per part, in order,
+    /// each [`PartSurface::new`] of that part's mesh), to share them with other work.
+    ///
+    /// # Panics
+    /// If there is not one surface per part.
+    pub fn with_surfaces(input: SynthInput<'a>, surfaces: Arc<[PartSurface]>) -> Result<Self, SynthError> {
+        assert_eq!(surfaces.len(), input.object.parts.len(), "one surface per part");
         input
             .plan
             .check(input.stage_end_frames.len(), input.object.parts.len())?;
@@ -303,7 +314,6 @@ impl<'a> Scene<'a> {
                 last,
             });
         }
-        let surfaces: Vec<PartSurface> = input.object.parts.iter().map(|p| PartSurface::new(&p.mesh)).collect();
         let world_from_part: Vec<Vec<Rigid>> = input.states.iter().map(|s| input.object.part_poses(s)).collect();
         let part_from_world = world_from_part
             .iter()
@@ -319,7 +329,7 @@ impl<'a> Scene<'a> {
             .map(|poses| {
                 poses
                     .iter()
-                    .zip(&surfaces)
+                    .zip(surfaces.iter())
                     .map(|(pose, surface)| {
                         let (lo, hi) = surface.bounds;
                         (0..8).fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(a, b), corner| {
@@ -336,7 +346,7 @@ impl<'a> Scene<'a> {
             })
             .collect();
         Ok(Self {
-            surfaces: surfaces.into(),
+            surfaces,
             regions: HandRegions::new(input.hand),
             skin_groups: SkinGroups::new(input.hand),
             world_from_part,

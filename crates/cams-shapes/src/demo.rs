@@ -2,6 +2,8 @@
 //! hand approaches from its initial pose through a pre-grasp, closes on the style's
 //! contacts at the end of the first stage, then moves rigidly with the part it holds.
 
+use std::sync::Arc;
+
 use cams_core::hand::{Finger, Hand, HandParams, Preset};
 use cams_core::object::{ArticulatedObject, Category, DefaultGoal, GoalSequence, ObjectState, ObjectTrajectory, Rigid};
 use cams_core::plan::{CamsPlan, ContactTarget, FingerEmbedding, FingerState, StagePlan};
@@ -10,9 +12,9 @@ use cams_core::request::hand_orientation;
 use cams_core::sequence::ride_with;
 use cams_eval::{EvalConfig, Report, evaluate_vertices};
 use cams_optim::{
-    ContactPatch, ExtractSettings, FingerTarget, LmSettings, PartSurface, Silent, Stage1, Stage1Weights, SynthInput,
-    SynthSettings, Vars, extract_plan_with, levenberg_marquardt, params_from_vars, synthesize, vars_from_params,
-    vars_from_pose,
+    ContactPatch, ExtractSettings, FingerTarget, LmSettings, PartSurface, Scene, Silent, Stage1, Stage1Weights,
+    SynthInput, SynthSettings, Vars, extract_plan_with, levenberg_marquardt, params_from_vars, synthesize_in,
+    vars_from_params, vars_from_pose,
 };
 use glam::{DQuat, DVec3};
 
@@ -356,7 +358,7 @@ fn holding_plan(
 fn solve_grasp(
     hand: &Hand,
     object: &ArticulatedObject,
-    surfaces: &[PartSurface],
+    surfaces: &Arc<[PartSurface]>,
     state: &ObjectState,
     style: &GraspStyle,
     contacts: &[Matched],
@@ -433,7 +435,11 @@ fn solve_grasp(
         },
         ..SynthSettings::default()
     };
-    let out = synthesize(input, &settings, &mut Silent).map_err(|source| DemoError::Synth {
+    let scene = Scene::with_surfaces(input, surfaces.clone()).map_err(|source| DemoError::Synth {
+        style: style.name,
+        source,
+    })?;
+    let out = synthesize_in(&scene, &settings, &mut Silent).map_err(|source| DemoError::Synth {
         style: style.name,
         source,
     })?;
@@ -467,7 +473,8 @@ pub fn demonstrate(
     jitter: &[DVec3],
 ) -> Result<Demonstration, DemoError> {
     let frames = hand.anatomical_frames();
-    let surfaces: Vec<PartSurface> = object.parts.iter().map(|p| PartSurface::new(&p.mesh)).collect();
+    // Prepared once: the grasp, the plan extraction and the synthesis share them.
+    let surfaces: Arc<[PartSurface]> = object.parts.iter().map(|p| PartSurface::new(&p.mesh)).collect();
     let contacts = match_style(&surfaces, style, jitter)?;
     let grasp_frame = stage_end_frames[0];
     let grasp = solve_grasp(hand, object, &surfaces, &states[grasp_frame], style, &contacts)?;
@@ -554,7 +561,11 @@ pub fn demonstrate(
         initial_hand,
         plan: &plan,
     };
-    let out = synthesize(input, &demonstration_settings(), &mut Silent).map_err(|source| DemoError::Synth {
+    let scene = Scene::with_surfaces(input, surfaces).map_err(|source| DemoError::Synth {
+        style: style.name,
+        source,
+    })?;
+    let out = synthesize_in(&scene, &demonstration_settings(), &mut Silent).map_err(|source| DemoError::Synth {
         style: style.name,
         source,
     })?;
