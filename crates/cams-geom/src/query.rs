@@ -150,6 +150,22 @@ fn pack_dist2(k: &Pack, px: Vec4, py: Vec4, pz: Vec4) -> Vec4 {
 /// Lane numbers, to mask a pack's unused lanes.
 const LANE: Vec4 = Vec4::new(0.0, 1.0, 2.0, 3.0);
 
+/// Writes an entry (bound, child) for each lane set in `mask`, in lane order, at
+/// `out[*len..]`.
+#[inline(always)]
+fn push_lanes(mask: u32, bounds: [f32; 4], child: &[u32; 4], out: &mut [Entry], len: &mut usize) {
+    let mut m = mask;
+    while m != 0 {
+        let i = m.trailing_zeros() as usize;
+        m &= m - 1;
+        out[*len] = Entry {
+            bound: bounds[i],
+            r: child[i],
+        };
+        *len += 1;
+    }
+}
+
 /// Sorts up to four entries by decreasing bound (the nearest ends up last).
 #[inline(always)]
 fn sort_far_first(items: &mut [Entry]) {
@@ -307,17 +323,7 @@ impl Walk {
                         let masked = Vec4::select(within, lb, Vec4::INFINITY);
                         let nearest = masked.cmpeq(Vec4::splat(masked.min_element())).bitmask() & mask;
                         let first = nearest.trailing_zeros();
-                        let lbs = lb.to_array();
-                        let mut m = mask & !(1 << first);
-                        while m != 0 {
-                            let i = m.trailing_zeros() as usize;
-                            m &= m - 1;
-                            stack[sp] = Entry {
-                                bound: lbs[i],
-                                r: n.child[i],
-                            };
-                            sp += 1;
-                        }
+                        push_lanes(mask & !(1 << first), lb.to_array(), &n.child, stack, &mut sp);
                         cur = n.child[first as usize];
                     } else {
                         cur = n.child[mask.trailing_zeros() as usize];
@@ -692,19 +698,9 @@ impl MeshBvh {
                 let (near, far) = slab(n);
                 let mask = (near.cmple(far) & near.cmple(Vec4::splat(t_lim))).bitmask();
                 if mask != 0 {
-                    let ns = near.to_array();
                     let mut items = [Entry::default(); 4];
                     let mut k = 0;
-                    let mut m = mask;
-                    while m != 0 {
-                        let i = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        items[k] = Entry {
-                            bound: ns[i],
-                            r: n.child[i],
-                        };
-                        k += 1;
-                    }
+                    push_lanes(mask, near.to_array(), &n.child, &mut items, &mut k);
                     sort_far_first(&mut items[..k]);
                     stack[sp..sp + k - 1].copy_from_slice(&items[..k - 1]);
                     sp += k - 1;
