@@ -77,6 +77,11 @@ pub trait Sink {
     /// A 1-row residual of variable `var` over frames `first..first + coeffs.len()`, with
     /// `d r / d x[first + k][var] = coeffs[k]`.
     fn temporal(&mut self, term: Term, first: usize, var: usize, coeffs: &[f64], r: f64);
+    /// Whether the Jacobians given are read; when not, an objective may pass zeros and
+    /// skip computing them (the residuals must be the same either way).
+    fn wants_derivatives(&self) -> bool {
+        true
+    }
 }
 
 /// A least-squares problem over the variables of every frame.
@@ -95,6 +100,8 @@ pub struct NormalSink {
     pub grad: Vec<Vars>,
     /// `J^T J`, when asked for.
     pub hess: Option<BlockBanded>,
+    /// Whether the gradient and the matrix are accumulated (false: the costs alone).
+    derivatives: bool,
 }
 
 impl NormalSink {
@@ -104,18 +111,27 @@ impl NormalSink {
             costs: [0.0; Term::COUNT],
             grad: vec![[0.0; NUM_VARS]; frames],
             hess: with_hessian.then(|| BlockBanded::zeros(frames)),
+            derivatives: true,
         }
     }
 
     /// Empties the sink for another evaluation, keeping its buffers.
     pub fn reset(&mut self) {
         self.costs = [0.0; Term::COUNT];
+        self.derivatives = true;
         for g in &mut self.grad {
             *g = [0.0; NUM_VARS];
         }
         if let Some(h) = &mut self.hess {
             h.clear();
         }
+    }
+
+    /// Empties the costs for an evaluation of the costs alone: the gradient and the
+    /// matrix are left as they are (stale) until the next [`reset`](Self::reset).
+    pub fn reset_costs_only(&mut self) {
+        self.costs = [0.0; Term::COUNT];
+        self.derivatives = false;
     }
 
     /// The total cost.
@@ -135,6 +151,9 @@ impl Sink for NormalSink {
             (2.0 * huber_delta * norm - huber_delta * huber_delta, huber_delta / norm)
         };
         self.costs[term as usize] += cost;
+        if !self.derivatives {
+            return;
+        }
         let g = &mut self.grad[frame];
         for (gi, ji) in g.iter_mut().zip(jac) {
             *gi += weight * ji.dot(r);
@@ -161,6 +180,9 @@ impl Sink for NormalSink {
 
     fn scalar(&mut self, term: Term, frame: usize, r: f64, jac: &Vars) {
         self.costs[term as usize] += r * r;
+        if !self.derivatives {
+            return;
+        }
         for (gi, ji) in self.grad[frame].iter_mut().zip(jac) {
             *gi += ji * r;
         }
@@ -179,6 +201,9 @@ impl Sink for NormalSink {
 
     fn temporal(&mut self, term: Term, first: usize, var: usize, coeffs: &[f64], r: f64) {
         self.costs[term as usize] += r * r;
+        if !self.derivatives {
+            return;
+        }
         for (k, c) in coeffs.iter().enumerate() {
             self.grad[first + k][var] += c * r;
         }
@@ -189,6 +214,10 @@ impl Sink for NormalSink {
                 }
             }
         }
+    }
+
+    fn wants_derivatives(&self) -> bool {
+        self.derivatives
     }
 }
 

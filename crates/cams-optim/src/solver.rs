@@ -130,7 +130,13 @@ pub fn levenberg_marquardt<O: Objective>(
             *t = std::array::from_fn(|k| xf[k] + df[k]);
             clamp_to_limits(t);
         }
-        candidate.reset();
+        // The last step allowed only needs the trial's cost (nothing uses its
+        // derivatives after the loop).
+        if stats.iterations == settings.max_iterations {
+            candidate.reset_costs_only();
+        } else {
+            candidate.reset();
+        }
         objective.residuals(&trial, &mut candidate);
         stats.evaluations += 1;
         let (old, new) = (current.cost(), candidate.cost());

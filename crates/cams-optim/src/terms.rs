@@ -211,7 +211,12 @@ impl Objective for Stage2<'_> {
                 let n = t.normal;
                 match t.kind {
                     PlaneKind::Contact { tangential } => {
-                        let (v, jv) = frame.vertex(t.vertex as usize);
+                        let (v, jv) = if sink.wants_derivatives() {
+                            frame.vertex(t.vertex as usize)
+                        } else {
+                            // The same position, bit for bit, without its derivative.
+                            (frame.posed.vertex(t.vertex as usize), [DVec3::ZERO; NUM_VARS])
+                        };
                         let map = |d: DVec3| {
                             let along = n * n.dot(d);
                             (along + (d - along) * tangential) * t.sqrt_weight
@@ -224,8 +229,12 @@ impl Objective for Stage2<'_> {
                         // Most guarded vertices are outside: their derivative is not needed.
                         let s = n.dot(frame.posed.vertex(t.vertex as usize) - t.point);
                         if s < 0.0 {
-                            let (_, jv) = frame.vertex(t.vertex as usize);
-                            let jac: Vars = std::array::from_fn(|k| n.dot(jv[k]) * t.sqrt_weight);
+                            let jac: Vars = if sink.wants_derivatives() {
+                                let (_, jv) = frame.vertex(t.vertex as usize);
+                                std::array::from_fn(|k| n.dot(jv[k]) * t.sqrt_weight)
+                            } else {
+                                [0.0; NUM_VARS]
+                            };
                             sink.scalar(Term::Penetration, f, s * t.sqrt_weight, &jac);
                         }
                     }

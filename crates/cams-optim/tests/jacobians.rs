@@ -131,9 +131,8 @@ fn stage1_jacobians_match_finite_differences() {
     assert!(worst < 1e-5, "worst relative Jacobian error {worst}");
 }
 
-#[test]
-fn stage2_jacobians_match_finite_differences() {
-    let hand = Hand::open();
+/// Stage 2 at `frames()` with a violated penetration target and contact targets both ways.
+fn stage2_case(hand: &Hand) -> Stage2<'_> {
     let x = frames();
     let posed = hand.pose(&cams_optim::params_from_vars(hand.anatomical_frames(), &x[2]));
     // A penetration target clearly violated (the plane 5 mm outside the vertex) and
@@ -163,15 +162,38 @@ fn stage2_jacobians_match_finite_differences() {
             kind: PlaneKind::Contact { tangential: 1.0 },
         },
     ];
-    let objective = Stage2 {
-        hand: &hand,
+    Stage2 {
+        hand,
         targets: vec![vec![], targets.clone(), targets],
         reference: vec![[0.1; NUM_VARS], [0.2; NUM_VARS], [-0.1; NUM_VARS]],
         weights: Stage2Weights::default(),
         smooth: 10.0,
-    };
-    let worst = check(&objective, &x);
+    }
+}
+
+#[test]
+fn stage2_jacobians_match_finite_differences() {
+    let hand = Hand::open();
+    let worst = check(&stage2_case(&hand), &frames());
     assert!(worst < 1e-5, "worst relative Jacobian error {worst}");
+}
+
+#[test]
+fn a_costs_only_evaluation_gives_the_same_costs_bit_for_bit() {
+    // The solver's last allowed step evaluates its trial for the cost alone (no
+    // derivatives): its accept-or-reject decision must be the one a full evaluation makes.
+    let hand = Hand::open();
+    let objective = stage2_case(&hand);
+    let x = frames();
+    let mut full = NormalSink::new(x.len(), true);
+    objective.residuals(&x, &mut full);
+    let mut costs_only = NormalSink::new(x.len(), true);
+    costs_only.reset_costs_only();
+    objective.residuals(&x, &mut costs_only);
+    assert_eq!(costs_only.costs, full.costs);
+    assert!(full.costs[Term::Penetration as usize] > 0.0 && full.costs[Term::Contact as usize] > 0.0);
+    // The costs-only pass accumulated no derivatives.
+    assert!(costs_only.grad.iter().flatten().all(|g| *g == 0.0));
 }
 
 #[test]
