@@ -18,7 +18,7 @@ use serde::Serialize;
 use serde_json::json;
 
 use super::shared::{in_order, progress_bar};
-use super::synth::{Task, grasp_of, latent_seed, load_planner, realize, sequence_of};
+use super::synth::{Task, grasp_of, latent_seed, load_planner, realize_in, scene_of, sequence_of};
 use super::train::read_folder;
 use crate::cli::{GlobalArgs, HeldoutArgs};
 use crate::exit::InputError;
@@ -120,21 +120,25 @@ pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> 
             };
             let plan_seconds = clock.elapsed().as_secs_f64();
             let clock = Instant::now();
-            let synthesis = realize(&task, &plan, true)?;
+            let scene = scene_of(&task, &plan)?;
+            let synthesis = realize_in(&scene, true)?;
             let synthesis_seconds = clock.elapsed().as_secs_f64();
+            // The three scorings share the synthesis' part BVHs.
+            let part_bvhs: Vec<_> = scene.surfaces().iter().map(|s| &s.bvh).collect();
+            let evaluator = cams_eval::Evaluator::with_bvhs(&record.object, &part_bvhs);
             let score = |motion: &[cams_core::hand::HandParams], suffix: &str| -> anyhow::Result<Scores> {
                 let seq = sequence_of(&task, category, motion, Some(&synthesis.contacts), &plan)?;
                 if let Some(dir) = &args.save {
                     let name = file.file_stem().unwrap_or_default().to_string_lossy();
                     cams_io::write_sequence_glb(&dir.join(format!("{name}{suffix}.glb")), &seq, &hand)?;
                 }
-                Ok(Scores::of(&cams_eval::evaluate(&seq, &hand, &config)))
+                Ok(Scores::of(&evaluator.evaluate(&seq, &hand, &config)))
             };
             let row = Row {
                 file: file.file_name().unwrap_or_default().to_string_lossy().into_owned(),
                 style: record.meta.style.clone(),
                 grasp: grasp_of(&plan, &record.object),
-                demonstration: Scores::of(&cams_eval::evaluate(&demo, &hand, &config)),
+                demonstration: Scores::of(&evaluator.evaluate(&demo, &hand, &config)),
                 without_contact_optimization: score(&synthesis.stage1_hand_params, "-stage1")?,
                 cams: score(&synthesis.hand_params, "")?,
                 plan_seconds,

@@ -78,11 +78,6 @@ pub(super) struct Task<'a> {
     pub initial_hand: &'a HandParams,
 }
 
-/// Synthesizes `plan` for `task` (stage 2 unless `contact_stage` is false).
-pub(super) fn realize(task: &Task<'_>, plan: &CamsPlan, contact_stage: bool) -> anyhow::Result<Synthesis> {
-    realize_in(&scene_of(task, plan)?, contact_stage)
-}
-
 /// The prepared synthesis of `plan` for `task`; [`Scene::for_plan`] gives the task's
 /// other plans without preparing its parts again.
 pub(super) fn scene_of<'a>(task: &Task<'a>, plan: &'a CamsPlan) -> anyhow::Result<Scene<'a>> {
