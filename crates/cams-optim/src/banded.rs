@@ -190,7 +190,9 @@ impl BandedCholesky {
                     let mut m = ZERO_BLOCK;
                     for i in 0..NUM_VARS {
                         let mut row = ZERO_VARS;
-                        for k in 0..NUM_VARS {
+                        // U = L(f-2,f-2)^{-T} is upper triangular: its zeros add nothing
+                        // (sums from +0.0 stay the same to the bit).
+                        for k in i..NUM_VARS {
                             axpy(u2[i][k], &prev_sub1_t[k], &mut row);
                         }
                         for j in 0..NUM_VARS {
@@ -215,10 +217,11 @@ impl BandedCholesky {
                     }
                 }
                 transpose(l1, &mut sub1_t);
-                // d -= L(f,f-1) L(f,f-1)^T (lower triangle).
+                // d -= L(f,f-1) L(f,f-1)^T (lower triangle). Without a second neighbour
+                // L(f,f-1) is upper triangular: row i starts at column i.
                 for i in 0..NUM_VARS {
                     let mut row = ZERO_VARS;
-                    for k in 0..NUM_VARS {
+                    for k in (if has2 { 0 } else { i })..NUM_VARS {
                         axpy(l1[i][k], &sub1_t[k], &mut row);
                     }
                     for j in 0..=i {
@@ -231,8 +234,11 @@ impl BandedCholesky {
                 let c2 = &h.sub2[f];
                 let u2 = &self.inv_t[f - 2];
                 for i in 0..NUM_VARS {
+                    // Both rows are zero before column i: whole chunks of four before it
+                    // are left out (`dot` sums chunk-wise, so the sum is the same).
+                    let from = i / 4 * 4;
                     for j in 0..=i {
-                        d[i][j] -= c2[i] * c2[j] * dot(&u2[i], &u2[j]);
+                        d[i][j] -= c2[i] * c2[j] * dot(&u2[i][from..], &u2[j][from..]);
                     }
                 }
             }
