@@ -279,6 +279,10 @@ fn penetration_and_contacts_count_every_vertex_near_or_far() {
         .collect();
     let config = EvalConfig::default();
     let report = evaluate_vertices(&object, &states, 30.0, &frames, &config);
+    // The same with the parts' BVHs built elsewhere.
+    let shared: Vec<&cams_geom::MeshBvh> = bvhs.iter().collect();
+    let again = cams_eval::Evaluator::with_bvhs(&object, &shared).evaluate_vertices(&states, 30.0, &frames, &config);
+    assert_eq!(again, report);
     for (f, (state, hand)) in states.iter().zip(&frames).enumerate() {
         let poses = object.part_poses(state);
         let mut deepest = vec![f64::INFINITY; hand.len()];

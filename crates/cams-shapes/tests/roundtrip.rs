@@ -9,7 +9,7 @@ use cams_core::request::default_initial_hand;
 use cams_eval::{EvalConfig, Report, evaluate_vertices};
 use cams_optim::{
     ExtractSettings, MatchedContacts, Scene, Silent, SynthInput, SynthSettings, contact_stage, extract_plan, fit_plan,
-    synthesize,
+    synthesize, synthesize_in,
 };
 use cams_shapes::demo::{Demonstration, demonstrate, grasp_styles};
 use cams_shapes::{Overrides, generate};
@@ -195,6 +195,32 @@ fn synthesis_is_deterministic() {
     let a = synthesize(case.input(), &SynthSettings::default(), &mut Silent).unwrap();
     let b = synthesize(case.input(), &SynthSettings::default(), &mut Silent).unwrap();
     assert_eq!(a.hand_params, b.hand_params);
+}
+
+#[test]
+fn a_scene_prepared_for_one_plan_serves_another_as_a_fresh_one_would() {
+    // Scene::for_plan shares the part surfaces: the synthesis of the second plan must be
+    // the one a scene prepared for it alone gives, bit for bit.
+    let first = Case::new(Category::Laptop, 1);
+    let second = Case::new(Category::Laptop, 2);
+    let input = SynthInput {
+        plan: &second.plan,
+        ..first.input()
+    };
+    let fresh = synthesize(input, &SynthSettings::default(), &mut Silent).unwrap();
+    let base = Scene::new(first.input()).unwrap();
+    let shared = synthesize_in(
+        &base.for_plan(&second.plan).unwrap(),
+        &SynthSettings::default(),
+        &mut Silent,
+    )
+    .unwrap();
+    assert_eq!(shared.hand_params, fresh.hand_params);
+    assert_ne!(second.plan, first.plan, "the two plans differ");
+    // A plan of another shape is refused, as Scene::new refuses it.
+    let mut wrong = second.plan.clone();
+    wrong.num_parts += 1;
+    assert!(base.for_plan(&wrong).is_err());
 }
 
 #[test]
