@@ -435,14 +435,12 @@ fn solve_grasp(
         },
         ..SynthSettings::default()
     };
-    let scene = Scene::with_surfaces(input, surfaces.clone()).map_err(|source| DemoError::Synth {
-        style: style.name,
-        source,
-    })?;
-    let out = synthesize_in(&scene, &settings, &mut Silent).map_err(|source| DemoError::Synth {
-        style: style.name,
-        source,
-    })?;
+    let out = Scene::with_surfaces(input, surfaces.clone())
+        .and_then(|scene| synthesize_in(&scene, &settings, &mut Silent))
+        .map_err(|source| DemoError::Synth {
+            style: style.name,
+            source,
+        })?;
     Ok(out.hand_params[1])
 }
 
@@ -561,14 +559,12 @@ pub fn demonstrate(
         initial_hand,
         plan: &plan,
     };
-    let scene = Scene::with_surfaces(input, surfaces).map_err(|source| DemoError::Synth {
-        style: style.name,
-        source,
-    })?;
-    let out = synthesize_in(&scene, &demonstration_settings(), &mut Silent).map_err(|source| DemoError::Synth {
-        style: style.name,
-        source,
-    })?;
+    let out = Scene::with_surfaces(input, surfaces)
+        .and_then(|scene| synthesize_in(&scene, &demonstration_settings(), &mut Silent))
+        .map_err(|source| DemoError::Synth {
+            style: style.name,
+            source,
+        })?;
     Ok(Demonstration {
         hand_params: out.hand_params,
         grasp_frame,
