@@ -2,7 +2,8 @@
 
 use cams_core::hand::{
     AnatomicalPose, DOF_LIMITS, DOFS, Finger, Hand, HandModel, HandParams, HandPart, KEYPOINTS, KeypointSource,
-    NUM_DOFS, NUM_JOINTS, NUM_PARAMS, PARENTS, PointJacobian, is_descendant, mano_rest_joints, mano_rest_tips,
+    NUM_ANATOMICAL_PARAMS, NUM_DOFS, NUM_JOINTS, NUM_PARAMS, PARENTS, PointJacobian, SparseJacobian, is_descendant,
+    mano_rest_joints, mano_rest_tips,
 };
 use cams_core::mesh::{signed_volume, topology, vertex_normals};
 use glam::DVec3;
@@ -413,5 +414,41 @@ fn anatomical_jacobians_match_finite_differences() {
             (numeric - *column).length() / scale < 1e-4,
             "param {i}: {numeric} vs {column}"
         );
+    }
+}
+
+#[test]
+fn sparse_anatomical_jacobians_equal_the_chain_rule_of_the_dense_ones() {
+    let mut rng = Lcg(41);
+    for hand in [Hand::open(), mano_with_blend_shapes().shaped(&[]).unwrap()] {
+        let frames = hand.anatomical_frames();
+        let params = random_anatomical(&hand, &mut rng);
+        let posed = hand.pose(&params);
+        let mut mano = [DVec3::ZERO; NUM_PARAMS];
+        let mut sparse = SparseJacobian::default();
+        let close = |dense: &[DVec3; NUM_ANATOMICAL_PARAMS], sparse: &SparseJacobian, what: &str| {
+            let got = sparse.to_dense();
+            for (c, (a, b)) in dense.iter().zip(&got).enumerate() {
+                assert!((*a - *b).length() < 1e-12, "{what}, column {c}: {a} vs {b}");
+            }
+        };
+        for i in 0..hand.num_vertices() {
+            let position = posed.vertex_and_jacobian(i, &mut mano);
+            let p = posed.vertex_and_anatomical_jacobian(i, &mut sparse);
+            assert!((p - position).length() < 1e-15, "vertex {i}'s position");
+            close(&frames.chain_jacobian(&mano), &sparse, &format!("vertex {i}"));
+        }
+        for k in 0..16 {
+            posed.joint_jacobian(k, &mut mano);
+            posed.joint_anatomical_jacobian(k, &mut sparse);
+            close(&frames.chain_jacobian(&mano), &sparse, &format!("joint {k}"));
+        }
+        // A fingertip moves with the global six and its finger's four DOFs only (no
+        // pose correctives on the open hand).
+        if !hand.model().has_pose_correctives() {
+            let tip = hand.model().tip_vertices()[Finger::Middle.index()] as usize;
+            posed.vertex_and_anatomical_jacobian(tip, &mut sparse);
+            assert_eq!(sparse.columns().len(), 10);
+        }
     }
 }

@@ -4,7 +4,7 @@
 //! cost, the gradient `J^T r` and the Gauss-Newton matrix `J^T J` (block-banded, see
 //! [`crate::banded`]); the tests' sink keeps the rows to compare with finite differences.
 
-use cams_core::hand::{AnatomicalJacobian, Hand, PointJacobian, PosedHand};
+use cams_core::hand::{Hand, PosedHand, SparseJacobian};
 use glam::DVec3;
 
 use crate::banded::BlockBanded;
@@ -71,7 +71,7 @@ impl Term {
 pub trait Sink {
     /// A 3-row residual of one frame's variables; `huber_delta` (metres, or infinity)
     /// switches to a Huber loss beyond that residual length.
-    fn point(&mut self, term: Term, frame: usize, r: DVec3, jac: &AnatomicalJacobian, huber_delta: f64);
+    fn point(&mut self, term: Term, frame: usize, r: DVec3, jac: &SparseJacobian, huber_delta: f64);
     /// A 1-row residual of one frame's variables.
     fn scalar(&mut self, term: Term, frame: usize, r: f64, jac: &Vars);
     /// A 1-row residual of variable `var` over frames `first..first + coeffs.len()`, with
@@ -141,7 +141,7 @@ impl NormalSink {
 }
 
 impl Sink for NormalSink {
-    fn point(&mut self, term: Term, frame: usize, r: DVec3, jac: &AnatomicalJacobian, huber_delta: f64) {
+    fn point(&mut self, term: Term, frame: usize, r: DVec3, jac: &SparseJacobian, huber_delta: f64) {
         let norm = r.length();
         // Huber: cost 2 delta |r| - delta^2 beyond delta; the Gauss-Newton system then uses
         // the IRLS weight delta / |r| on J^T J and J^T r.
@@ -155,24 +155,18 @@ impl Sink for NormalSink {
             return;
         }
         let g = &mut self.grad[frame];
-        for (gi, ji) in g.iter_mut().zip(jac) {
-            *gi += weight * ji.dot(r);
+        for (c, d) in jac.iter() {
+            g[c] += weight * d.dot(r);
         }
         if let Some(h) = &mut self.hess {
-            // A point moves with few variables (a fingertip: 6 global and its finger's 4).
-            let mut used = [0u8; NUM_VARS];
-            let mut n = 0;
-            for (k, c) in jac.iter().enumerate() {
-                if *c != DVec3::ZERO {
-                    used[n] = k as u8;
-                    n += 1;
-                }
-            }
+            // Only the columns that move the point (a fingertip: 6 global and its finger's 4).
+            let (columns, derivatives) = (jac.columns(), jac.derivatives());
             let block = &mut h.diag[frame];
-            for (ia, &a) in used[..n].iter().enumerate() {
-                let ja = jac[a as usize] * weight;
-                for &b in &used[..=ia] {
-                    block[a as usize][b as usize] += ja.dot(jac[b as usize]);
+            for (ia, &a) in columns.iter().enumerate() {
+                let ja = derivatives[ia] * weight;
+                let row = &mut block[usize::from(a)];
+                for (&b, jb) in columns[..=ia].iter().zip(derivatives) {
+                    row[usize::from(b)] += ja.dot(*jb);
                 }
             }
         }
@@ -235,8 +229,6 @@ impl NormalSink {
 pub struct PosedFrame<'a> {
     /// The posed hand.
     pub posed: PosedHand<'a>,
-    hand: &'a Hand,
-    scratch: PointJacobian,
 }
 
 impl<'a> PosedFrame<'a> {
@@ -244,43 +236,32 @@ impl<'a> PosedFrame<'a> {
     pub fn new(hand: &'a Hand, vars: &Vars) -> Self {
         Self {
             posed: hand.pose(&params_from_vars(hand.anatomical_frames(), vars)),
-            hand,
-            scratch: [DVec3::ZERO; cams_core::hand::NUM_PARAMS],
         }
     }
 
-    /// Vertex `i`'s world position and its derivative by the frame's variables.
-    pub fn vertex(&mut self, i: usize) -> (DVec3, AnatomicalJacobian) {
-        let position = self.posed.vertex_and_jacobian(i, &mut self.scratch);
-        (position, self.hand.anatomical_frames().chain_jacobian(&self.scratch))
+    /// Vertex `i`'s world position; its derivative by the frame's variables into `jac`.
+    pub fn vertex(&self, i: usize, jac: &mut SparseJacobian) -> DVec3 {
+        self.posed.vertex_and_anatomical_jacobian(i, jac)
     }
 
-    /// Joint `k`'s world position and its derivative by the frame's variables.
-    pub fn joint(&mut self, k: usize) -> (DVec3, AnatomicalJacobian) {
-        self.posed.joint_jacobian(k, &mut self.scratch);
-        (
-            self.posed.joints()[k],
-            self.hand.anatomical_frames().chain_jacobian(&self.scratch),
-        )
+    /// Joint `k`'s world position; its derivative by the frame's variables into `jac`.
+    pub fn joint(&self, k: usize, jac: &mut SparseJacobian) -> DVec3 {
+        self.posed.joint_anatomical_jacobian(k, jac);
+        self.posed.joints()[k]
     }
 }
 
 /// `d/dx (a - b) / |a - b|` for points `a`, `b` with Jacobians `ja`, `jb`: the unit
-/// direction and its Jacobian.
-pub fn unit_direction(
-    a: DVec3,
-    ja: &AnatomicalJacobian,
-    b: DVec3,
-    jb: &AnatomicalJacobian,
-) -> (DVec3, AnatomicalJacobian) {
+/// direction, its Jacobian into `out`.
+pub fn unit_direction(a: DVec3, ja: &SparseJacobian, b: DVec3, jb: &SparseJacobian, out: &mut SparseJacobian) -> DVec3 {
     let d = a - b;
     let len = d.length().max(1e-12);
     let u = d / len;
-    let jac = std::array::from_fn(|k| {
-        let dd = ja[k] - jb[k];
+    out.combine(ja, jb, |da, db| {
+        let dd = da - db;
         (dd - u * u.dot(dd)) / len
     });
-    (u, jac)
+    u
 }
 
 /// First (velocity) and second (acceleration) differences of every variable in `vars`

@@ -1,6 +1,6 @@
 //! The two stages' objectives (paper 4.3, settings from the reference implementation).
 
-use cams_core::hand::{Finger, Hand};
+use cams_core::hand::{Finger, Hand, SparseJacobian};
 use glam::DVec3;
 
 use crate::objective::{Objective, PosedFrame, Sink, Term, difference_terms, unit_direction};
@@ -66,30 +66,26 @@ impl Objective for Stage1<'_> {
     fn residuals<S: Sink>(&self, x: &[Vars], sink: &mut S) {
         let tips = self.hand.model().tip_vertices();
         let (w_tip, w_dir) = (self.weights.tip.sqrt(), self.weights.direction.sqrt());
+        let (mut j_tip, mut j_joint, mut scaled) = (
+            SparseJacobian::default(),
+            SparseJacobian::default(),
+            SparseJacobian::default(),
+        );
         for (f, targets) in self.targets.iter().enumerate().skip(1) {
             if targets.is_empty() {
                 continue;
             }
-            let mut frame = PosedFrame::new(self.hand, &x[f]);
+            let frame = PosedFrame::new(self.hand, &x[f]);
             for t in targets {
-                let (tip, j_tip) = frame.vertex(tips[t.finger.index()] as usize);
-                sink.point(
-                    Term::Tip,
-                    f,
-                    (tip - t.tip) * w_tip,
-                    &j_tip.map(|c| c * w_tip),
-                    f64::INFINITY,
-                );
+                let tip = frame.vertex(tips[t.finger.index()] as usize, &mut j_tip);
+                scaled.clone_from(&j_tip);
+                scaled.derivatives_mut().iter_mut().for_each(|d| *d *= w_tip);
+                sink.point(Term::Tip, f, (tip - t.tip) * w_tip, &scaled, f64::INFINITY);
                 for (joint, target) in direction_joints(t.finger).into_iter().zip(t.directions) {
-                    let (p, jp) = frame.joint(joint);
-                    let (u, ju) = unit_direction(p, &jp, tip, &j_tip);
-                    sink.point(
-                        Term::Direction,
-                        f,
-                        (u - target) * w_dir,
-                        &ju.map(|c| c * w_dir),
-                        f64::INFINITY,
-                    );
+                    let p = frame.joint(joint, &mut j_joint);
+                    let u = unit_direction(p, &j_joint, tip, &j_tip, &mut scaled);
+                    scaled.derivatives_mut().iter_mut().for_each(|d| *d *= w_dir);
+                    sink.point(Term::Direction, f, (u - target) * w_dir, &scaled, f64::INFINITY);
                 }
             }
         }
@@ -196,6 +192,7 @@ impl Objective for Stage2<'_> {
 
     fn residuals<S: Sink>(&self, x: &[Vars], sink: &mut S) {
         let w_anchor = self.weights.wrist_anchor.sqrt();
+        let mut jac = SparseJacobian::default();
         for (f, targets) in self.targets.iter().enumerate().skip(1) {
             for axis in 0..3 {
                 let mut jac = [0.0; NUM_VARS];
@@ -206,36 +203,39 @@ impl Objective for Stage2<'_> {
             if targets.is_empty() {
                 continue;
             }
-            let mut frame = PosedFrame::new(self.hand, &x[f]);
+            let frame = PosedFrame::new(self.hand, &x[f]);
             for t in targets {
                 let n = t.normal;
                 match t.kind {
                     PlaneKind::Contact { tangential } => {
-                        let (v, jv) = if sink.wants_derivatives() {
-                            frame.vertex(t.vertex as usize)
+                        let v = if sink.wants_derivatives() {
+                            frame.vertex(t.vertex as usize, &mut jac)
                         } else {
                             // The same position, bit for bit, without its derivative.
-                            (frame.posed.vertex(t.vertex as usize), [DVec3::ZERO; NUM_VARS])
+                            jac.clear();
+                            frame.posed.vertex(t.vertex as usize)
                         };
                         let map = |d: DVec3| {
                             let along = n * n.dot(d);
                             (along + (d - along) * tangential) * t.sqrt_weight
                         };
+                        jac.derivatives_mut().iter_mut().for_each(|d| *d = map(*d));
                         // The Huber delta is in metres of offset; the residual carries the weight.
                         let delta = self.weights.contact_huber_m * t.sqrt_weight;
-                        sink.point(Term::Contact, f, map(v - t.point), &jv.map(map), delta);
+                        sink.point(Term::Contact, f, map(v - t.point), &jac, delta);
                     }
                     PlaneKind::Penetration => {
                         // Most guarded vertices are outside: their derivative is not needed.
                         let s = n.dot(frame.posed.vertex(t.vertex as usize) - t.point);
                         if s < 0.0 {
-                            let jac: Vars = if sink.wants_derivatives() {
-                                let (_, jv) = frame.vertex(t.vertex as usize);
-                                std::array::from_fn(|k| n.dot(jv[k]) * t.sqrt_weight)
-                            } else {
-                                [0.0; NUM_VARS]
-                            };
-                            sink.scalar(Term::Penetration, f, s * t.sqrt_weight, &jac);
+                            let mut row = [0.0; NUM_VARS];
+                            if sink.wants_derivatives() {
+                                frame.vertex(t.vertex as usize, &mut jac);
+                                for (c, d) in jac.iter() {
+                                    row[c] = n.dot(d) * t.sqrt_weight;
+                                }
+                            }
+                            sink.scalar(Term::Penetration, f, s * t.sqrt_weight, &row);
                         }
                     }
                 }

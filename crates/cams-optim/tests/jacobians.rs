@@ -1,7 +1,7 @@
 //! Every residual's analytic Jacobian against central finite differences, and the
 //! Gauss-Newton accumulation against the rows it sums.
 
-use cams_core::hand::{AnatomicalJacobian, Finger, Hand, Preset};
+use cams_core::hand::{Finger, Hand, Preset, SparseJacobian};
 use cams_core::request::hand_orientation;
 use cams_optim::{
     FingerTarget, NUM_VARS, NormalSink, Objective, PlaneKind, PlaneTarget, Sink, Stage1, Stage1Weights, Stage2,
@@ -34,7 +34,9 @@ impl RowSink {
 }
 
 impl Sink for RowSink {
-    fn point(&mut self, _term: Term, frame: usize, r: DVec3, jac: &AnatomicalJacobian, _huber: f64) {
+    fn point(&mut self, _term: Term, frame: usize, r: DVec3, jac: &SparseJacobian, _huber: f64) {
+        // Dense, so that a column the sparse Jacobian leaves out is checked to be zero.
+        let jac = jac.to_dense();
         for axis in 0..3 {
             let mut row = self.dense();
             for (v, c) in jac.iter().enumerate() {

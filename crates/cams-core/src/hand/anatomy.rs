@@ -22,6 +22,111 @@ pub const NUM_ANATOMICAL_PARAMS: usize = 6 + NUM_DOFS;
 /// global orientation (3), wrist (3), then [`DOFS`].
 pub type AnatomicalJacobian = [DVec3; NUM_ANATOMICAL_PARAMS];
 
+/// A point's derivative with respect to the anatomical parameters, keeping only the
+/// columns its kinematic chain can move (a fingertip: the global six and its finger's
+/// four): entry `k < len` is column `columns()[k]`, in increasing column order. Solvers
+/// accumulate `J^T J` over these alone.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SparseJacobian {
+    len: usize,
+    columns: [u8; NUM_ANATOMICAL_PARAMS],
+    derivatives: [DVec3; NUM_ANATOMICAL_PARAMS],
+}
+
+impl Default for SparseJacobian {
+    fn default() -> Self {
+        Self {
+            len: 0,
+            columns: [0; NUM_ANATOMICAL_PARAMS],
+            derivatives: [DVec3::ZERO; NUM_ANATOMICAL_PARAMS],
+        }
+    }
+}
+
+impl SparseJacobian {
+    /// Every column of a dense Jacobian (zeros included).
+    pub fn from_dense(dense: &AnatomicalJacobian) -> Self {
+        Self {
+            len: NUM_ANATOMICAL_PARAMS,
+            columns: std::array::from_fn(|k| k as u8),
+            derivatives: *dense,
+        }
+    }
+
+    /// No columns.
+    pub fn clear(&mut self) {
+        self.len = 0;
+    }
+
+    /// Appends column `column`, which must come after every column already held.
+    ///
+    /// # Panics
+    /// If `column` is out of range; in debug builds also if it is out of order.
+    pub fn push(&mut self, column: usize, derivative: DVec3) {
+        debug_assert!(self.len == 0 || usize::from(self.columns[self.len - 1]) < column);
+        self.columns[self.len] = u8::try_from(column).expect("fewer than 256 columns");
+        self.derivatives[self.len] = derivative;
+        self.len += 1;
+    }
+
+    /// The columns held, increasing.
+    pub fn columns(&self) -> &[u8] {
+        &self.columns[..self.len]
+    }
+
+    /// The derivatives of the columns held.
+    pub fn derivatives(&self) -> &[DVec3] {
+        &self.derivatives[..self.len]
+    }
+
+    /// The derivatives of the columns held, to scale or project in place.
+    pub fn derivatives_mut(&mut self) -> &mut [DVec3] {
+        &mut self.derivatives[..self.len]
+    }
+
+    /// `(column, derivative)` pairs.
+    pub fn iter(&self) -> impl Iterator<Item = (usize, DVec3)> + '_ {
+        self.columns()
+            .iter()
+            .map(|&c| usize::from(c))
+            .zip(self.derivatives().iter().copied())
+    }
+
+    /// The dense Jacobian (zeros in the columns not held).
+    pub fn to_dense(&self) -> AnatomicalJacobian {
+        let mut out = [DVec3::ZERO; NUM_ANATOMICAL_PARAMS];
+        for (c, d) in self.iter() {
+            out[c] = d;
+        }
+        out
+    }
+
+    /// Sets `self` to `f(a, b)` per column of the union of `a`'s and `b`'s columns (a
+    /// column one of them lacks enters as zero).
+    pub fn combine(&mut self, a: &Self, b: &Self, f: impl Fn(DVec3, DVec3) -> DVec3) {
+        self.clear();
+        let (mut i, mut j) = (0, 0);
+        while i < a.len || j < b.len {
+            let ca = if i < a.len { a.columns[i] } else { u8::MAX };
+            let cb = if j < b.len { b.columns[j] } else { u8::MAX };
+            let column = ca.min(cb);
+            let da = if ca == column {
+                i += 1;
+                a.derivatives[i - 1]
+            } else {
+                DVec3::ZERO
+            };
+            let db = if cb == column {
+                j += 1;
+                b.derivatives[j - 1]
+            } else {
+                DVec3::ZERO
+            };
+            self.push(usize::from(column), f(da, db));
+        }
+    }
+}
+
 /// One of a joint's three anatomical axes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Axis {

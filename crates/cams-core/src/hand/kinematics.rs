@@ -2,7 +2,7 @@
 
 use glam::{DMat3, DVec3};
 
-use super::anatomy::AnatomicalFrames;
+use super::anatomy::{AnatomicalFrames, DOFS, NUM_DOFS, SparseJacobian};
 use super::model::{HandModel, HandModelError, NUM_POSE_FEATURES, pose_features};
 use super::params::HandParams;
 use super::skeleton::{KEYPOINTS, KeypointSource, NUM_JOINTS, NUM_KEYPOINTS, NUM_PARAMS, NUM_POSE, PARENTS};
@@ -75,6 +75,10 @@ impl Hand {
             omega[k] = parent_rot * so3::left_jacobian(theta);
         }
         let features = self.model.data.pose_dirs.as_ref().map(|_| pose_features(&local));
+        let dof_axes = std::array::from_fn(|dof| {
+            let (joint, axis) = self.frames.dof_axis(dof);
+            omega[joint] * axis
+        });
         PosedHand {
             hand: self,
             params: *params,
@@ -82,6 +86,7 @@ impl Hand {
             world_rot,
             joints,
             omega,
+            dof_axes,
             features,
         }
     }
@@ -112,6 +117,9 @@ pub struct PosedHand<'a> {
     joints: [DVec3; NUM_JOINTS],
     /// World angular velocity of joint k's frame per unit change of its three pose numbers.
     omega: [DMat3; NUM_JOINTS],
+    /// World rotation axis of each anatomical degree of freedom (its joint's `omega`
+    /// times its axis): the derivative by a DOF is this axis crossed with the lever.
+    dof_axes: [DVec3; NUM_DOFS],
     features: Option<[f64; NUM_POSE_FEATURES]>,
 }
 
@@ -223,6 +231,68 @@ impl PosedHand<'_> {
         }
         self.add_corrective_jacobian(i, skin, out);
         position
+    }
+
+    /// Vertex `i`'s world position and (into `out`) its derivative with respect to the
+    /// anatomical parameters, only the columns that move it: what
+    /// [`AnatomicalFrames::chain_jacobian`] of [`Self::vertex_and_jacobian`] gives, without
+    /// the 51 MANO columns in between. A model with pose correctives moves every vertex
+    /// with every joint, so there all 26 columns are kept.
+    pub fn vertex_and_anatomical_jacobian(&self, i: usize, out: &mut SparseJacobian) -> DVec3 {
+        if self.features.is_some() {
+            let mut mano = [DVec3::ZERO; NUM_PARAMS];
+            let position = self.vertex_and_jacobian(i, &mut mano);
+            *out = SparseJacobian::from_dense(&self.hand.frames.chain_jacobian(&mano));
+            return position;
+        }
+        let x = self.hand.rest_vertices[i];
+        let mut lever = [DVec3::ZERO; NUM_JOINTS];
+        let mut weight_sum = 0.0;
+        let mut position = DVec3::ZERO;
+        for (j, w) in self.hand.model.skin().vertex(i) {
+            let j = *j as usize;
+            let posed = self.world_from_rest(j, x);
+            weight_sum += w;
+            position += posed * *w;
+            let mut k = Some(j);
+            while let Some(kk) = k {
+                lever[kk] += (posed - self.joints[kk]) * *w;
+                k = PARENTS[kk];
+            }
+        }
+        self.anatomical_columns(&lever, weight_sum, out);
+        position
+    }
+
+    /// Joint `k`'s derivative with respect to the anatomical parameters (into `out`),
+    /// only the columns of the joints above it.
+    pub fn joint_anatomical_jacobian(&self, k: usize, out: &mut SparseJacobian) {
+        let mut lever = [DVec3::ZERO; NUM_JOINTS];
+        let mut a = PARENTS[k];
+        while let Some(anc) = a {
+            lever[anc] = self.joints[k] - self.joints[anc];
+            a = PARENTS[anc];
+        }
+        self.anatomical_columns(&lever, 1.0, out);
+    }
+
+    /// The columns of a point moved about each joint `k` by `lever[k]` (zero: not at
+    /// all) and translated with the wrist times `weight_sum`.
+    fn anatomical_columns(&self, lever: &[DVec3; NUM_JOINTS], weight_sum: f64, out: &mut SparseJacobian) {
+        out.clear();
+        for c in 0..3 {
+            out.push(c, self.omega[0].col(c).cross(lever[0]));
+        }
+        for c in 0..3 {
+            let mut d = DVec3::ZERO;
+            d[c] = weight_sum;
+            out.push(3 + c, d);
+        }
+        for (dof, (joint, _)) in DOFS.iter().enumerate() {
+            if lever[*joint] != DVec3::ZERO {
+                out.push(6 + dof, self.dof_axes[dof].cross(lever[*joint]));
+            }
+        }
     }
 
     /// Adds the pose blend shapes' share of the derivative: the corrective offset of a

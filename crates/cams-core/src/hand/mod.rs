@@ -26,6 +26,7 @@ mod skeleton;
 
 pub use anatomy::{
     AnatomicalFrames, AnatomicalJacobian, AnatomicalPose, Axis, DOF_LIMITS, DOFS, NUM_ANATOMICAL_PARAMS, NUM_DOFS,
+    SparseJacobian,
 };
 pub use bounds::SkinGroups;
 pub use kinematics::{Hand, PointJacobian, PosedHand};
