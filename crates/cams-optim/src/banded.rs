@@ -170,22 +170,53 @@ impl BandedCholesky {
 
     /// Factors `h` (which must have the size given to [`BandedCholesky::new`]).
     pub fn factor(&mut self, h: &BlockBanded) -> Result<(), NotPositiveDefinite> {
+        self.factor_damped(h, 0.0, &[])
+    }
+
+    /// Factors `h` with Levenberg-Marquardt damping and pinned variables applied on the
+    /// fly (no modified copy of `h`): each diagonal entry `d` becomes
+    /// `d + lambda max(d, 1e-6)`, and a variable with `pinned[f][v]` gets its row and
+    /// column zeroed and a unit diagonal, as [`BlockBanded::pin`] does. `pinned` is empty
+    /// or has one entry per block row.
+    pub fn factor_damped(
+        &mut self,
+        h: &BlockBanded,
+        lambda: f64,
+        pinned: &[[bool; NUM_VARS]],
+    ) -> Result<(), NotPositiveDefinite> {
         let n = h.len();
         assert_eq!(n, self.inv_t.len(), "the factorization's size");
-        self.scale2.copy_from_slice(&h.sub2);
+        assert!(pinned.is_empty() || pinned.len() == n, "one pin mask per block row");
         // `L(f-1, f-2)^T` and `L(f, f-1)^T`: transposed so that products are axpys.
         let mut prev_sub1_t = ZERO_BLOCK;
         let mut sub1_t = ZERO_BLOCK;
+        // While every block so far is diagonal, so is every factor: O(d) per row, not
+        // O(d^3) (a motion's frames before any contact carry smoothness terms only).
+        let mut diagonal = true;
         for f in 0..n {
-            let mut d = h.diag[f];
-            let has2 = f >= 2 && h.sub2[f].iter().any(|&c| c != 0.0);
+            let (mut d, mut c1, mut c2) = (h.diag[f], h.sub1[f], h.sub2[f]);
+            if lambda != 0.0 {
+                for v in 0..NUM_VARS {
+                    d[v][v] += lambda * d[v][v].max(1e-6);
+                }
+            }
+            if !pinned.is_empty() {
+                pin_in_row(pinned, f, &mut d, &mut c1, &mut c2);
+            }
+            let (c1, c2) = (&c1, &c2);
+            self.scale2[f] = *c2;
+            if diagonal && is_diagonal(&d) {
+                self.factor_diagonal_row(f, &d, c1, c2, &prev_sub1_t, &mut sub1_t)?;
+                std::mem::swap(&mut prev_sub1_t, &mut sub1_t);
+                continue;
+            }
+            diagonal = false;
+            let has2 = f >= 2 && c2.iter().any(|&c| c != 0.0);
             if f >= 1 {
-                let c1 = &h.sub1[f];
                 let u1 = &self.inv_t[f - 1];
                 let l1 = &mut self.sub1[f];
                 if has2 {
                     // M = diag(c1) - L(f,f-2) L(f-1,f-2)^T, then L(f,f-1) = M L(f-1,f-1)^{-T}.
-                    let c2 = &h.sub2[f];
                     let u2 = &self.inv_t[f - 2];
                     let mut m = ZERO_BLOCK;
                     for i in 0..NUM_VARS {
@@ -231,7 +262,6 @@ impl BandedCholesky {
             }
             if has2 {
                 // d -= L(f,f-2) L(f,f-2)^T = diag(c2) U U^T diag(c2), U = L(f-2,f-2)^{-T}.
-                let c2 = &h.sub2[f];
                 let u2 = &self.inv_t[f - 2];
                 for i in 0..NUM_VARS {
                     // Both rows are zero before column i: whole chunks of four before it
@@ -246,6 +276,45 @@ impl BandedCholesky {
             inverse_transpose_lower(&d, &mut self.inv_t[f]);
             std::mem::swap(&mut prev_sub1_t, &mut sub1_t);
         }
+        Ok(())
+    }
+
+    /// Block row `f` of the factorization where `H(f, f)` and every earlier factor are
+    /// diagonal: the general recurrences of [`Self::factor`] on their diagonals alone.
+    fn factor_diagonal_row(
+        &mut self,
+        f: usize,
+        d: &Block,
+        c1: &Vars,
+        c2: &Vars,
+        prev_sub1_t: &Block,
+        sub1_t: &mut Block,
+    ) -> Result<(), NotPositiveDefinite> {
+        let mut inv_t = ZERO_BLOCK;
+        let mut l1 = ZERO_BLOCK;
+        for i in 0..NUM_VARS {
+            let mut d = d[i][i];
+            if f >= 1 {
+                // M = diag(c1) - L(f,f-2) L(f-1,f-2)^T, L(f,f-1) = M L(f-1,f-1)^{-T}.
+                let mut m = c1[i];
+                if f >= 2 {
+                    m -= c2[i] * self.inv_t[f - 2][i][i] * prev_sub1_t[i][i];
+                }
+                l1[i][i] = m * self.inv_t[f - 1][i][i];
+                d -= l1[i][i] * l1[i][i];
+            }
+            if f >= 2 {
+                let l2 = c2[i] * self.inv_t[f - 2][i][i];
+                d -= l2 * l2;
+            }
+            if d <= 0.0 || !d.is_finite() {
+                return Err(NotPositiveDefinite { block: f });
+            }
+            inv_t[i][i] = 1.0 / d.sqrt();
+        }
+        self.inv_t[f] = inv_t;
+        self.sub1[f] = l1;
+        *sub1_t = l1;
         Ok(())
     }
 
@@ -299,6 +368,36 @@ impl BandedCholesky {
             b[f] = std::array::from_fn(|i| dot(&u[i], &r));
         }
     }
+}
+
+/// Applies the pins of block row `f` (and of its two predecessors' couplings) to the
+/// row's blocks, as [`BlockBanded::pin`] does to the matrix.
+fn pin_in_row(pinned: &[[bool; NUM_VARS]], f: usize, d: &mut Block, c1: &mut Vars, c2: &mut Vars) {
+    for v in 0..NUM_VARS {
+        if pinned[f][v] {
+            d[v] = ZERO_VARS;
+            for row in d.iter_mut() {
+                row[v] = 0.0;
+            }
+            d[v][v] = 1.0;
+            c1[v] = 0.0;
+            c2[v] = 0.0;
+        }
+        if f >= 1 && pinned[f - 1][v] {
+            c1[v] = 0.0;
+        }
+        if f >= 2 && pinned[f - 2][v] {
+            c2[v] = 0.0;
+        }
+    }
+}
+
+/// Whether a block's lower triangle is zero off the diagonal.
+fn is_diagonal(block: &Block) -> bool {
+    block
+        .iter()
+        .enumerate()
+        .all(|(i, row)| row[..i].iter().all(|&v| v == 0.0))
 }
 
 /// `out += a x`, over the whole row even where `x` is known to be zero (triangular
@@ -445,6 +544,39 @@ mod tests {
     }
 
     #[test]
+    fn diagonal_leading_frames_factor_as_the_dense_ones() {
+        // Frames with smoothness terms only (diagonal blocks) before and after dense ones.
+        for second in [false, true] {
+            let mut h = random_band(12, 3, second);
+            for f in [0, 1, 2, 3, 9] {
+                for a in 0..NUM_VARS {
+                    for b in 0..NUM_VARS {
+                        if a != b {
+                            h.diag[f][a][b] = 0.0;
+                        }
+                    }
+                }
+            }
+            let x: Vec<Vars> = (0..12)
+                .map(|f| std::array::from_fn(|a| (f * a % 5) as f64 - 2.0))
+                .collect();
+            let err = max_difference(&h.solve(&h.mul(&x)).unwrap(), &x);
+            assert!(err < 1e-8, "second = {second}: error {err}");
+        }
+        // An indefinite diagonal row is reported where it is.
+        let mut h = BlockBanded::zeros(3);
+        for f in 0..3 {
+            for a in 0..NUM_VARS {
+                h.diag[f][a][a] = if f == 1 && a == 2 { -1.0 } else { 1.0 };
+            }
+        }
+        assert_eq!(
+            h.solve(&vec![[1.0; NUM_VARS]; 3]).unwrap_err(),
+            NotPositiveDefinite { block: 1 }
+        );
+    }
+
+    #[test]
     fn one_factorization_serves_many_matrices() {
         let mut factor = BandedCholesky::new(9);
         for seed in 0..3 {
@@ -472,6 +604,45 @@ mod tests {
         let hx = h.mul(&x);
         let err = max_difference(&hx, &b);
         assert!(err < 1e-8, "error {err}");
+    }
+
+    #[test]
+    fn damping_and_pins_on_the_fly_equal_a_modified_copy() {
+        let h = random_band(8, 11, true);
+        let mut pinned = vec![[false; NUM_VARS]; 8];
+        pinned[0] = [true; NUM_VARS];
+        pinned[3][7] = true;
+        pinned[6][0] = true;
+        let lambda = 0.3;
+        let mut copy = h.clone();
+        for f in 0..8 {
+            for v in 0..NUM_VARS {
+                let d = copy.diag[f][v][v];
+                copy.diag[f][v][v] = d + lambda * d.max(1e-6);
+            }
+            for v in 0..NUM_VARS {
+                if pinned[f][v] {
+                    copy.pin(f, v);
+                }
+            }
+        }
+        let mut b: Vec<Vars> = (0..8)
+            .map(|f| std::array::from_fn(|a| (f + 2 * a) as f64 - 9.0))
+            .collect();
+        for (bf, pf) in b.iter_mut().zip(&pinned) {
+            for (x, p) in bf.iter_mut().zip(pf) {
+                if *p {
+                    *x = 0.0;
+                }
+            }
+        }
+        let expected = copy.solve(&b).unwrap();
+        let mut factor = BandedCholesky::new(8);
+        factor.factor_damped(&h, lambda, &pinned).unwrap();
+        let mut x = b.clone();
+        factor.solve_in_place(&mut x);
+        let err = max_difference(&x, &expected);
+        assert!(err < 1e-10, "error {err}");
     }
 
     #[test]

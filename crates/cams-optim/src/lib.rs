@@ -31,7 +31,9 @@ mod vars;
 pub use banded::{BandedCholesky, Block, BlockBanded, NotPositiveDefinite};
 pub use contact::{ContactPatch, ExtractSettings, HandRegions, PartSurface, extract_plan, extract_plan_with};
 pub use objective::{NormalSink, Objective, PosedFrame, Sink, Term, difference_terms, unit_direction};
-pub use solver::{AdamSettings, LmSettings, SolveStats, adam, levenberg_marquardt};
+pub use solver::{
+    AdamSettings, LmSettings, LmWorkspace, SolveStats, adam, levenberg_marquardt, levenberg_marquardt_in,
+};
 pub use synth::{
     MatchedContacts, Method, Reporter, Scene, Silent, StageReport, SynthError, SynthInput, SynthSettings, Synthesis,
     contact_stage, fit_plan, synthesize, synthesize_in,

@@ -74,6 +74,35 @@ fn blocked(x: &Vars, g: &Vars, v: usize) -> bool {
     (x[v] <= lo && g[v] > 0.0) || (x[v] >= hi && g[v] < 0.0)
 }
 
+/// The buffers of [`levenberg_marquardt_in`], kept between solves of one size (the
+/// rounds of stage 2): two evaluations, the factorization, the step and the trial.
+pub struct LmWorkspace {
+    current: NormalSink,
+    candidate: NormalSink,
+    factor: BandedCholesky,
+    pinned: Vec<[bool; NUM_VARS]>,
+    step: Vec<Vars>,
+    trial: Vec<Vars>,
+}
+
+impl LmWorkspace {
+    /// Buffers for motions of `frames` frames.
+    pub fn new(frames: usize) -> Self {
+        Self {
+            current: NormalSink::new(frames, true),
+            candidate: NormalSink::new(frames, true),
+            factor: BandedCholesky::new(frames),
+            pinned: vec![[false; NUM_VARS]; frames],
+            step: vec![[0.0; NUM_VARS]; frames],
+            trial: vec![[0.0; NUM_VARS]; frames],
+        }
+    }
+
+    fn frames(&self) -> usize {
+        self.step.len()
+    }
+}
+
 /// Minimizes `objective` from `x` (updated in place) by Levenberg-Marquardt. Frame 0 stays
 /// fixed when `fix_first`; finger DOFs stay within their limits (projected steps, with
 /// variables held at a limit they are pushed against).
@@ -83,11 +112,35 @@ pub fn levenberg_marquardt<O: Objective>(
     fix_first: bool,
     settings: &LmSettings,
 ) -> SolveStats {
+    levenberg_marquardt_in(objective, x, fix_first, settings, &mut LmWorkspace::new(x.len()))
+}
+
+/// [`levenberg_marquardt`] in a workspace of `x`'s frame count.
+///
+/// # Panics
+/// If the workspace is for another frame count.
+pub fn levenberg_marquardt_in<O: Objective>(
+    objective: &O,
+    x: &mut [Vars],
+    fix_first: bool,
+    settings: &LmSettings,
+    workspace: &mut LmWorkspace,
+) -> SolveStats {
     let n = x.len();
+    assert_eq!(workspace.frames(), n, "a workspace for {n} frames");
+    let LmWorkspace {
+        current,
+        candidate,
+        factor,
+        pinned,
+        step,
+        trial,
+    } = workspace;
     for v in x.iter_mut() {
         clamp_to_limits(v);
     }
-    let mut current = evaluate(objective, x, true);
+    current.reset();
+    objective.residuals(x, current);
     let initial_cost = current.cost();
     let mut lambda = settings.initial_damping;
     let mut stats = SolveStats {
@@ -97,36 +150,25 @@ pub fn levenberg_marquardt<O: Objective>(
         costs: current.costs,
         converged: false,
     };
-    // Buffers reused by every step: the damped matrix, its factorization, the step, the
-    // trial point and its evaluation.
-    let mut h = current.hess.clone().expect("asked for the matrix");
-    let mut factor = BandedCholesky::new(n);
-    let mut step: Vec<Vars> = vec![[0.0; NUM_VARS]; n];
-    let mut trial: Vec<Vars> = x.to_vec();
-    let mut candidate = NormalSink::new(n, true);
     while stats.iterations < settings.max_iterations {
         stats.iterations += 1;
-        h.clone_from(current.hess.as_ref().expect("asked for the matrix"));
         for f in 0..n {
             step[f] = current.grad[f].map(|v| -v);
             let frozen = fix_first && f == 0;
             for (v, s) in step[f].iter_mut().enumerate() {
-                if frozen || blocked(&x[f], &current.grad[f], v) {
-                    h.pin(f, v);
+                pinned[f][v] = frozen || blocked(&x[f], &current.grad[f], v);
+                if pinned[f][v] {
                     *s = 0.0;
                 }
             }
-            for v in 0..NUM_VARS {
-                let d = h.diag[f][v][v];
-                h.diag[f][v][v] = d + lambda * d.max(1e-6);
-            }
         }
-        if factor.factor(&h).is_err() {
+        let hess = current.hess.as_ref().expect("the workspace keeps the matrix");
+        if factor.factor_damped(hess, lambda, pinned).is_err() {
             lambda *= 10.0;
             continue;
         }
-        factor.solve_in_place(&mut step);
-        for ((t, xf), df) in trial.iter_mut().zip(x.iter()).zip(&step) {
+        factor.solve_in_place(step);
+        for ((t, xf), df) in trial.iter_mut().zip(x.iter()).zip(step.iter()) {
             *t = std::array::from_fn(|k| xf[k] + df[k]);
             clamp_to_limits(t);
         }
@@ -137,12 +179,12 @@ pub fn levenberg_marquardt<O: Objective>(
         } else {
             candidate.reset();
         }
-        objective.residuals(&trial, &mut candidate);
+        objective.residuals(trial, candidate);
         stats.evaluations += 1;
         let (old, new) = (current.cost(), candidate.cost());
         if new < old {
-            x.copy_from_slice(&trial);
-            std::mem::swap(&mut current, &mut candidate);
+            x.copy_from_slice(trial);
+            std::mem::swap(current, candidate);
             lambda = (lambda * 0.3).max(1e-9);
             if old - new <= settings.relative_tolerance * old {
                 stats.converged = true;
