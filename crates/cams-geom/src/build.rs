@@ -2,7 +2,7 @@
 //! turned into 4-wide nodes (axis-aligned child boxes for rays and shell lookups,
 //! oriented ones for nearest-point searches) with SIMD triangle packs as leaves.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 use std::time::Duration;
 
 use cams_core::mesh::TriMesh;
@@ -75,7 +75,7 @@ impl Obb {
         hi: DVec3::splat(f64::NEG_INFINITY),
     };
 
-    fn along(axes: [DVec3; 3], points: &[DVec3]) -> Obb {
+    fn along(axes: [DVec3; 3], points: impl IntoIterator<Item = DVec3>) -> Obb {
         let mut b = Obb { axes, ..Obb::EMPTY };
         for v in points {
             let x = DVec3::new(v.dot(axes[0]), v.dot(axes[1]), v.dot(axes[2]));
@@ -110,7 +110,8 @@ struct Tri {
 }
 
 pub(crate) fn build(mesh: &TriMesh) -> MeshBvh {
-    let (tris, ignored) = screen(mesh);
+    let weld = welded_ids(mesh);
+    let (tris, ignored) = screen(mesh, &weld);
     let (lo, hi) = tris.iter().fold(
         (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
         |(lo, hi), t| (lo.min(DBox::of(&t.v).lo), hi.max(DBox::of(&t.v).hi)),
@@ -122,15 +123,18 @@ pub(crate) fn build(mesh: &TriMesh) -> MeshBvh {
         .map(|v| (v - origin).length())
         .fold(0.0, f64::max);
 
-    let (components, kinds) = shells_of(mesh, &tris);
+    let (components, kinds) = shells_of(mesh, &weld, &tris);
+    // Leaves hold up to four triangles, padded to four slots: twice the triangles is
+    // room for the usual fill without regrowing.
+    let slots = 2 * tris.len();
     let mut b = Builder {
         origin,
         nodes: Vec::new(),
         node_boxes: Vec::new(),
         node_obbs: Vec::new(),
-        packs: Vec::new(),
-        slots: Vec::new(),
-        normals: Vec::new(),
+        packs: Vec::with_capacity(slots / LANES),
+        slots: Vec::with_capacity(slots),
+        normals: Vec::with_capacity(slots),
     };
     let mut shells = Vec::new();
     for (members, kind) in components.iter().zip(&kinds) {
@@ -186,7 +190,7 @@ pub(crate) fn build(mesh: &TriMesh) -> MeshBvh {
 }
 
 /// The valid triangles with their normals, and how many were ignored.
-fn screen(mesh: &TriMesh) -> (Vec<Tri>, usize) {
+fn screen(mesh: &TriMesh, weld: &[u32]) -> (Vec<Tri>, usize) {
     let nv = mesh.vertices.len();
     let finite: Vec<bool> = mesh.vertices.iter().map(|v| v.is_finite()).collect();
     let mut kept: Vec<(usize, [DVec3; 3])> = Vec::with_capacity(mesh.triangles.len());
@@ -210,9 +214,8 @@ fn screen(mesh: &TriMesh) -> (Vec<Tri>, usize) {
 
     // Pseudo-normals over welded vertices (exact duplicates merged), so that a mesh split
     // along seams still gets shared edge and vertex normals.
-    let weld = welded_ids(mesh);
     let mut vertex_n = vec![DVec3::ZERO; nv];
-    let mut edge_n: HashMap<(u32, u32), DVec3> = HashMap::with_capacity(kept.len() * 2);
+    let mut edge_n: HashMap<(u32, u32), DVec3> = HashMap::with_capacity_and_hasher(kept.len() * 2, Default::default());
     let face_n: Vec<DVec3> = kept
         .iter()
         .map(|(_, v)| (v[1] - v[0]).cross(v[2] - v[0]).normalize())
@@ -254,7 +257,7 @@ fn screen(mesh: &TriMesh) -> (Vec<Tri>, usize) {
 
 /// For each vertex, the index of the first vertex at exactly the same position.
 fn welded_ids(mesh: &TriMesh) -> Vec<u32> {
-    let mut first: HashMap<[u64; 3], u32> = HashMap::with_capacity(mesh.vertices.len());
+    let mut first: HashMap<[u64; 3], u32> = HashMap::with_capacity_and_hasher(mesh.vertices.len(), Default::default());
     mesh.vertices
         .iter()
         .enumerate()
@@ -269,8 +272,7 @@ fn welded_ids(mesh: &TriMesh) -> Vec<u32> {
 /// Connected components of the valid triangles (indices into `tris`) and their kinds; at
 /// most one `Open` group, last, that gathers every component that is not a closed,
 /// consistently oriented, manifold shell enclosing a volume.
-fn shells_of(mesh: &TriMesh, tris: &[Tri]) -> (Vec<Vec<u32>>, Vec<ShellKind>) {
-    let weld = welded_ids(mesh);
+fn shells_of(mesh: &TriMesh, weld: &[u32], tris: &[Tri]) -> (Vec<Vec<u32>>, Vec<ShellKind>) {
     let wt: Vec<[u32; 3]> = tris
         .iter()
         .map(|t| mesh.triangles[t.id as usize].map(|k| weld[k as usize]))
@@ -290,7 +292,7 @@ fn shells_of(mesh: &TriMesh, tris: &[Tri]) -> (Vec<Vec<u32>>, Vec<ShellKind>) {
             parent[a as usize] = b;
         }
     }
-    let mut component_of_root: HashMap<u32, usize> = HashMap::new();
+    let mut component_of_root: HashMap<u32, usize> = HashMap::default();
     let mut components: Vec<Vec<u32>> = Vec::new();
     for (i, t) in wt.iter().enumerate() {
         let r = root(&mut parent, t[0]);
@@ -302,7 +304,8 @@ fn shells_of(mesh: &TriMesh, tris: &[Tri]) -> (Vec<Vec<u32>>, Vec<ShellKind>) {
     }
 
     // Edge uses: (count, uses in the low -> high direction).
-    let mut edges: HashMap<(u32, u32), (u32, u32)> = HashMap::with_capacity(wt.len() * 2);
+    let mut edges: HashMap<(u32, u32), (u32, u32)> =
+        HashMap::with_capacity_and_hasher(wt.len() * 2, Default::default());
     for t in &wt {
         for c in 0..3 {
             let (a, b) = (t[c], t[(c + 1) % 3]);
@@ -312,7 +315,7 @@ fn shells_of(mesh: &TriMesh, tris: &[Tri]) -> (Vec<Vec<u32>>, Vec<ShellKind>) {
         }
     }
     // Corners keyed by (vertex, previous vertex) -> next vertex, to walk vertex fans.
-    let mut next_of: HashMap<(u32, u32), u32> = HashMap::with_capacity(wt.len() * 3);
+    let mut next_of: HashMap<(u32, u32), u32> = HashMap::with_capacity_and_hasher(wt.len() * 3, Default::default());
     for t in &wt {
         for c in 0..3 {
             next_of.insert((t[c], t[(c + 2) % 3]), t[(c + 1) % 3]);
@@ -321,7 +324,7 @@ fn shells_of(mesh: &TriMesh, tris: &[Tri]) -> (Vec<Vec<u32>>, Vec<ShellKind>) {
 
     let mut closed = Vec::new();
     let mut open: Vec<u32> = Vec::new();
-    let mut corners_at: HashMap<u32, (u32, u32, u32)> = HashMap::new(); // vertex -> (count, prev, next) of one corner
+    let mut corners_at: HashMap<u32, (u32, u32, u32)> = HashMap::default(); // vertex -> (count, prev, next) of one corner
     for members in components {
         let edge_ok = members.iter().all(|&i| {
             let t = wt[i as usize];
@@ -398,7 +401,7 @@ fn params() -> BvhBuildParams {
     BvhBuildParams {
         pre_split: false,
         max_prims_per_leaf: 1,
-        ..BvhBuildParams::very_slow_build()
+        ..BvhBuildParams::medium_build()
     }
 }
 
@@ -482,7 +485,7 @@ impl Builder {
                 .iter()
                 .flat_map(|&p| [shells[p as usize].lo - origin, shells[p as usize].hi - origin])
                 .collect();
-            Obb::along(Obb::EMPTY.axes, &corners)
+            Obb::along(Obb::EMPTY.axes, corners)
         };
         self.convert(&bvh, 1, &mut make_leaf, &bound).0
     }
@@ -751,20 +754,18 @@ fn pack(origin: DVec3, lanes: [Option<&Tri>; 4]) -> Pack {
 /// (one axis along their summed area normal, the others along the principal direction
 /// of their vertices in that plane; much thinner than the axis-aligned box where the
 /// surface is tilted), or the axis-aligned box where that is smaller.
-fn oriented_box<'a>(origin: DVec3, tris: impl Iterator<Item = &'a Tri>) -> Obb {
-    let mut verts = Vec::new();
-    let mut area_normal = DVec3::ZERO;
-    for t in tris {
-        area_normal += (t.v[1] - t.v[0]).cross(t.v[2] - t.v[0]);
-        verts.extend(t.v.map(|v| v - origin));
-    }
-    let aligned = Obb::along(Obb::EMPTY.axes, &verts);
+fn oriented_box<'a>(origin: DVec3, tris: impl Iterator<Item = &'a Tri> + Clone) -> Obb {
+    // Three passes over the triangles instead of a gathered copy of their vertices (a
+    // node's box is asked for every level above its triangles).
+    let verts = || tris.clone().flat_map(|t| t.v.map(|v| v - origin));
+    let area_normal: DVec3 = tris.clone().map(|t| (t.v[1] - t.v[0]).cross(t.v[2] - t.v[0])).sum();
+    let aligned = Obb::along(Obb::EMPTY.axes, verts());
     let n = area_normal.try_normalize().unwrap_or(DVec3::Z);
     let (u0, v0) = n.any_orthonormal_pair();
-    let mean = verts.iter().sum::<DVec3>() / verts.len() as f64;
+    let mean = verts().sum::<DVec3>() / verts().count() as f64;
     let (mut cuu, mut cuv, mut cvv) = (0.0, 0.0, 0.0);
-    for v in &verts {
-        let (a, b) = ((*v - mean).dot(u0), (*v - mean).dot(v0));
+    for v in verts() {
+        let (a, b) = ((v - mean).dot(u0), (v - mean).dot(v0));
         cuu += a * a;
         cuv += a * b;
         cvv += b * b;
@@ -772,7 +773,7 @@ fn oriented_box<'a>(origin: DVec3, tris: impl Iterator<Item = &'a Tri>) -> Obb {
     let angle = 0.5 * (2.0 * cuv).atan2(cuu - cvv);
     let u = angle.cos() * u0 + angle.sin() * v0;
     // The axes as stored (f32); the intervals are exact projections on them.
-    let oriented = Obb::along([n, u, n.cross(u)].map(|a| a.as_vec3().as_dvec3()), &verts);
+    let oriented = Obb::along([n, u, n.cross(u)].map(|a| a.as_vec3().as_dvec3()), verts());
     if oriented.half_area() < aligned.half_area() {
         oriented
     } else {

@@ -1,14 +1,13 @@
 //! Contact analysis: finger regions of the hand, contact patches on a part's surface
 //! (contact matching), and the extraction of a CAMS plan from a hand-object motion.
 
-use std::collections::HashMap;
-
 use cams_core::hand::{Finger, Hand, HandParams, HandPart, NUM_KEYPOINTS};
 use cams_core::mesh::TriMesh;
 use cams_core::object::{ArticulatedObject, Npcs, ObjectState, Rigid, stage_of_frame};
 use cams_core::plan::{CamsPlan, ContactTarget, FingerEmbedding, FingerState, StagePlan};
 use cams_geom::{MeshBvh, closest_point_on_triangle};
 use glam::DVec3;
+use rustc_hash::FxHashMap;
 
 /// The hand's vertices by finger segment.
 #[derive(Clone, Debug)]
@@ -62,7 +61,8 @@ impl PartSurface {
                 (b - a).cross(c - a).normalize_or_zero()
             })
             .collect();
-        let mut by_edge: HashMap<(u32, u32), Vec<u32>> = HashMap::with_capacity(mesh.triangles.len() * 2);
+        let mut by_edge: FxHashMap<(u32, u32), Vec<u32>> =
+            FxHashMap::with_capacity_and_hasher(mesh.triangles.len() * 2, Default::default());
         for (ti, t) in mesh.triangles.iter().enumerate() {
             for k in 0..3 {
                 let (a, b) = (t[k], t[(k + 1) % 3]);
