@@ -7,11 +7,12 @@ use std::time::Instant;
 use cams_core::hand::{Finger, Hand, HandParams, SkinGroups};
 use cams_core::object::{ArticulatedObject, ObjectState, Rigid, stage_of_frame};
 use cams_core::plan::{CamsPlan, PlanError};
+use cams_geom::QueryScratch;
 use glam::{DAffine3, DVec3};
 
 use crate::contact::{ContactPatch, HandRegions, PartSurface};
 use crate::objective::Term;
-use crate::solver::{AdamSettings, LmSettings, SolveStats, adam, levenberg_marquardt};
+use crate::solver::{AdamSettings, LmSettings, LmWorkspace, SolveStats, adam, levenberg_marquardt_in};
 use crate::terms::{FingerTarget, PlaneKind, PlaneTarget, Stage1, Stage1Weights, Stage2, Stage2Weights};
 use crate::vars::{Vars, params_from_vars, vars_from_params};
 
@@ -270,16 +271,21 @@ const REFERENCE_ROUND: AdamSettings = AdamSettings {
     learning_rate: 0.01,
 };
 
-/// Minimizes with the chosen method; frame 0 stays fixed.
+/// Minimizes with the chosen method; frame 0 stays fixed. `workspace` holds the
+/// Levenberg-Marquardt buffers (made on first use, kept for the next call).
 fn minimize<O: crate::objective::Objective>(
     objective: &O,
     x: &mut [Vars],
     method: Method,
     lm: &LmSettings,
     reference: AdamSettings,
+    workspace: &mut Option<LmWorkspace>,
 ) -> SolveStats {
     match method {
-        Method::LevenbergMarquardt => levenberg_marquardt(objective, x, true, lm),
+        Method::LevenbergMarquardt => {
+            let workspace = workspace.get_or_insert_with(|| LmWorkspace::new(x.len()));
+            levenberg_marquardt_in(objective, x, true, lm, workspace)
+        }
         Method::ReferenceAdam => adam(objective, x, true, &reference),
     }
 }
@@ -453,6 +459,8 @@ impl<'a> Scene<'a> {
         let sqrt_contact = settings.stage2.contact.sqrt();
         let sqrt_penetration = settings.stage2.penetration.sqrt();
         let mut group_boxes = Vec::new();
+        let mut scratch = QueryScratch::default();
+        let mut found = Vec::new();
         (0..self.num_frames())
             .map(|f| {
                 let mut targets = Vec::new();
@@ -474,20 +482,24 @@ impl<'a> Scene<'a> {
                         .collect();
                     // Vertices far beyond the nearest one get no weight: search within a
                     // cap first, and everywhere only when the whole finger is farther.
-                    let search = |cap: f64| -> Vec<(u32, DVec3, DVec3, f64)> {
-                        distal
-                            .iter()
-                            .zip(&local)
-                            .filter_map(|(&i, l)| {
-                                let c = patch.bvh.closest_point_within(*l, cap)?;
-                                Some((i, c.point, c.normal, c.normal.dot(*l - c.point)))
-                            })
-                            .collect()
-                    };
-                    let mut hits = search(CONTACT_SEARCH_M);
-                    if hits.is_empty() {
-                        hits = search(f64::INFINITY);
+                    // One batch per finger: its vertices are neighbours, so each search
+                    // starts from the previous one's answer.
+                    found.clear();
+                    found.resize(distal.len(), None);
+                    patch
+                        .bvh
+                        .closest_points(&local, CONTACT_SEARCH_M, &mut scratch, &mut found);
+                    if found.iter().all(Option::is_none) {
+                        patch
+                            .bvh
+                            .closest_points(&local, f64::INFINITY, &mut scratch, &mut found);
                     }
+                    let hits: Vec<(u32, DVec3, DVec3, f64)> = distal
+                        .iter()
+                        .zip(&local)
+                        .zip(&found)
+                        .filter_map(|((&i, l), c)| c.map(|c| (i, c.point, c.normal, c.normal.dot(*l - c.point))))
+                        .collect();
                     let d_min = hits.iter().map(|h| h.3).fold(f64::INFINITY, f64::min);
                     for (i, q, n, d) in hits {
                         let w = (-((d - d_min) / settings.contact_falloff_m).powi(2)).exp();
@@ -622,7 +634,14 @@ pub fn fit_plan(
     };
     let initial = vars_from_params(hand.anatomical_frames(), scene.input.initial_hand);
     let mut x = vec![initial; scene.num_frames()];
-    let stats = minimize(&objective, &mut x, settings.method, &settings.lm, REFERENCE_STAGE1);
+    let stats = minimize(
+        &objective,
+        &mut x,
+        settings.method,
+        &settings.lm,
+        REFERENCE_STAGE1,
+        &mut None,
+    );
     let mut report = StageReport::new();
     report.add(&stats);
     report.seconds = start.elapsed().as_secs_f64();
@@ -653,12 +672,20 @@ pub fn contact_stage(
         Method::LevenbergMarquardt => &settings.smoothing,
         Method::ReferenceAdam => &REFERENCE_SMOOTHING,
     };
+    let mut workspace = None;
     for &smooth in rounds {
         let targets_clock = Instant::now();
         objective.targets = scene.stage2_targets(matched, &x, settings);
         report.target_seconds += targets_clock.elapsed().as_secs_f64();
         objective.smooth = smooth;
-        let stats = minimize(&objective, &mut x, settings.method, &settings.round_lm, REFERENCE_ROUND);
+        let stats = minimize(
+            &objective,
+            &mut x,
+            settings.method,
+            &settings.round_lm,
+            REFERENCE_ROUND,
+            &mut workspace,
+        );
         report.add(&stats);
     }
     report.seconds = clock.elapsed().as_secs_f64();
