@@ -6,7 +6,7 @@ use cams_core::sequence::ManipulationSequence;
 use cams_core::so3;
 use std::borrow::Cow;
 
-use cams_geom::{MeshBvh, QueryScratch};
+use cams_geom::{BuildQuality, MeshBvh, QueryScratch};
 use glam::{DMat3, DVec3};
 
 use crate::nnls::{Columns, nnls};
@@ -465,16 +465,22 @@ pub struct Evaluator<'a> {
 }
 
 impl<'a> Evaluator<'a> {
-    /// Prepares `object`, building a BVH per part.
+    /// Prepares `object`, building a BVH per part ([`BuildQuality::Balanced`]: a scoring
+    /// asks each part a few queries per triangle).
     pub fn new(object: &'a ArticulatedObject) -> Self {
         Self::with_parts(
             object,
-            object.parts.iter().map(|p| Cow::Owned(MeshBvh::new(&p.mesh))).collect(),
+            object
+                .parts
+                .iter()
+                .map(|p| Cow::Owned(MeshBvh::with_quality(&p.mesh, BuildQuality::Balanced)))
+                .collect(),
         )
     }
 
     /// Prepares `object` with its parts' BVHs already built (one per part, in order,
-    /// each [`MeshBvh::new`] of that part's mesh), to share them with other work.
+    /// each built from that part's mesh, at any [`BuildQuality`]), to share them with
+    /// other work.
     ///
     /// # Panics
     /// If there is not one BVH per part.

@@ -12,7 +12,7 @@ use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
 use obvhs::triangle::Triangle;
 
-use crate::{Dipole, MeshBvh, Node4, OrientedNode, Pack, Shell, ShellKind, Slot, SlotNormals, refs};
+use crate::{BuildQuality, Dipole, MeshBvh, Node4, OrientedNode, Pack, Shell, ShellKind, Slot, SlotNormals, refs};
 
 /// A triangle counts as degenerate (and is ignored) when twice its area is at most this
 /// times its longest edge squared: repeated or collinear vertices, or a needle thinner
@@ -93,6 +93,7 @@ impl Obb {
 
 /// Everything gathered while building, before it is frozen into a [`MeshBvh`].
 struct Builder {
+    quality: BuildQuality,
     origin: DVec3,
     nodes: Vec<Node4>,
     node_boxes: Vec<[DBox; 4]>,
@@ -109,7 +110,7 @@ struct Tri {
     normals: SlotNormals,
 }
 
-pub(crate) fn build(mesh: &TriMesh) -> MeshBvh {
+pub(crate) fn build(mesh: &TriMesh, quality: BuildQuality) -> MeshBvh {
     let weld = welded_ids(mesh);
     let (tris, ignored) = screen(mesh, &weld);
     let (lo, hi) = tris.iter().fold(
@@ -128,6 +129,7 @@ pub(crate) fn build(mesh: &TriMesh) -> MeshBvh {
     // room for the usual fill without regrowing.
     let slots = 2 * tris.len();
     let mut b = Builder {
+        quality,
         origin,
         nodes: Vec::new(),
         node_boxes: Vec::new(),
@@ -395,13 +397,17 @@ fn shells_of(mesh: &TriMesh, weld: &[u32], tris: &[Tri]) -> (Vec<Vec<u32>>, Vec<
     (components, kinds)
 }
 
-/// Parameters for obvhs: its medium preset, one primitive per BVH2 leaf (the 4-wide
+/// Parameters for obvhs: the quality's preset, one primitive per BVH2 leaf (the 4-wide
 /// conversion forms the leaves), no spatial splits (they duplicate triangles).
-fn params() -> BvhBuildParams {
+fn params(quality: BuildQuality) -> BvhBuildParams {
+    let preset = match quality {
+        BuildQuality::Best => BvhBuildParams::very_slow_build(),
+        BuildQuality::Balanced => BvhBuildParams::medium_build(),
+    };
     BvhBuildParams {
         pre_split: false,
         max_prims_per_leaf: 1,
-        ..BvhBuildParams::medium_build()
+        ..preset
     }
 }
 
@@ -419,7 +425,7 @@ impl Builder {
                 .collect();
             Some(obvhs::bvh2::builder::build_bvh2_from_tris(
                 &f32_tris,
-                params(),
+                params(self.quality),
                 &mut Duration::default(),
             ))
         } else {
@@ -474,7 +480,7 @@ impl Builder {
                 )
             })
             .collect();
-        let bvh = obvhs::bvh2::builder::build_bvh2(&aabbs, params(), &mut Duration::default());
+        let bvh = obvhs::bvh2::builder::build_bvh2(&aabbs, params(self.quality), &mut Duration::default());
         let mut make_leaf = |_: &mut Builder, prims: &[u32]| -> (u32, DBox) {
             let s = &shells[prims[0] as usize];
             (refs::SHELL | prims[0], DBox { lo: s.lo, hi: s.hi })

@@ -158,12 +158,30 @@ pub struct MeshSummary {
     pub open_triangles: usize,
 }
 
+/// How much a BVH build invests in the tree's quality (its query speed).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum BuildQuality {
+    /// The tree that answers fastest (obvhs' very slow preset: many reinsertion passes),
+    /// for meshes queried millions of times.
+    #[default]
+    Best,
+    /// A tree built in about 40 % of the time whose single queries take 8-11 % longer
+    /// (obvhs' medium preset): for meshes queried a few times per triangle, as a
+    /// synthesis or a scoring does with each part.
+    Balanced,
+}
+
 impl MeshBvh {
-    /// Builds the BVH (never panics; degenerate and invalid triangles are ignored).
-    /// About 4.5 us per triangle (45 ms for 10k triangles on one core): build once per
-    /// part mesh and keep it.
+    /// Builds the BVH at [`BuildQuality::Best`] (never panics; degenerate and invalid
+    /// triangles are ignored): build once per part mesh and keep it.
     pub fn new(mesh: &TriMesh) -> Self {
-        build::build(mesh)
+        Self::with_quality(mesh, BuildQuality::Best)
+    }
+
+    /// Builds the BVH at the given quality; every quality answers every query the same
+    /// (up to which of equally near triangles is named).
+    pub fn with_quality(mesh: &TriMesh, quality: BuildQuality) -> Self {
+        build::build(mesh, quality)
     }
 
     /// What the mesh is made of.

@@ -6,7 +6,7 @@ mod common;
 
 use cams_core::mesh::TriMesh;
 use cams_core::object::Category;
-use cams_geom::{MeshBvh, QueryScratch};
+use cams_geom::{BuildQuality, MeshBvh, QueryScratch};
 use common::*;
 use glam::DVec3;
 
@@ -85,8 +85,9 @@ fn every_category_part_matches_brute_force() {
 }
 
 fn check_mesh(mesh: &TriMesh, what: &str, seed: u64) {
-    let bvh = MeshBvh::new(mesh);
-    let summary = bvh.summary();
+    // Every build quality answers alike.
+    let bvhs = [BuildQuality::Best, BuildQuality::Balanced].map(|q| (q, MeshBvh::with_quality(mesh, q)));
+    let summary = bvhs[0].1.summary();
     assert_eq!(
         summary.open_triangles, 0,
         "{what}: generated shells are closed: {summary:?}"
@@ -99,45 +100,47 @@ fn check_mesh(mesh: &TriMesh, what: &str, seed: u64) {
     let mut inside_seen = 0;
     for (p, kind) in query_points(mesh, &mut rng) {
         let b = brute(mesh, &shells, p);
-        let c = bvh.closest_point(p).unwrap();
-        let at = format!("{what}: {kind} {p:?}");
-        assert!(
-            (c.distance - b.distance).abs() <= tol,
-            "{at}: {} vs {}",
-            c.distance,
-            b.distance
-        );
-        // The reported point is on the reported triangle, where the barycentrics say.
-        let [ta, tb, tc] = tri(mesh, c.triangle as usize);
-        let [u, v, w] = c.barycentric;
-        assert!(
-            (u + v + w - 1.0).abs() < 1e-12 && u >= -1e-12 && v >= -1e-12 && w >= -1e-12,
-            "{at}"
-        );
-        assert!((u * ta + v * tb + w * tc).distance(c.point) < 1e-12, "{at}");
-        assert!((p.distance(c.point) - c.distance).abs() < 1e-12, "{at}");
-        assert!((c.normal.length() - 1.0).abs() < 1e-9, "{at}");
+        for (quality, bvh) in &bvhs {
+            let c = bvh.closest_point(p).unwrap();
+            let at = format!("{what} ({quality:?}): {kind} {p:?}");
+            assert!(
+                (c.distance - b.distance).abs() <= tol,
+                "{at}: {} vs {}",
+                c.distance,
+                b.distance
+            );
+            // The reported point is on the reported triangle, where the barycentrics say.
+            let [ta, tb, tc] = tri(mesh, c.triangle as usize);
+            let [u, v, w] = c.barycentric;
+            assert!(
+                (u + v + w - 1.0).abs() < 1e-12 && u >= -1e-12 && v >= -1e-12 && w >= -1e-12,
+                "{at}"
+            );
+            assert!((u * ta + v * tb + w * tc).distance(c.point) < 1e-12, "{at}");
+            assert!((p.distance(c.point) - c.distance).abs() < 1e-12, "{at}");
+            assert!((c.normal.length() - 1.0).abs() < 1e-9, "{at}");
 
-        let inside = b.winding >= 0.5;
-        let sd = bvh.signed_distance(p);
-        if b.distance > 1e-7 {
-            assert_eq!(bvh.contains_point(p), inside, "{at}: winding {}", b.winding);
-            assert_eq!(sd < 0.0, inside, "{at}: {sd}");
-            assert!((bvh.winding_number(p) - b.winding).abs() < 1e-6, "{at}: {}", b.winding);
+            let inside = b.winding >= 0.5;
+            let sd = bvh.signed_distance(p);
+            if b.distance > 1e-7 {
+                assert_eq!(bvh.contains_point(p), inside, "{at}: winding {}", b.winding);
+                assert_eq!(sd < 0.0, inside, "{at}: {sd}");
+                assert!((bvh.winding_number(p) - b.winding).abs() < 1e-6, "{at}: {}", b.winding);
+            }
+            if sd < 0.0 && inside {
+                inside_seen += usize::from(*quality == BuildQuality::Best);
+                let depth = b.depth.unwrap_or(b.distance);
+                assert!((-sd - depth).abs() <= tol, "{at}: {sd} vs depth {depth}");
+            } else if sd >= 0.0 {
+                assert!((sd - b.distance).abs() <= tol, "{at}: {sd} vs {}", b.distance);
+            }
+            // The early-out radius: a hit within it is the same hit, none beyond it.
+            let r = 0.5 * b.distance;
+            if b.distance > 1e-9 {
+                assert!(bvh.closest_point_within(p, r).is_none(), "{at}");
+            }
+            assert_eq!(bvh.closest_point_within(p, 2.0 * b.distance + 1e-9), Some(c), "{at}");
         }
-        if sd < 0.0 && inside {
-            inside_seen += 1;
-            let depth = b.depth.unwrap_or(b.distance);
-            assert!((-sd - depth).abs() <= tol, "{at}: {sd} vs depth {depth}");
-        } else if sd >= 0.0 {
-            assert!((sd - b.distance).abs() <= tol, "{at}: {sd} vs {}", b.distance);
-        }
-        // The early-out radius: a hit within it is the same hit, none beyond it.
-        let r = 0.5 * b.distance;
-        if b.distance > 1e-9 {
-            assert!(bvh.closest_point_within(p, r).is_none(), "{at}");
-        }
-        assert_eq!(bvh.closest_point_within(p, 2.0 * b.distance + 1e-9), Some(c), "{at}");
     }
     assert!(inside_seen >= 20, "{what}: only {inside_seen} inside points");
 }

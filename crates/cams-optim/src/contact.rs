@@ -5,7 +5,7 @@ use cams_core::hand::{Finger, Hand, HandParams, HandPart, NUM_KEYPOINTS};
 use cams_core::mesh::TriMesh;
 use cams_core::object::{ArticulatedObject, Npcs, ObjectState, Rigid, stage_of_frame};
 use cams_core::plan::{CamsPlan, ContactTarget, FingerEmbedding, FingerState, StagePlan};
-use cams_geom::{MeshBvh, closest_point_on_triangle};
+use cams_geom::{BuildQuality, MeshBvh, closest_point_on_triangle};
 use glam::DVec3;
 use rustc_hash::FxHashMap;
 
@@ -84,7 +84,7 @@ impl PartSurface {
             n.dedup();
         }
         Self {
-            bvh: MeshBvh::new(mesh),
+            bvh: MeshBvh::with_quality(mesh, BuildQuality::Balanced),
             npcs: Npcs::of_mesh(mesh),
             bounds: mesh.bounds(),
             mesh: mesh.clone(),
@@ -153,7 +153,7 @@ impl ContactPatch {
             }
         }
         patch.sort_unstable();
-        let bvh = MeshBvh::new(&surface.mesh.submesh(&patch));
+        let bvh = MeshBvh::with_quality(&surface.mesh.submesh(&patch), BuildQuality::Balanced);
         let nearest = bvh.closest_point(point)?;
         Some(ContactPatch {
             point: nearest.point,
