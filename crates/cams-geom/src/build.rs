@@ -431,7 +431,18 @@ impl Builder {
         } else {
             None
         };
-        let bound = |prims: &[u32]| oriented_box(origin, prims.iter().map(|&p| &tris[members[p as usize] as usize]));
+        // One vertex buffer for every node's box.
+        let verts = std::cell::RefCell::new(Vec::new());
+        let bound = |prims: &[u32]| {
+            let mut verts = verts.borrow_mut();
+            verts.clear();
+            verts.extend(
+                prims
+                    .iter()
+                    .flat_map(|&p| tris[members[p as usize] as usize].v.map(|v| v - origin)),
+            );
+            oriented_box(&verts)
+        };
         let mut make_leaf = |b: &mut Builder, prims: &[u32]| -> (u32, DBox) {
             let first = b.packs.len() as u32;
             let mut bx = DBox::EMPTY;
@@ -759,18 +770,17 @@ fn pack(origin: DVec3, lanes: [Option<&Tri>; 4]) -> Pack {
 /// The box of triangles for the nearest-point traversal, local frame: the oriented box
 /// (one axis along their summed area normal, the others along the principal direction
 /// of their vertices in that plane; much thinner than the axis-aligned box where the
-/// surface is tilted), or the axis-aligned box where that is smaller.
-fn oriented_box<'a>(origin: DVec3, tris: impl Iterator<Item = &'a Tri> + Clone) -> Obb {
-    // Three passes over the triangles instead of a gathered copy of their vertices (a
-    // node's box is asked for every level above its triangles).
-    let verts = || tris.clone().flat_map(|t| t.v.map(|v| v - origin));
-    let area_normal: DVec3 = tris.clone().map(|t| (t.v[1] - t.v[0]).cross(t.v[2] - t.v[0])).sum();
-    let aligned = Obb::along(Obb::EMPTY.axes, verts());
+/// surface is tilted), or the axis-aligned box where that is smaller. `verts` holds the
+/// triangles' corners, three per triangle.
+fn oriented_box(verts: &[DVec3]) -> Obb {
+    // The summed area normal: the triangles' cross products, three vertices each.
+    let area_normal: DVec3 = verts.chunks_exact(3).map(|t| (t[1] - t[0]).cross(t[2] - t[0])).sum();
+    let aligned = Obb::along(Obb::EMPTY.axes, verts.iter().copied());
     let n = area_normal.try_normalize().unwrap_or(DVec3::Z);
     let (u0, v0) = n.any_orthonormal_pair();
-    let mean = verts().sum::<DVec3>() / verts().count() as f64;
+    let mean = verts.iter().sum::<DVec3>() / verts.len() as f64;
     let (mut cuu, mut cuv, mut cvv) = (0.0, 0.0, 0.0);
-    for v in verts() {
+    for &v in verts {
         let (a, b) = ((v - mean).dot(u0), (v - mean).dot(v0));
         cuu += a * a;
         cuv += a * b;
@@ -779,7 +789,10 @@ fn oriented_box<'a>(origin: DVec3, tris: impl Iterator<Item = &'a Tri> + Clone) 
     let angle = 0.5 * (2.0 * cuv).atan2(cuu - cvv);
     let u = angle.cos() * u0 + angle.sin() * v0;
     // The axes as stored (f32); the intervals are exact projections on them.
-    let oriented = Obb::along([n, u, n.cross(u)].map(|a| a.as_vec3().as_dvec3()), verts());
+    let oriented = Obb::along(
+        [n, u, n.cross(u)].map(|a| a.as_vec3().as_dvec3()),
+        verts.iter().copied(),
+    );
     if oriented.half_area() < aligned.half_area() {
         oriented
     } else {
