@@ -36,19 +36,24 @@ pub struct SynthSettings {
     /// Stage 2's weights.
     pub stage2: Stage2Weights,
     /// Stage 2's rounds with Levenberg-Marquardt: the smoothing multiplier of each (targets
-    /// are recomputed per round). Rising smoothing (1, 10, 500) irons out what the early
-    /// rounds add, but on its own it also lets a grip go slack where the plan is off by a
-    /// few millimetres (a kettle's handle: held-out Mov 0.92); a last light round (10)
-    /// re-seats the fingers on their patches from the smooth motion (Mov 0.97), at a
-    /// quarter more stage-2 time. The reference's six rounds (1, 1, 10, 10, 500, 500) give
-    /// no better metrics at half again the time; [`Method::ReferenceAdam`] always runs them.
+    /// are recomputed per round). A light round (1) seats the fingers and a heavy one
+    /// (500) irons out what it added, but on its own that lets a grip go slack where the
+    /// plan is off by a few millimetres (a kettle's handle: held-out Mov 0.92); a last
+    /// light round (10) re-seats the fingers on their patches from the smooth motion.
+    /// These three rounds of three steps (see `round_lm`) keep every held-out mean of the
+    /// earlier four rounds of four steps (1, 10, 500, 10) within 0.03 points of Pen % and
+    /// 0.006 of Mov and Art, at 40 % less stage-2 time; the reference's six rounds (1, 1,
+    /// 10, 10, 500, 500) give no better metrics at twice the time. [`Method::ReferenceAdam`]
+    /// always runs those six.
     pub smoothing: Vec<f64>,
     /// Run stage 2 at all (`false`: the plan's fit only, "without contact optimization").
     pub contact_stage: bool,
     /// Levenberg-Marquardt settings of stage 1.
     pub lm: LmSettings,
     /// Levenberg-Marquardt settings of each stage-2 round: a few steps suffice, since the
-    /// next round recomputes the targets anyway (an ICP).
+    /// next round recomputes the targets anyway (an ICP). They start more damped than
+    /// stage 1 (1e-2): new targets make the first full Gauss-Newton step overshoot, and a
+    /// rejected step costs a whole evaluation.
     pub round_lm: LmSettings,
     /// The contact patch's normal cone, radians (45 degrees).
     pub patch_angle: f64,
@@ -66,13 +71,13 @@ impl Default for SynthSettings {
             method: Method::LevenbergMarquardt,
             stage1: Stage1Weights::default(),
             stage2: Stage2Weights::default(),
-            smoothing: vec![1.0, 10.0, 500.0, 10.0],
+            smoothing: vec![1.0, 500.0, 10.0],
             contact_stage: true,
             lm: LmSettings::default(),
             round_lm: LmSettings {
-                max_iterations: 4,
+                max_iterations: 3,
                 relative_tolerance: 1e-2,
-                ..LmSettings::default()
+                initial_damping: 1e-2,
             },
             patch_angle: 45f64.to_radians(),
             contact_falloff_m: 0.002,

@@ -451,6 +451,11 @@ fn solve_grasp(
 fn demonstration_settings() -> SynthSettings {
     SynthSettings {
         smoothing: vec![1.0, 10.0, 500.0],
+        round_lm: LmSettings {
+            max_iterations: 4,
+            relative_tolerance: 1e-2,
+            initial_damping: 1e-3,
+        },
         ..SynthSettings::default()
     }
 }
