@@ -160,6 +160,81 @@ mod tests {
         assert_eq!(idx, (0..1000).collect::<Vec<u64>>());
     }
 
+    /// A closed, outward box of `n x n` quads per face (so that rays meet many edges).
+    fn tiled_box(lo: DVec3, hi: DVec3, n: usize) -> cams_core::mesh::TriMesh {
+        let mut mesh = cams_core::mesh::TriMesh::default();
+        for axis in 0..3 {
+            for side in [0.0, 1.0] {
+                let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+                let base = mesh.vertices.len() as u32;
+                for i in 0..=n {
+                    for j in 0..=n {
+                        let mut t = DVec3::ZERO;
+                        t[axis] = side;
+                        t[u] = i as f64 / n as f64;
+                        t[v] = j as f64 / n as f64;
+                        mesh.vertices.push(lo + t * (hi - lo));
+                    }
+                }
+                let at = |i: usize, j: usize| base + (i * (n + 1) + j) as u32;
+                for i in 0..n {
+                    for j in 0..n {
+                        let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+                        // u x v points along +axis: keep that order on the far side.
+                        if side == 1.0 {
+                            mesh.triangles.push([a, b, c]);
+                            mesh.triangles.push([a, c, d]);
+                        } else {
+                            mesh.triangles.push([a, c, b]);
+                            mesh.triangles.push([a, d, c]);
+                        }
+                    }
+                }
+            }
+        }
+        mesh
+    }
+
+    #[test]
+    fn one_ray_counts_the_winding_number_of_closed_shells() {
+        // Two overlapping solid boxes and, inside the first, a cavity (an inward box).
+        let mut mesh = tiled_box(DVec3::ZERO, DVec3::ONE, 6);
+        let second = tiled_box(DVec3::splat(0.5), DVec3::splat(1.5), 5);
+        let mut cavity = tiled_box(DVec3::splat(0.1), DVec3::splat(0.3), 3);
+        for t in &mut cavity.triangles {
+            t.swap(1, 2);
+        }
+        for extra in [second, cavity] {
+            let base = mesh.vertices.len() as u32;
+            mesh.vertices.extend(extra.vertices);
+            mesh.triangles
+                .extend(extra.triangles.iter().map(|t| t.map(|k| k + base)));
+        }
+        let bvh = MeshBvh::new(&mesh);
+        assert_eq!(bvh.summary().cavity_shells, 1);
+        let mut decided = 0;
+        for i in 0..2000 {
+            let x = |k: f64| ((i as f64 * k).fract() * 2.2) - 0.35;
+            let p = DVec3::new(x(0.618_033_988_7), x(0.414_213_562_3), x(0.732_050_807_5));
+            let exact = bvh.winding_number(p).round() as i32;
+            if let Some(w) = bvh.with_stack(|s| bvh.ray_winding(p, s)) {
+                assert_eq!(w, exact, "{p:?}");
+                decided += 1;
+            }
+            assert_eq!(bvh.contains_point(p), exact >= 1, "{p:?}");
+        }
+        // The grid's edges are rarely met: nearly every point is decided by its ray.
+        assert!(decided > 1900, "only {decided} of 2000 decided");
+        // A ray through a vertex of the grid (the second box's far face, the nearest way
+        // out) is left to the nearest triangle.
+        let vertex = DVec3::new(1.5, 0.9, 1.1);
+        let dir = DVec3::new(1.0, 0.0931, 0.0577);
+        let p = vertex - 0.05 * dir;
+        assert_eq!(bvh.winding_ray(p), dir);
+        assert_eq!(bvh.with_stack(|s| bvh.ray_winding(p, s)), None);
+        assert!(bvh.contains_point(p));
+    }
+
     #[test]
     fn spread_interleaves() {
         assert_eq!(spread(0b11), 0b1001);

@@ -132,6 +132,49 @@ pub(crate) fn ray_triangle(
     Some((t, [1.0 - u - v, u, v]))
 }
 
+/// Relative slack of [`ray_crossing`]'s decisions: barycentrics (and distances along the
+/// ray, relative to the triangle's size) this close to a boundary are left undecided.
+const CROSSING_SLACK: f64 = 1e-7;
+
+/// Whether the ray from `origin` along `dir` crosses triangle `abc` inside it: `Some(1)`
+/// leaving through it (along its counter-clockwise normal), `Some(-1)` entering,
+/// `Some(0)` missing it, and `None` when that is too close to call: the crossing near an
+/// edge or a vertex, the ray nearly in the triangle's plane, or starting on it.
+pub(crate) fn ray_crossing(origin: DVec3, dir: DVec3, a: DVec3, b: DVec3, c: DVec3) -> Option<i8> {
+    let e1 = b - a;
+    let e2 = c - a;
+    let pv = dir.cross(e2);
+    let det = e1.dot(pv);
+    let size = e1.length() + e2.length();
+    // (NaN fails the comparison too.)
+    if !(det.abs() > CROSSING_SLACK * e1.length() * e2.length() * dir.length()) {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let tv = origin - a;
+    let u = tv.dot(pv) * inv;
+    let qv = tv.cross(e1);
+    let v = dir.dot(qv) * inv;
+    let lowest = u.min(v).min(1.0 - u - v);
+    if lowest < -CROSSING_SLACK {
+        return Some(0);
+    }
+    if !(lowest > CROSSING_SLACK) {
+        return None;
+    }
+    // The crossing's distance along the ray, in units of |dir|.
+    let t = e2.dot(qv) * inv;
+    let t_slack = CROSSING_SLACK * size / dir.length();
+    if t < -t_slack {
+        return Some(0);
+    }
+    if !(t > t_slack) {
+        return None;
+    }
+    // dir . (e1 x e2) = -det: leaving along the normal when det < 0.
+    Some(if det < 0.0 { 1 } else { -1 })
+}
+
 /// The signed solid angle of triangle `abc` seen from `p`, over 4 pi (Van Oosterom and
 /// Strackee): positive when `p` is on the side the counter-clockwise normal points away
 /// from, so a closed outward shell sums to 1 inside and 0 outside.
@@ -179,6 +222,25 @@ mod tests {
         assert!(ray_triangle(-o, DVec3::Z, 10.0, a, b, c).is_none());
         assert!(ray_triangle(o, DVec3::Z, 10.0, a, b, c).is_none());
         assert!(ray_triangle(o, -DVec3::Z, 0.5, a, b, c).is_none());
+    }
+
+    #[test]
+    fn ray_crossings_are_signed_and_undecided_at_edges() {
+        let (a, b, c) = (DVec3::ZERO, DVec3::X, DVec3::Y);
+        // The counter-clockwise normal is +z: leaving along it is +1.
+        let o = DVec3::new(0.2, 0.3, -1.0);
+        assert_eq!(ray_crossing(o, DVec3::Z, a, b, c), Some(1));
+        assert_eq!(ray_crossing(-o, -DVec3::Z, a, b, c), Some(0));
+        assert_eq!(ray_crossing(o.with_z(1.0), -DVec3::Z, a, b, c), Some(-1));
+        // Behind the origin, or beside the triangle: no crossing.
+        assert_eq!(ray_crossing(o, -DVec3::Z, a, b, c), Some(0));
+        assert_eq!(ray_crossing(DVec3::new(0.8, 0.8, -1.0), DVec3::Z, a, b, c), Some(0));
+        // Through an edge, a vertex, from the plane, or along it: undecided.
+        assert_eq!(ray_crossing(DVec3::new(0.5, 0.0, -1.0), DVec3::Z, a, b, c), None);
+        assert_eq!(ray_crossing(DVec3::new(0.5, 0.5, -1.0), DVec3::Z, a, b, c), None);
+        assert_eq!(ray_crossing(DVec3::new(0.0, 0.0, -1.0), DVec3::Z, a, b, c), None);
+        assert_eq!(ray_crossing(DVec3::new(0.2, 0.3, 0.0), DVec3::Z, a, b, c), None);
+        assert_eq!(ray_crossing(DVec3::new(-1.0, 0.3, 0.0), DVec3::X, a, b, c), None);
     }
 
     #[test]

@@ -3,7 +3,7 @@
 
 use glam::{DVec3, Vec4};
 
-use crate::exact::{Feature, TriPoint, closest_on_triangle, ray_triangle, winding_of_triangle};
+use crate::exact::{Feature, TriPoint, closest_on_triangle, ray_crossing, ray_triangle, winding_of_triangle};
 use crate::{ClosestPoint, MeshBvh, Node4, OrientedNode, Pack, RayHit, ShellKind, refs};
 
 /// The f32 error margin is this many units of 2^-24 times (mesh radius + distance of the
@@ -16,6 +16,9 @@ const INLINE_STACK: usize = 256;
 const CANDIDATES: usize = 16;
 /// Far-field test of the hierarchical winding number: `|p - centre| > BETA * radius`.
 const BETA: f64 = 3.0;
+/// How far the rays that count winding numbers lean off their axis (per other axis), so
+/// that they rarely run along a mesh's axis-aligned edges or faces.
+const WINDING_RAY_TILT: [f64; 2] = [0.0931, 0.0577];
 
 /// A traversal stack entry: a lower bound (squared distance, or ray entry) and a reference.
 #[derive(Clone, Copy, Debug, Default)]
@@ -175,6 +178,47 @@ fn sort_far_first(items: &mut [Entry]) {
             items.swap(j - 1, j);
             j -= 1;
         }
+    }
+}
+
+/// A ray's slab test against 4-wide nodes, in the BVH's f32 local frame with its error
+/// margin: per child, the ray parameters where it enters and leaves the box.
+struct RaySlabs {
+    /// Per axis: (entry offset, exit offset, 1 / direction, whether entry uses the min).
+    axes: [(Vec4, Vec4, Vec4, bool); 3],
+}
+
+impl RaySlabs {
+    fn new(bvh: &MeshBvh, o: DVec3, d: DVec3) -> Self {
+        let q = o - bvh.origin;
+        let e = bvh.margin(q) as f32;
+        let qf = q.as_vec3();
+        // Tiny components instead of zeros keep the slab arithmetic free of 0 * inf.
+        let df = d
+            .as_vec3()
+            .to_array()
+            .map(|c| if c.abs() < 1e-30 { 1e-30f32.copysign(c) } else { c });
+        let inv = df.map(|c| 1.0 / c);
+        let axes = [0, 1, 2].map(|a| {
+            let (lo_o, hi_o) = (Vec4::splat(qf[a] + e), Vec4::splat(qf[a] - e));
+            (lo_o, hi_o, Vec4::splat(inv[a]), inv[a] >= 0.0)
+        });
+        Self { axes }
+    }
+
+    /// Entry and exit parameters of the ray for the four children's boxes.
+    #[inline(always)]
+    fn test(&self, n: &Node4) -> (Vec4, Vec4) {
+        let mut near = Vec4::ZERO;
+        let mut far = Vec4::INFINITY;
+        for (a, (lo_o, hi_o, inv, forward)) in self.axes.iter().enumerate() {
+            let t_lo = (n.lo[a] - *lo_o) * *inv;
+            let t_hi = (n.hi[a] - *hi_o) * *inv;
+            let (en, ex) = if *forward { (t_lo, t_hi) } else { (t_hi, t_lo) };
+            near = near.max(en);
+            far = far.min(ex);
+        }
+        (near, far + far.abs() * 1e-6)
     }
 }
 
@@ -482,6 +526,11 @@ impl MeshBvh {
         if !p.is_finite() || self.root == refs::EMPTY {
             return false;
         }
+        // Closed shells: one ray's crossings, unless it passes too near an edge (the
+        // nearest triangle's side is exact too, but its search widens with the distance).
+        if let Some(w) = self.ray_winding(p, stack) {
+            return w >= 1;
+        }
         let (top, rest) = stack.split_at_mut(self.top_stack);
         if self.single_solid {
             return self
@@ -660,32 +709,7 @@ impl MeshBvh {
         {
             return None;
         }
-        let q = o - self.origin;
-        let e = self.margin(q) as f32;
-        let qf = q.as_vec3();
-        // Tiny components instead of zeros keep the slab arithmetic free of 0 * inf.
-        let df = d
-            .as_vec3()
-            .to_array()
-            .map(|c| if c.abs() < 1e-30 { 1e-30f32.copysign(c) } else { c });
-        let inv = df.map(|c| 1.0 / c);
-        // Per axis: (entry offset, exit offset, whether entry uses the box's min).
-        let axes: [(Vec4, Vec4, Vec4, bool); 3] = [0, 1, 2].map(|a| {
-            let (lo_o, hi_o) = (Vec4::splat(qf[a] + e), Vec4::splat(qf[a] - e));
-            (lo_o, hi_o, Vec4::splat(inv[a]), inv[a] >= 0.0)
-        });
-        let slab = |n: &Node4| -> (Vec4, Vec4) {
-            let mut near = Vec4::ZERO;
-            let mut far = Vec4::INFINITY;
-            for (a, (lo_o, hi_o, inv, forward)) in axes.iter().enumerate() {
-                let t_lo = (n.lo[a] - *lo_o) * *inv;
-                let t_hi = (n.hi[a] - *hi_o) * *inv;
-                let (en, ex) = if *forward { (t_lo, t_hi) } else { (t_hi, t_lo) };
-                near = near.max(en);
-                far = far.min(ex);
-            }
-            (near, far + far.abs() * 1e-6)
-        };
+        let slabs = RaySlabs::new(self, o, d);
         let mut best: Option<(usize, f64, [f64; 3])> = None;
         let mut t_best = max_t;
         let limit = |t: f64| ((t * (1.0 + 1e-6)) as f32 + 1e-30).min(f32::MAX);
@@ -695,7 +719,7 @@ impl MeshBvh {
         'walk: loop {
             if refs::is_node(cur) {
                 let n = &self.nodes[cur as usize];
-                let (near, far) = slab(n);
+                let (near, far) = slabs.test(n);
                 let mask = (near.cmple(far) & near.cmple(Vec4::splat(t_lim))).bitmask();
                 if mask != 0 {
                     let mut items = [Entry::default(); 4];
@@ -747,5 +771,76 @@ impl MeshBvh {
                 normal: self.normals[slot].face,
             }
         })
+    }
+
+    /// The ray [`ray_winding`](Self::ray_winding) casts from `p`: out through the nearest
+    /// face of the mesh's box (the shortest way past every triangle), leaning off the axis.
+    pub(crate) fn winding_ray(&self, p: DVec3) -> DVec3 {
+        let exits = [self.hi - p, p - self.lo];
+        let (mut best, mut dir) = (f64::INFINITY, DVec3::X);
+        for (side, exit) in exits.iter().enumerate() {
+            for axis in 0..3 {
+                if exit[axis] < best {
+                    best = exit[axis];
+                    let mut d = DVec3::ZERO;
+                    d[axis] = if side == 0 { 1.0 } else { -1.0 };
+                    d[(axis + 1) % 3] = WINDING_RAY_TILT[0];
+                    d[(axis + 2) % 3] = WINDING_RAY_TILT[1];
+                    dir = d;
+                }
+            }
+        }
+        dir
+    }
+
+    /// The winding number of `p` counted along one ray: its crossings of the closed
+    /// shells' triangles, exits minus entries (outward normals), which is what
+    /// [`winding_impl`](Self::winding_impl) sums from solid angles. `None` where one ray
+    /// cannot be trusted: an open group, or a crossing [`ray_crossing`] leaves undecided.
+    pub(crate) fn ray_winding(&self, p: DVec3, stack: &mut [Entry]) -> Option<i32> {
+        if self.open.is_some() || self.root == refs::EMPTY || !p.is_finite() {
+            return None;
+        }
+        let dir = self.winding_ray(p);
+        let slabs = RaySlabs::new(self, p, dir);
+        let mut winding = 0i32;
+        let mut sp = 0usize;
+        let mut cur = self.root;
+        loop {
+            if refs::is_node(cur) {
+                let n = &self.nodes[cur as usize];
+                let (near, far) = slabs.test(n);
+                let mut mask = (near.cmple(far) & far.cmpge(Vec4::ZERO)).bitmask();
+                if mask != 0 {
+                    // Every child the ray meets ahead of `p`, in any order: all crossings count.
+                    let last = 31 - mask.leading_zeros();
+                    mask &= !(1 << last);
+                    while mask != 0 {
+                        let i = mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        stack[sp] = Entry {
+                            bound: 0.0,
+                            r: n.child[i],
+                        };
+                        sp += 1;
+                    }
+                    cur = n.child[last as usize];
+                    continue;
+                }
+            } else if cur & refs::PACK != 0 {
+                let (first, count) = refs::leaf_parts(cur);
+                for s in &self.slots[4 * first..4 * first + count] {
+                    winding += i32::from(ray_crossing(p, dir, s.v[0], s.v[1], s.v[2])?);
+                }
+            } else {
+                cur = self.shells[(cur & refs::INDEX) as usize].root;
+                continue;
+            }
+            if sp == 0 {
+                return Some(winding);
+            }
+            sp -= 1;
+            cur = stack[sp].r;
+        }
     }
 }

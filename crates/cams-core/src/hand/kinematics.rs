@@ -201,24 +201,7 @@ impl PosedHand<'_> {
     /// both, for solvers that need the two together.
     pub fn vertex_and_jacobian(&self, i: usize, out: &mut PointJacobian) -> DVec3 {
         out.fill(DVec3::ZERO);
-        let x = self.corrected_rest_vertex(i);
-        let skin = self.hand.model.skin().vertex(i);
-        // For each joint k above a weighted bone j, rotating k moves j's share of the
-        // vertex about k's centre: d v = omega_k d theta_k x sum_j w_j (v_j - p_k).
-        let mut lever = [DVec3::ZERO; NUM_JOINTS];
-        let mut weight_sum = 0.0;
-        let mut position = DVec3::ZERO;
-        for (j, w) in skin {
-            let j = *j as usize;
-            let posed = self.world_from_rest(j, x);
-            weight_sum += w;
-            position += posed * *w;
-            let mut k = Some(j);
-            while let Some(kk) = k {
-                lever[kk] += (posed - self.joints[kk]) * *w;
-                k = PARENTS[kk];
-            }
-        }
+        let (position, weight_sum, lever) = self.skinned_levers(i);
         for k in 0..NUM_JOINTS {
             if lever[k] != DVec3::ZERO {
                 for c in 0..3 {
@@ -229,23 +212,16 @@ impl PosedHand<'_> {
         for c in 0..3 {
             out[NUM_POSE + c][c] = weight_sum;
         }
-        self.add_corrective_jacobian(i, skin, out);
+        self.add_corrective_jacobian(i, self.hand.model.skin().vertex(i), out);
         position
     }
 
-    /// Vertex `i`'s world position and (into `out`) its derivative with respect to the
-    /// anatomical parameters, only the columns that move it: what
-    /// [`AnatomicalFrames::chain_jacobian`] of [`Self::vertex_and_jacobian`] gives, without
-    /// the 51 MANO columns in between. A model with pose correctives moves every vertex
-    /// with every joint, so there all 26 columns are kept.
-    pub fn vertex_and_anatomical_jacobian(&self, i: usize, out: &mut SparseJacobian) -> DVec3 {
-        if self.features.is_some() {
-            let mut mano = [DVec3::ZERO; NUM_PARAMS];
-            let position = self.vertex_and_jacobian(i, &mut mano);
-            *out = SparseJacobian::from_dense(&self.hand.frames.chain_jacobian(&mano));
-            return position;
-        }
-        let x = self.hand.rest_vertices[i];
+    /// Vertex `i`'s world position, its skin weights' sum and, per joint `k`, the lever
+    /// about which rotating `k` moves it: for each joint above a weighted bone `j`,
+    /// rotating it moves `j`'s share of the vertex about its centre, so
+    /// `d v = omega_k d theta_k x sum_j w_j (v_j - p_k)`.
+    fn skinned_levers(&self, i: usize) -> (DVec3, f64, [DVec3; NUM_JOINTS]) {
+        let x = self.corrected_rest_vertex(i);
         let mut lever = [DVec3::ZERO; NUM_JOINTS];
         let mut weight_sum = 0.0;
         let mut position = DVec3::ZERO;
@@ -260,6 +236,22 @@ impl PosedHand<'_> {
                 k = PARENTS[kk];
             }
         }
+        (position, weight_sum, lever)
+    }
+
+    /// Vertex `i`'s world position and (into `out`) its derivative with respect to the
+    /// anatomical parameters, only the columns that move it: what
+    /// [`AnatomicalFrames::chain_jacobian`] of [`Self::vertex_and_jacobian`] gives, without
+    /// the 51 MANO columns in between. A model with pose correctives moves every vertex
+    /// with every joint, so there all 26 columns are kept.
+    pub fn vertex_and_anatomical_jacobian(&self, i: usize, out: &mut SparseJacobian) -> DVec3 {
+        if self.features.is_some() {
+            let mut mano = [DVec3::ZERO; NUM_PARAMS];
+            let position = self.vertex_and_jacobian(i, &mut mano);
+            *out = SparseJacobian::from_dense(&self.hand.frames.chain_jacobian(&mano));
+            return position;
+        }
+        let (position, weight_sum, lever) = self.skinned_levers(i);
         self.anatomical_columns(&lever, weight_sum, out);
         position
     }
