@@ -146,8 +146,7 @@ pub(crate) fn ray_crossing(origin: DVec3, dir: DVec3, a: DVec3, b: DVec3, c: DVe
     let pv = dir.cross(e2);
     let det = e1.dot(pv);
     let size = e1.length() + e2.length();
-    // (NaN fails the comparison too.)
-    if !(det.abs() > CROSSING_SLACK * e1.length() * e2.length() * dir.length()) {
+    if !det.is_finite() || det.abs() <= CROSSING_SLACK * e1.length() * e2.length() * dir.length() {
         return None;
     }
     let inv = 1.0 / det;
@@ -159,7 +158,7 @@ pub(crate) fn ray_crossing(origin: DVec3, dir: DVec3, a: DVec3, b: DVec3, c: DVe
     if lowest < -CROSSING_SLACK {
         return Some(0);
     }
-    if !(lowest > CROSSING_SLACK) {
+    if lowest.is_nan() || lowest <= CROSSING_SLACK {
         return None;
     }
     // The crossing's distance along the ray, in units of |dir|.
@@ -168,7 +167,7 @@ pub(crate) fn ray_crossing(origin: DVec3, dir: DVec3, a: DVec3, b: DVec3, c: DVe
     if t < -t_slack {
         return Some(0);
     }
-    if !(t > t_slack) {
+    if t.is_nan() || t <= t_slack {
         return None;
     }
     // dir . (e1 x e2) = -det: leaving along the normal when det < 0.

@@ -42,9 +42,9 @@ pub struct SynthSettings {
     /// light round (10) re-seats the fingers on their patches from the smooth motion.
     /// These three rounds of three steps (see `round_lm`) keep every held-out mean of the
     /// earlier four rounds of four steps (1, 10, 500, 10) within 0.03 points of Pen % and
-    /// 0.006 of Mov and Art, at 40 % less stage-2 time; the reference's six rounds (1, 1,
-    /// 10, 10, 500, 500) give no better metrics at twice the time. [`Method::ReferenceAdam`]
-    /// always runs those six.
+    /// 0.006 of Mov and Art, at 40 % less stage-2 time (the reference's six rounds, 1, 1,
+    /// 10, 10, 500, 500, had given no better metrics than those four). [`Method::ReferenceAdam`]
+    /// always runs the reference's six.
     pub smoothing: Vec<f64>,
     /// Run stage 2 at all (`false`: the plan's fit only, "without contact optimization").
     pub contact_stage: bool,
