@@ -6,7 +6,7 @@ use cams_core::sequence::ManipulationSequence;
 use cams_core::so3;
 use std::borrow::Cow;
 
-use cams_geom::{BuildQuality, MeshBvh, QueryScratch};
+use cams_geom::{BuildQuality, ClosestPoint, MeshBvh, QueryScratch};
 use glam::{DMat3, DVec3};
 
 use crate::nnls::{Columns, nnls};
@@ -172,18 +172,36 @@ struct Contact {
     normal: DVec3,
 }
 
+/// Reusable buffers of [`frame_contacts`].
+#[derive(Default)]
+struct FrameScratch {
+    queries: QueryScratch,
+    local: Vec<DVec3>,
+    index: Vec<usize>,
+    near: Vec<Option<ClosestPoint>>,
+}
+
 /// Per frame: penetration numbers and contacts.
 fn frame_contacts(
     parts: &[PartModel<'_>],
     poses: &[Rigid],
     hand: &[DVec3],
     config: &EvalConfig,
-    scratch: &mut (QueryScratch, Vec<DVec3>, Vec<f64>, Vec<usize>),
+    scratch: &mut FrameScratch,
 ) -> (FrameReport, Vec<Contact>) {
+    // Per vertex, its deepest signed distance into any part; only depths and distances
+    // under the contact distance matter, so a vertex outside a part and beyond that
+    // distance keeps infinity there (its exact distance would change nothing).
     let mut deepest = vec![f64::INFINITY; hand.len()];
     let mut contacts = Vec::new();
-    let (qs, local, sd, index) = scratch;
-    let margin = DVec3::splat(config.contact_distance_m.max(0.0));
+    let FrameScratch {
+        queries,
+        local,
+        index,
+        near,
+    } = scratch;
+    let contact_m = config.contact_distance_m.max(0.0);
+    let margin = DVec3::splat(contact_m);
     for (k, (part, pose)) in parts.iter().zip(poses).enumerate() {
         let part_from_world = pose.inverse();
         let (lo, hi) = part.bvh.bounds();
@@ -199,11 +217,20 @@ fn frame_contacts(
                 index.push(i);
             }
         }
-        sd.resize(local.len(), 0.0);
-        part.bvh.signed_distances(local, qs, sd);
-        for ((&i, p), d) in index.iter().zip(local.iter()).zip(sd.iter()) {
-            deepest[i] = deepest[i].min(*d);
-            if *d < config.contact_distance_m
+        near.clear();
+        near.resize(local.len(), None);
+        part.bvh.closest_points(local, contact_m, queries, near);
+        for ((&i, p), hit) in index.iter().zip(local.iter()).zip(near.iter()) {
+            // Inside: the signed distance (its depth); outside: the distance when near.
+            let d = if part.bvh.contains_point(*p) {
+                part.bvh.signed_distance(*p)
+            } else if let Some(hit) = hit {
+                hit.distance
+            } else {
+                continue;
+            };
+            deepest[i] = deepest[i].min(d);
+            if d < config.contact_distance_m
                 && let Some(cp) = part.bvh.closest_point(*p)
             {
                 contacts.push(Contact {
@@ -527,7 +554,7 @@ impl<'a> Evaluator<'a> {
                 .flat_map(|(p, pose)| p.mesh.vertices.iter().map(|v| pose.transform_point(*v).y))
                 .fold(f64::INFINITY, f64::min)
         });
-        let mut scratch = (QueryScratch::default(), Vec::new(), Vec::new(), Vec::new());
+        let mut scratch = FrameScratch::default();
         let mut frames = Vec::with_capacity(n);
         let mut all_contacts = Vec::with_capacity(n);
         for f in 0..n {
