@@ -6,7 +6,7 @@ use cams_core::sequence::ManipulationSequence;
 use cams_core::so3;
 use std::borrow::Cow;
 
-use cams_geom::{BuildQuality, ClosestPoint, MeshBvh, QueryScratch};
+use cams_geom::{BuildQuality, MeshBvh};
 use glam::{DMat3, DVec3};
 
 use crate::nnls::{Columns, nnls};
@@ -172,13 +172,12 @@ struct Contact {
     normal: DVec3,
 }
 
-/// Reusable buffers of [`frame_contacts`].
+/// Reusable buffers of [`frame_contacts`]: the vertices near a part, in its frame, and
+/// their indices.
 #[derive(Default)]
 struct FrameScratch {
-    queries: QueryScratch,
     local: Vec<DVec3>,
     index: Vec<usize>,
-    near: Vec<Option<ClosestPoint>>,
 }
 
 /// Per frame: penetration numbers and contacts.
@@ -194,12 +193,7 @@ fn frame_contacts(
     // distance keeps infinity there (its exact distance would change nothing).
     let mut deepest = vec![f64::INFINITY; hand.len()];
     let mut contacts = Vec::new();
-    let FrameScratch {
-        queries,
-        local,
-        index,
-        near,
-    } = scratch;
+    let FrameScratch { local, index } = scratch;
     let contact_m = config.contact_distance_m.max(0.0);
     let margin = DVec3::splat(contact_m);
     for (k, (part, pose)) in parts.iter().zip(poses).enumerate() {
@@ -217,14 +211,13 @@ fn frame_contacts(
                 index.push(i);
             }
         }
-        near.clear();
-        near.resize(local.len(), None);
-        part.bvh.closest_points(local, contact_m, queries, near);
-        for ((&i, p), hit) in index.iter().zip(local.iter()).zip(near.iter()) {
+        for (&i, p) in index.iter().zip(local.iter()) {
             // Inside: the signed distance (its depth); outside: the distance when near.
+            // (Single bounded searches: most miss, and a miss gains nothing from a batch's
+            // seeding.)
             let d = if part.bvh.contains_point(*p) {
                 part.bvh.signed_distance(*p)
-            } else if let Some(hit) = hit {
+            } else if let Some(hit) = part.bvh.closest_point_within(*p, contact_m) {
                 hit.distance
             } else {
                 continue;
