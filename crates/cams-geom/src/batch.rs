@@ -8,6 +8,8 @@ use crate::{ClosestPoint, MeshBvh, refs};
 
 /// Below this many points the batch is not reordered.
 const SORT_MIN: usize = 64;
+/// Below this many points a comparison sort beats three radix passes over 1,024 buckets.
+const RADIX_MIN: usize = 2048;
 
 /// Reusable buffers for the batched queries (traversal stack, ordering keys). One per
 /// thread; it grows to what the largest mesh and batch need and then stays.
@@ -30,7 +32,8 @@ fn spread(x: u32) -> u64 {
 }
 
 /// A visiting order for `points` in `keys`: `(morton << 32) | index`, sorted (LSD
-/// radix sort on the 30 key bits), or plain indices for small batches.
+/// radix sort on the 30 key bits, or a comparison sort for fewer than `RADIX_MIN`), or
+/// plain indices for small batches.
 fn order(lo: DVec3, hi: DVec3, points: &[DVec3], keys: &mut Vec<u64>, tmp: &mut Vec<u64>) {
     keys.clear();
     if points.len() < SORT_MIN {
@@ -45,6 +48,11 @@ fn order(lo: DVec3, hi: DVec3, points: &[DVec3], keys: &mut Vec<u64>, tmp: &mut 
         let m = spread(u.x as u32) | (spread(u.y as u32) << 1) | (spread(u.z as u32) << 2);
         (m << 32) | i as u64
     }));
+    if keys.len() < RADIX_MIN {
+        // The keys are distinct (the index is in them): the same order as the radix sort.
+        keys.sort_unstable();
+        return;
+    }
     tmp.resize(keys.len(), 0);
     for pass in 0..3 {
         let shift = 32 + 10 * pass;
@@ -146,18 +154,22 @@ mod tests {
 
     #[test]
     fn radix_order_sorts_by_key_and_keeps_every_index() {
-        let points: Vec<DVec3> = (0..1000)
-            .map(|i| {
-                let x = (i as f64 * 0.618_033_988_7).fract();
-                DVec3::new(x, (x * 7.0).fract(), (x * 13.0).fract())
-            })
-            .collect();
-        let (mut keys, mut tmp) = (Vec::new(), Vec::new());
-        order(DVec3::ZERO, DVec3::ONE, &points, &mut keys, &mut tmp);
-        assert!(keys.windows(2).all(|w| w[0] >> 32 <= w[1] >> 32));
-        let mut idx: Vec<u64> = keys.iter().map(|k| k & 0xffff_ffff).collect();
-        idx.sort_unstable();
-        assert_eq!(idx, (0..1000).collect::<Vec<u64>>());
+        // Below and above the radix sort's size: both orders are the keys' ascending order
+        // (the radix sort is stable on indices that start ascending).
+        for n in [1000, 5000] {
+            let points: Vec<DVec3> = (0..n)
+                .map(|i| {
+                    let x = (i as f64 * 0.618_033_988_7).fract();
+                    DVec3::new(x, (x * 7.0).fract(), (x * 13.0).fract())
+                })
+                .collect();
+            let (mut keys, mut tmp) = (Vec::new(), Vec::new());
+            order(DVec3::ZERO, DVec3::ONE, &points, &mut keys, &mut tmp);
+            assert!(keys.windows(2).all(|w| w[0] < w[1]), "{n} points");
+            let mut idx: Vec<u64> = keys.iter().map(|k| k & 0xffff_ffff).collect();
+            idx.sort_unstable();
+            assert_eq!(idx, (0..n as u64).collect::<Vec<u64>>());
+        }
     }
 
     /// A closed, outward box of `n x n` quads per face (so that rays meet many edges).

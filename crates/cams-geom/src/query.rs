@@ -407,7 +407,11 @@ impl MeshBvh {
 
     pub(crate) fn with_stack<R>(&self, f: impl FnOnce(&mut [Entry]) -> R) -> R {
         let n = self.stack_len();
-        if n <= 64 {
+        // The smallest buffer that fits: it is zeroed on every query.
+        if n <= 32 {
+            let mut buf = [Entry::default(); 32];
+            f(&mut buf[..n])
+        } else if n <= 64 {
             let mut buf = [Entry::default(); 64];
             f(&mut buf[..n])
         } else if n <= INLINE_STACK {
