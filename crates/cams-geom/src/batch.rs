@@ -134,16 +134,12 @@ impl MeshBvh {
         });
     }
 
+    /// Inside tests point by point: each is one ray (see `contains_impl`), which needs
+    /// no seed from a neighbour.
     pub(crate) fn batch_contains(&self, points: &[DVec3], scratch: &mut QueryScratch, out: &mut [bool]) {
-        if self.single_solid {
-            self.batch_nearest(points, f64::INFINITY, scratch, |i, hit, _| {
-                out[i] = hit.is_some_and(|h| self.behind(points[i], &h));
-            });
-        } else {
-            scratch.stack.resize(self.stack_len(), Entry::default());
-            for (p, o) in points.iter().zip(out.iter_mut()) {
-                *o = self.contains_impl(*p, &mut scratch.stack);
-            }
+        scratch.stack.resize(self.stack_len(), Entry::default());
+        for (p, o) in points.iter().zip(out.iter_mut()) {
+            *o = self.contains_impl(*p, &mut scratch.stack);
         }
     }
 }

@@ -41,6 +41,14 @@
 //! hierarchical traversal per query (roughly its triangles near the point plus a
 //! logarithmic number of far nodes); meshes without an open group never pay it.
 //!
+//! An inside test on a mesh of closed shells first counts one ray's signed crossings
+//! (out through the nearest face of the mesh's box, tilted off the axis): exits minus
+//! entries is the same winding number, and the ray meets far fewer nodes than the
+//! nearest-point search, whose radius grows with the point's distance from the surface.
+//! A crossing within a relative 1e-7 of an edge or vertex, a ray nearly in a triangle's
+//! plane, or a point on the surface leaves the count undecided, and the test falls back
+//! to the pseudo-normals.
+//!
 //! [`MeshBvh::signed_distance`] is the distance to the nearest surface point outside,
 //! and minus the *depth* inside: the largest distance from the point to the surface of
 //! any one solid shell (or the open group) that contains it, capped by the distance to
@@ -246,8 +254,8 @@ impl MeshBvh {
         self.batch_signed(points, scratch, out);
     }
 
-    /// [`contains_point`](Self::contains_point) of every point into `out`, visited like
-    /// [`signed_distances`](Self::signed_distances).
+    /// [`contains_point`](Self::contains_point) of every point into `out`, with one
+    /// reusable stack (nothing is allocated once `scratch` has grown).
     ///
     /// # Panics
     /// If `out` and `points` differ in length.
