@@ -8,45 +8,7 @@ use glam::{DQuat, DVec3};
 
 /// A closed box mesh, subdivided so that table and contact points are plentiful.
 fn cuboid(lo: DVec3, hi: DVec3, n: usize) -> TriMesh {
-    let mut mesh = TriMesh::default();
-    // Six faces, each an n x n grid; shared edges are welded by position.
-    let mut index = std::collections::HashMap::new();
-    let mut vertex = |mesh: &mut TriMesh, p: DVec3| -> u32 {
-        let key = (p * 1e9).round().as_i64vec3().to_array();
-        *index.entry(key).or_insert_with(|| {
-            mesh.vertices.push(p);
-            mesh.vertices.len() as u32 - 1
-        })
-    };
-    let size = hi - lo;
-    for axis in 0..3 {
-        for side in [0.0, 1.0] {
-            let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
-            let mut grid = vec![vec![0u32; n + 1]; n + 1];
-            for (i, row) in grid.iter_mut().enumerate() {
-                for (j, cell) in row.iter_mut().enumerate() {
-                    let mut p = lo;
-                    p[axis] += side * size[axis];
-                    p[u] += size[u] * i as f64 / n as f64;
-                    p[v] += size[v] * j as f64 / n as f64;
-                    *cell = vertex(&mut mesh, p);
-                }
-            }
-            for i in 0..n {
-                for j in 0..n {
-                    let (a, b, c, d) = (grid[i][j], grid[i + 1][j], grid[i + 1][j + 1], grid[i][j + 1]);
-                    if side == 1.0 {
-                        mesh.triangles.push([a, b, c]);
-                        mesh.triangles.push([a, c, d]);
-                    } else {
-                        mesh.triangles.push([a, c, b]);
-                        mesh.triangles.push([a, d, c]);
-                    }
-                }
-            }
-        }
-    }
-    mesh
+    cams_shapes::primitives::grid_box(lo, hi, n)
 }
 
 fn rigid_box(half: f64) -> ArticulatedObject {

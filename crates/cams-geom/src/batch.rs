@@ -168,47 +168,12 @@ mod tests {
         }
     }
 
-    /// A closed, outward box of `n x n` quads per face (so that rays meet many edges).
-    fn tiled_box(lo: DVec3, hi: DVec3, n: usize) -> cams_core::mesh::TriMesh {
-        let mut mesh = cams_core::mesh::TriMesh::default();
-        for axis in 0..3 {
-            for side in [0.0, 1.0] {
-                let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
-                let base = mesh.vertices.len() as u32;
-                for i in 0..=n {
-                    for j in 0..=n {
-                        let mut t = DVec3::ZERO;
-                        t[axis] = side;
-                        t[u] = i as f64 / n as f64;
-                        t[v] = j as f64 / n as f64;
-                        mesh.vertices.push(lo + t * (hi - lo));
-                    }
-                }
-                let at = |i: usize, j: usize| base + (i * (n + 1) + j) as u32;
-                for i in 0..n {
-                    for j in 0..n {
-                        let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
-                        // u x v points along +axis: keep that order on the far side.
-                        if side == 1.0 {
-                            mesh.triangles.push([a, b, c]);
-                            mesh.triangles.push([a, c, d]);
-                        } else {
-                            mesh.triangles.push([a, c, b]);
-                            mesh.triangles.push([a, d, c]);
-                        }
-                    }
-                }
-            }
-        }
-        mesh
-    }
-
     #[test]
     fn one_ray_counts_the_winding_number_of_closed_shells() {
         // Two overlapping solid boxes and, inside the first, a cavity (an inward box).
-        let mut mesh = tiled_box(DVec3::ZERO, DVec3::ONE, 6);
-        let second = tiled_box(DVec3::splat(0.5), DVec3::splat(1.5), 5);
-        let mut cavity = tiled_box(DVec3::splat(0.1), DVec3::splat(0.3), 3);
+        let mut mesh = cams_shapes::primitives::grid_box(DVec3::ZERO, DVec3::ONE, 6);
+        let second = cams_shapes::primitives::grid_box(DVec3::splat(0.5), DVec3::splat(1.5), 5);
+        let mut cavity = cams_shapes::primitives::grid_box(DVec3::splat(0.1), DVec3::splat(0.3), 3);
         for t in &mut cavity.triangles {
             t.swap(1, 2);
         }
@@ -219,7 +184,8 @@ mod tests {
                 .extend(extra.triangles.iter().map(|t| t.map(|k| k + base)));
         }
         let bvh = MeshBvh::new(&mesh);
-        assert_eq!(bvh.summary().cavity_shells, 1);
+        let summary = bvh.summary();
+        assert_eq!((summary.solid_shells, summary.cavity_shells, summary.open_triangles), (2, 1, 0));
         let mut decided = 0;
         for i in 0..2000 {
             let x = |k: f64| ((i as f64 * k).fract() * 2.2) - 0.35;

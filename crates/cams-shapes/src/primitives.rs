@@ -420,6 +420,48 @@ pub fn rounded_slab(half: DVec2, corner_radius: f64, corner_segments: usize, pro
     orient_outward(TriMesh::new(vertices, triangles))
 }
 
+/// The box `[lo, hi]` with each face an `n x n` grid of quad pairs, closed and outward
+/// (the corners and edges shared by faces are one vertex): many vertices, edges and
+/// coplanar triangles, for tests of queries and contacts.
+pub fn grid_box(lo: DVec3, hi: DVec3, n: usize) -> TriMesh {
+    let n = n.max(1);
+    let mut vertices: Vec<DVec3> = Vec::new();
+    let mut index = std::collections::HashMap::new();
+    let mut vertex = |p: DVec3| -> u32 {
+        *index.entry(p.to_array().map(f64::to_bits)).or_insert_with(|| {
+            vertices.push(p);
+            vertices.len() as u32 - 1
+        })
+    };
+    let size = hi - lo;
+    let mut triangles = Vec::new();
+    for axis in 0..3 {
+        for side in [0.0, 1.0] {
+            let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+            let at = |i: usize, j: usize| {
+                let mut p = lo;
+                p[axis] += side * size[axis];
+                // i / n first: exactly 0 and 1 at the ends, so faces meet on the same bits.
+                p[u] += size[u] * (i as f64 / n as f64);
+                p[v] += size[v] * (j as f64 / n as f64);
+                p
+            };
+            for i in 0..n {
+                for j in 0..n {
+                    let [a, b, c, d] = [at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)].map(&mut vertex);
+                    // u x v points along +axis: that order on the far side, reversed on the near.
+                    if side == 1.0 {
+                        triangles.extend([[a, b, c], [a, c, d]]);
+                    } else {
+                        triangles.extend([[a, c, b], [a, d, c]]);
+                    }
+                }
+            }
+        }
+    }
+    TriMesh::new(vertices, triangles)
+}
+
 /// A box `[-half, half]` (centred on the origin) with plan corners rounded by
 /// `corner_radius` and its top and bottom edges by `edge_radius` (< `corner_radius`).
 pub fn rounded_box(half: DVec3, corner_radius: f64, edge_radius: f64, segments: usize) -> TriMesh {
