@@ -185,7 +185,10 @@ mod tests {
         }
         let bvh = MeshBvh::new(&mesh);
         let summary = bvh.summary();
-        assert_eq!((summary.solid_shells, summary.cavity_shells, summary.open_triangles), (2, 1, 0));
+        assert_eq!(
+            (summary.solid_shells, summary.cavity_shells, summary.open_triangles),
+            (2, 1, 0)
+        );
         let mut decided = 0;
         for i in 0..2000 {
             let x = |k: f64| ((i as f64 * k).fract() * 2.2) - 0.35;
