@@ -12,6 +12,7 @@ use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
 use obvhs::triangle::Triangle;
 
+use crate::query::SeedGrid;
 use crate::{BuildQuality, Dipole, MeshBvh, Node4, OrientedNode, Pack, Shell, ShellKind, Slot, SlotNormals, refs};
 
 /// A triangle counts as degenerate (and is ignored) when twice its area is at most this
@@ -28,6 +29,8 @@ const LANES: usize = 4;
 /// Triangles per leaf at most: one pack (smaller leaves have tighter boxes, and the
 /// per-leaf work is one SIMD estimate).
 const LEAF: usize = LANES;
+/// Meshes of at least this many triangles get a seed grid (at [`BuildQuality::Best`]).
+const SEED_GRID_MIN: usize = 1024;
 
 #[derive(Clone, Copy, Debug)]
 struct DBox {
@@ -184,6 +187,7 @@ pub(crate) fn build(mesh: &TriMesh, quality: BuildQuality) -> MeshBvh {
         shells,
         root,
         dipoles,
+        seeds: (quality == BuildQuality::Best && tris.len() >= SEED_GRID_MIN).then(|| SeedGrid::new(lo, hi)),
         top_stack: 3 * top_depth + 4,
         stack: 3 * (shell_depth + top_depth) + 4,
         triangles: tris.len(),

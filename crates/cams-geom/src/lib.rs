@@ -114,6 +114,8 @@ pub struct MeshBvh {
     open: Option<u32>,
     /// Per node: the dipole of its subtree (only for the open group's nodes).
     dipoles: Vec<Dipole>,
+    /// Where single searches start (built at [`BuildQuality::Best`] for larger meshes).
+    seeds: Option<query::SeedGrid>,
     /// Stack entries for the traversal over shell boxes, and for a full nearest search.
     top_stack: usize,
     stack: usize,
@@ -170,7 +172,9 @@ pub struct MeshSummary {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum BuildQuality {
     /// The tree that answers fastest (obvhs' very slow preset: many reinsertion passes),
-    /// for meshes queried millions of times.
+    /// for meshes queried millions of times; from 1,024 triangles also a grid of 32^3
+    /// cells (256 KB) where single closest-point and signed-distance searches start, each
+    /// cell's starting leaf found on its first use.
     #[default]
     Best,
     /// A tree built in about 40 % of the time whose single queries take 8-11 % longer

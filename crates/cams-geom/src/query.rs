@@ -222,6 +222,30 @@ impl RaySlabs {
     }
 }
 
+/// Cells per axis of a [`SeedGrid`].
+const SEED_CELLS: usize = 32;
+
+/// Per cell of a coarse grid over the mesh's box, the leaf that holds the triangle nearest
+/// the cell's centre, found on the cell's first use: a single search starts there (as a
+/// batch starts from its previous answer), with a bound that is usually tight at once.
+/// Which leaf a search starts from changes only its speed, never its answer.
+#[derive(Clone, Debug)]
+pub(crate) struct SeedGrid {
+    lo: DVec3,
+    cell: DVec3,
+    leaves: Vec<std::sync::OnceLock<u32>>,
+}
+
+impl SeedGrid {
+    pub(crate) fn new(lo: DVec3, hi: DVec3) -> Self {
+        Self {
+            lo,
+            cell: ((hi - lo) / SEED_CELLS as f64).max(DVec3::splat(1e-12)),
+            leaves: (0..SEED_CELLS.pow(3)).map(|_| std::sync::OnceLock::new()).collect(),
+        }
+    }
+}
+
 /// One nearest-triangle search in progress: the point, the bound and the candidates.
 pub(crate) struct Search {
     p: DVec3,
@@ -492,13 +516,39 @@ impl MeshBvh {
 
     pub(crate) fn closest_impl(&self, p: DVec3, max_distance: f64, stack: &mut [Entry]) -> Option<ClosestPoint> {
         let rest = &mut stack[self.top_stack..];
-        self.nearest(self.root, p, max_distance, rest)
-            .map(|h| self.to_closest(&h))
+        self.seeded_nearest(p, max_distance, rest).map(|h| self.to_closest(&h))
     }
 
     pub(crate) fn signed_impl(&self, p: DVec3, stack: &mut [Entry]) -> f64 {
-        let g = self.nearest(self.root, p, f64::INFINITY, &mut stack[self.top_stack..]);
+        let g = self.seeded_nearest(p, f64::INFINITY, &mut stack[self.top_stack..]);
         self.signed_with(p, g.as_ref(), stack)
+    }
+
+    /// The global nearest hit within `upper`, the search started from the seed grid's
+    /// leaf for `p`'s cell where the mesh has one.
+    fn seeded_nearest(&self, p: DVec3, upper: f64, stack: &mut [Entry]) -> Option<Hit> {
+        let Some(grid) = &self.seeds else {
+            return self.nearest(self.root, p, upper, stack);
+        };
+        let mut w = Walk::idle();
+        if !w.start(self, self.root, p, upper) {
+            return None;
+        }
+        let max = (SEED_CELLS - 1) as f64;
+        let c = ((p - grid.lo) / grid.cell)
+            .clamp(DVec3::ZERO, DVec3::splat(max))
+            .floor();
+        let index = (c.x as usize * SEED_CELLS + c.y as usize) * SEED_CELLS + c.z as usize;
+        let seed = *grid.leaves[index].get_or_init(|| {
+            let centre = grid.lo + (c + DVec3::splat(0.5)) * grid.cell;
+            self.nearest(self.root, centre, f64::INFINITY, stack)
+                .map_or(refs::EMPTY, |h| self.leaf_of(h.slot))
+        });
+        if seed != refs::EMPTY {
+            w.seed(self, seed);
+        }
+        w.run(self, stack);
+        w.s.finish(self, upper)
     }
 
     /// Signed distance, given the global nearest hit (`None`: an empty mesh or a
