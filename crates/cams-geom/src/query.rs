@@ -525,10 +525,12 @@ impl MeshBvh {
     }
 
     /// The global nearest hit within `upper`, the search started from the seed grid's
-    /// leaf for `p`'s cell where the mesh has one.
+    /// leaf for `p`'s cell where the mesh has one (and `upper` reaches past a cell: a
+    /// tighter search gains nothing from a start found for the cell's centre).
     fn seeded_nearest(&self, p: DVec3, upper: f64, stack: &mut [Entry]) -> Option<Hit> {
-        let Some(grid) = &self.seeds else {
-            return self.nearest(self.root, p, upper, stack);
+        let grid = match &self.seeds {
+            Some(grid) if upper >= grid.cell.max_element() => grid,
+            _ => return self.nearest(self.root, p, upper, stack),
         };
         let mut w = Walk::idle();
         if !w.start(self, self.root, p, upper) {
