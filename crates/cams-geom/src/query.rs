@@ -536,13 +536,15 @@ impl MeshBvh {
         if !w.start(self, self.root, p, upper) {
             return None;
         }
+        // Clamped to the grid (points outside use its border cells) and non-negative, so
+        // the casts are the floors.
         let max = (SEED_CELLS - 1) as f64;
-        let c = ((p - grid.lo) / grid.cell)
-            .clamp(DVec3::ZERO, DVec3::splat(max))
-            .floor();
-        let index = (c.x as usize * SEED_CELLS + c.y as usize) * SEED_CELLS + c.z as usize;
+        let c = ((p - grid.lo) / grid.cell).clamp(DVec3::ZERO, DVec3::splat(max));
+        let (i, j, k) = (c.x as usize, c.y as usize, c.z as usize);
+        let index = (i * SEED_CELLS + j) * SEED_CELLS + k;
         let seed = *grid.leaves[index].get_or_init(|| {
-            let centre = grid.lo + (c + DVec3::splat(0.5)) * grid.cell;
+            let cell = DVec3::new(i as f64, j as f64, k as f64);
+            let centre = grid.lo + (cell + DVec3::splat(0.5)) * grid.cell;
             self.nearest(self.root, centre, f64::INFINITY, stack)
                 .map_or(refs::EMPTY, |h| self.leaf_of(h.slot))
         });
