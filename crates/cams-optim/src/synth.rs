@@ -466,6 +466,7 @@ impl<'a> Scene<'a> {
         let mut group_boxes = Vec::new();
         let mut scratch = QueryScratch::default();
         let mut found = Vec::new();
+        let mut skinned = vec![(usize::MAX, DVec3::ZERO); hand.num_vertices()];
         (0..self.num_frames())
             .map(|f| {
                 let mut targets = Vec::new();
@@ -474,9 +475,17 @@ impl<'a> Scene<'a> {
                 }
                 let posed = hand.pose(&params_from_vars(hand.anatomical_frames(), &x[f]));
                 // Most of the hand is nowhere near a part: skin a vertex only when a
-                // contact finger owns it or its group's box meets a part.
-                let mut skinned = vec![None; hand.num_vertices()];
-                let mut vertex = |i: usize| *skinned[i].get_or_insert_with(|| posed.vertex(i));
+                // contact finger owns it or its group's box meets a part. The cache is
+                // shared by all frames, each entry stamped with the frame that skinned it
+                // (clearing a whole hand's entries per frame cost more than the lookups).
+                let mut vertex = |i: usize| {
+                    let (stamp, v) = &mut skinned[i];
+                    if *stamp != f {
+                        *stamp = f;
+                        *v = posed.vertex(i);
+                    }
+                    *v
+                };
                 for (p, fi, patch) in self.contact_fingers(matched, f) {
                     let pose = &self.world_from_part[f][p];
                     let to_part = self.part_from_world[f][p];
