@@ -218,23 +218,38 @@ impl BandedCholesky {
                 if has2 {
                     // M = diag(c1) - L(f,f-2) L(f-1,f-2)^T, then L(f,f-1) = M L(f-1,f-1)^{-T}.
                     let u2 = &self.inv_t[f - 2];
-                    let mut m = ZERO_BLOCK;
-                    for i in 0..NUM_VARS {
+                    // Every entry is written: built row by row, not over a zeroed block.
+                    let m: Block = std::array::from_fn(|i| {
                         let mut row = ZERO_VARS;
                         // U = L(f-2,f-2)^{-T} is upper triangular: its zeros add nothing
                         // (sums from +0.0 stay the same to the bit).
                         for k in i..NUM_VARS {
                             axpy(u2[i][k], &prev_sub1_t[k], &mut row);
                         }
-                        for j in 0..NUM_VARS {
-                            m[i][j] = -c2[i] * row[j];
-                        }
-                        m[i][i] += c1[i];
-                    }
+                        let mut m = row.map(|r| -c2[i] * r);
+                        m[i] += c1[i];
+                        m
+                    });
                     for i in 0..NUM_VARS {
                         let mut row = ZERO_VARS;
-                        for k in 0..NUM_VARS {
-                            axpy(m[i][k], &u1[k], &mut row);
+                        // Row k of the upper triangular U1 is zero before column k: the
+                        // axpys skip whole segments of zeros (fixed lengths, unrolled).
+                        let (m, mut k) = (&m[i], 0);
+                        while k < SEGMENT {
+                            axpy_from::<0>(m[k], &u1[k], &mut row);
+                            k += 1;
+                        }
+                        while k < 2 * SEGMENT {
+                            axpy_from::<SEGMENT>(m[k], &u1[k], &mut row);
+                            k += 1;
+                        }
+                        while k < 3 * SEGMENT {
+                            axpy_from::<{ 2 * SEGMENT }>(m[k], &u1[k], &mut row);
+                            k += 1;
+                        }
+                        while k < NUM_VARS {
+                            axpy_from::<{ 3 * SEGMENT }>(m[k], &u1[k], &mut row);
+                            k += 1;
                         }
                         l1[i] = row;
                     }
@@ -252,8 +267,14 @@ impl BandedCholesky {
                 // L(f,f-1) is upper triangular: row i starts at column i.
                 for i in 0..NUM_VARS {
                     let mut row = ZERO_VARS;
-                    for k in (if has2 { 0 } else { i })..NUM_VARS {
-                        axpy(l1[i][k], &sub1_t[k], &mut row);
+                    // Only columns up to i are needed (the lower triangle): axpys over
+                    // the segments that reach them.
+                    let ks = (if has2 { 0 } else { i })..NUM_VARS;
+                    match i / SEGMENT {
+                        0 => ks.for_each(|k| axpy_to::<SEGMENT>(l1[i][k], &sub1_t[k], &mut row)),
+                        1 => ks.for_each(|k| axpy_to::<{ 2 * SEGMENT }>(l1[i][k], &sub1_t[k], &mut row)),
+                        2 => ks.for_each(|k| axpy_to::<{ 3 * SEGMENT }>(l1[i][k], &sub1_t[k], &mut row)),
+                        _ => ks.for_each(|k| axpy(l1[i][k], &sub1_t[k], &mut row)),
                     }
                     for j in 0..=i {
                         d[i][j] -= row[j];
@@ -265,10 +286,18 @@ impl BandedCholesky {
                 let u2 = &self.inv_t[f - 2];
                 for i in 0..NUM_VARS {
                     // Both rows are zero before column i: whole chunks of four before it
-                    // are left out (`dot` sums chunk-wise, so the sum is the same).
-                    let from = i / 4 * 4;
-                    for j in 0..=i {
-                        d[i][j] -= c2[i] * c2[j] * dot(&u2[i][from..], &u2[j][from..]);
+                    // are left out (`dot` sums chunk-wise, so the sum is the same), at a
+                    // start fixed per chunk so that each dot is unrolled.
+                    let (d, c2i, ui) = (&mut d[i], c2[i], &u2[i]);
+                    let js = 0..=i;
+                    match i / 4 {
+                        0 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_from::<0>(ui, &u2[j])),
+                        1 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_from::<4>(ui, &u2[j])),
+                        2 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_from::<8>(ui, &u2[j])),
+                        3 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_from::<12>(ui, &u2[j])),
+                        4 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_from::<16>(ui, &u2[j])),
+                        5 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_from::<20>(ui, &u2[j])),
+                        _ => js.for_each(|j| d[j] -= c2i * c2[j] * dot_from::<24>(ui, &u2[j])),
                     }
                 }
             }
@@ -409,6 +438,27 @@ fn axpy(a: f64, x: &Vars, out: &mut Vars) {
     }
 }
 
+/// Segment length for [`axpy_from`] and [`axpy_to`]: a quarter of the variables, even
+/// (whole two-wide steps).
+const SEGMENT: usize = 6;
+const _: () = assert!(3 * SEGMENT < NUM_VARS && NUM_VARS <= 4 * SEGMENT + 2);
+
+/// `out[FROM..] += a x[FROM..]`, for `x` zero before `FROM` (a fixed length, unrolled).
+#[inline(always)]
+fn axpy_from<const FROM: usize>(a: f64, x: &Vars, out: &mut Vars) {
+    for (o, v) in out[FROM..].iter_mut().zip(&x[FROM..]) {
+        *o += a * v;
+    }
+}
+
+/// `out[..TO] += a x[..TO]`, where only those entries are read (a fixed length, unrolled).
+#[inline(always)]
+fn axpy_to<const TO: usize>(a: f64, x: &Vars, out: &mut Vars) {
+    for (o, v) in out[..TO].iter_mut().zip(&x[..TO]) {
+        *o += a * v;
+    }
+}
+
 fn transpose(m: &Block, out: &mut Block) {
     for i in 0..NUM_VARS {
         for j in 0..NUM_VARS {
@@ -417,8 +467,15 @@ fn transpose(m: &Block, out: &mut Block) {
     }
 }
 
+/// [`dot`] of `a[FROM..]` and `b[FROM..]`: a fixed length, unrolled.
+#[inline(always)]
+fn dot_from<const FROM: usize>(a: &Vars, b: &Vars) -> f64 {
+    dot(&a[FROM..], &b[FROM..])
+}
+
 /// A dot product with four independent sums, so that it vectorizes (a single running sum
 /// is a dependency chain the compiler may not reorder).
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
@@ -457,21 +514,35 @@ fn cholesky_in_place(m: &mut Block) -> Result<(), ()> {
 
 /// `out = L^{-T}` for lower-triangular `l` (upper triangular).
 fn inverse_transpose_lower(l: &Block, out: &mut Block) {
-    // Rows of L^{-1}: inv[i] = (e_i - sum_{k<i} L[i][k] inv[k]) / L[i][i].
-    let mut inv = ZERO_BLOCK;
+    // Rows of L^{-1} into `out` (every entry written), then transposed in place:
+    // inv[i] = (e_i - sum_{k<i} L[i][k] inv[k]) / L[i][i], where inv[k] is zero after
+    // column k, so its axpys stop at the end of k's segment.
     for i in 0..NUM_VARS {
         let mut row = ZERO_VARS;
-        for k in 0..i {
-            axpy(-l[i][k], &inv[k], &mut row);
+        let (done, _) = out.split_at(i);
+        for (k, inv_k) in done.iter().enumerate() {
+            let a = -l[i][k];
+            match k / SEGMENT {
+                0 => axpy_to::<SEGMENT>(a, inv_k, &mut row),
+                1 => axpy_to::<{ 2 * SEGMENT }>(a, inv_k, &mut row),
+                2 => axpy_to::<{ 3 * SEGMENT }>(a, inv_k, &mut row),
+                _ => axpy(a, inv_k, &mut row),
+            }
         }
         row[i] += 1.0;
         let s = 1.0 / l[i][i];
         for v in &mut row[..=i] {
             *v *= s;
         }
-        inv[i] = row;
+        out[i] = row;
     }
-    transpose(&inv, out);
+    for i in 0..NUM_VARS {
+        for j in 0..i {
+            let t = out[i][j];
+            out[i][j] = out[j][i];
+            out[j][i] = t;
+        }
+    }
 }
 
 #[cfg(test)]
