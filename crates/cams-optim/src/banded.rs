@@ -493,22 +493,33 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     sum
 }
 
-/// The lower Cholesky factor of a symmetric block (lower triangle read), in place.
+/// The lower Cholesky factor of a symmetric block (lower triangle read), in place:
+/// column by column, each at its own fixed length so that its dots are unrolled.
 fn cholesky_in_place(m: &mut Block) -> Result<(), ()> {
-    for j in 0..NUM_VARS {
-        let d = m[j][j] - dot(&m[j][..j], &m[j][..j]);
-        if d <= 0.0 || !d.is_finite() {
-            return Err(());
-        }
-        let d = d.sqrt();
-        m[j][j] = d;
-        let (upper, lower) = m.split_at_mut(j + 1);
-        let row_j = &upper[j];
-        for row_i in lower.iter_mut() {
-            row_i[j] = (row_i[j] - dot(&row_i[..j], &row_j[..j])) / d;
-        }
-        upper[j][j + 1..].fill(0.0);
+    // One call per column; the list must name every column.
+    const _: () = assert!(NUM_VARS == 26);
+    macro_rules! columns {
+        ($($j:literal)*) => { $( cholesky_column::<$j>(m)?; )* };
     }
+    columns!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25);
+    Ok(())
+}
+
+/// Column `J` of [`cholesky_in_place`] (the columns before it done).
+#[inline(always)]
+fn cholesky_column<const J: usize>(m: &mut Block) -> Result<(), ()> {
+    let d = m[J][J] - dot(&m[J][..J], &m[J][..J]);
+    if d <= 0.0 || !d.is_finite() {
+        return Err(());
+    }
+    let d = d.sqrt();
+    m[J][J] = d;
+    let (upper, lower) = m.split_at_mut(J + 1);
+    let row_j = &upper[J];
+    for row_i in lower.iter_mut() {
+        row_i[J] = (row_i[J] - dot(&row_i[..J], &row_j[..J])) / d;
+    }
+    upper[J][J + 1..].fill(0.0);
     Ok(())
 }
 
