@@ -106,14 +106,39 @@ pub fn nnls(a: &Columns, b: &[f64], tolerance: f64) -> NnlsSolution {
     let scale = dot(b, b).sqrt().max(1e-300) * a.data.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
     let max_iterations = 3 * n + 30;
     let mut residual: Vec<f64> = b.to_vec();
+    // The matrix row by row, so that the gradient is `rows` passes over contiguous
+    // numbers (vectorized) instead of a dot per column; each entry still sums its
+    // column's products in row order from -0.0, as `dot` does, so it is the same to the
+    // bit.
+    let mut by_row = vec![0.0; a.rows * n];
+    for (j, column) in a.data.chunks_exact(a.rows.max(1)).enumerate().take(n) {
+        for (i, v) in column.iter().enumerate() {
+            by_row[i * n + j] = *v;
+        }
+    }
+    let mut w = vec![0.0; n];
     let mut iterations = 0;
     while iterations < max_iterations {
         iterations += 1;
-        // Gradient w = A^T (b - A x); the most promising inactive column enters.
-        let best = (0..n)
-            .filter(|j| !in_passive[*j])
-            .map(|j| (j, dot(a.column(j), &residual)))
-            .max_by(|p, q| p.1.total_cmp(&q.1));
+        // Gradient w = A^T (b - A x); the most promising inactive column enters (the
+        // last of equal maxima in the total order, as `Iterator::max_by` picks).
+        w.fill(-0.0);
+        for (row, r) in by_row.chunks_exact(n.max(1)).zip(&residual) {
+            for (wj, v) in w.iter_mut().zip(row) {
+                *wj += v * r;
+            }
+        }
+        let mut best: Option<(usize, f64)> = None;
+        for (j, (&wj, passive)) in w.iter().zip(&in_passive).enumerate() {
+            // `total_cmp` decides only between equal numbers (signed zeros) and NaNs.
+            let at_least = |m: f64| match wj.partial_cmp(&m) {
+                Some(order) if order.is_ne() => order.is_gt(),
+                _ => wj.total_cmp(&m).is_ge(),
+            };
+            if !passive && best.is_none_or(|(_, m)| at_least(m)) {
+                best = Some((j, wj));
+            }
+        }
         let Some((enter, w)) = best else { break };
         if w <= tolerance * scale {
             break;
