@@ -96,6 +96,47 @@ fn solve_passive(a: &Columns, b: &[f64], passive: &[usize]) -> Option<Vec<f64>> 
     Some(z)
 }
 
+/// The matrix row by row (`rows` runs of one number per column), so that the gradient is
+/// `rows` passes over contiguous numbers (vectorized) instead of a dot per column.
+fn rows_of(a: &Columns) -> Vec<f64> {
+    let n = a.len();
+    let mut by_row = vec![0.0; a.rows * n];
+    for (j, column) in a.data.chunks_exact(a.rows.max(1)).enumerate().take(n) {
+        for (i, v) in column.iter().enumerate() {
+            by_row[i * n + j] = *v;
+        }
+    }
+    by_row
+}
+
+/// `w = A^T r` from [`rows_of`]: each entry sums its column's products in row order from
+/// -0.0, as [`dot`] does, so it is the same to the bit.
+fn gradient(by_row: &[f64], r: &[f64], w: &mut [f64]) {
+    w.fill(-0.0);
+    for (row, ri) in by_row.chunks_exact(w.len().max(1)).zip(r) {
+        for (wj, v) in w.iter_mut().zip(row) {
+            *wj += v * ri;
+        }
+    }
+}
+
+/// The column that enters: the largest gradient among the inactive columns, the last of
+/// equal maxima in the total order (as `Iterator::max_by` with `total_cmp` picks).
+fn entering(w: &[f64], in_passive: &[bool]) -> Option<(usize, f64)> {
+    let mut best: Option<(usize, f64)> = None;
+    for (j, (&wj, passive)) in w.iter().zip(in_passive).enumerate() {
+        // `total_cmp` decides only between equal numbers (signed zeros) and NaNs.
+        let at_least = |m: f64| match wj.partial_cmp(&m) {
+            Some(order) if order.is_ne() => order.is_gt(),
+            _ => wj.total_cmp(&m).is_ge(),
+        };
+        if !passive && best.is_none_or(|(_, m)| at_least(m)) {
+            best = Some((j, wj));
+        }
+    }
+    best
+}
+
 /// Solves `min |A x - b|, x >= 0` (Lawson & Hanson 1974, chapter 23). `tolerance` is the
 /// gradient threshold for optimality, relative to the problem's scale.
 pub fn nnls(a: &Columns, b: &[f64], tolerance: f64) -> NnlsSolution {
@@ -106,39 +147,14 @@ pub fn nnls(a: &Columns, b: &[f64], tolerance: f64) -> NnlsSolution {
     let scale = dot(b, b).sqrt().max(1e-300) * a.data.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
     let max_iterations = 3 * n + 30;
     let mut residual: Vec<f64> = b.to_vec();
-    // The matrix row by row, so that the gradient is `rows` passes over contiguous
-    // numbers (vectorized) instead of a dot per column; each entry still sums its
-    // column's products in row order from -0.0, as `dot` does, so it is the same to the
-    // bit.
-    let mut by_row = vec![0.0; a.rows * n];
-    for (j, column) in a.data.chunks_exact(a.rows.max(1)).enumerate().take(n) {
-        for (i, v) in column.iter().enumerate() {
-            by_row[i * n + j] = *v;
-        }
-    }
+    let by_row = rows_of(a);
     let mut w = vec![0.0; n];
     let mut iterations = 0;
     while iterations < max_iterations {
         iterations += 1;
-        // Gradient w = A^T (b - A x); the most promising inactive column enters (the
-        // last of equal maxima in the total order, as `Iterator::max_by` picks).
-        w.fill(-0.0);
-        for (row, r) in by_row.chunks_exact(n.max(1)).zip(&residual) {
-            for (wj, v) in w.iter_mut().zip(row) {
-                *wj += v * r;
-            }
-        }
-        let mut best: Option<(usize, f64)> = None;
-        for (j, (&wj, passive)) in w.iter().zip(&in_passive).enumerate() {
-            // `total_cmp` decides only between equal numbers (signed zeros) and NaNs.
-            let at_least = |m: f64| match wj.partial_cmp(&m) {
-                Some(order) if order.is_ne() => order.is_gt(),
-                _ => wj.total_cmp(&m).is_ge(),
-            };
-            if !passive && best.is_none_or(|(_, m)| at_least(m)) {
-                best = Some((j, wj));
-            }
-        }
+        // Gradient w = A^T (b - A x); the most promising inactive column enters.
+        gradient(&by_row, &residual, &mut w);
+        let best = entering(&w, &in_passive);
         let Some((enter, w)) = best else { break };
         if w <= tolerance * scale {
             break;
@@ -200,6 +216,61 @@ pub fn nnls(a: &Columns, b: &[f64], tolerance: f64) -> NnlsSolution {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_row_wise_gradient_is_each_columns_dot_to_the_bit() {
+        // Deterministic numbers of mixed signs and magnitudes, with exact and signed zeros.
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            match state % 7 {
+                0 => 0.0,
+                1 => -0.0,
+                _ => ((state >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 10f64.powi((state % 9) as i32 - 4),
+            }
+        };
+        for (rows, cols) in [(12, 301), (6, 1), (1, 5), (7, 64)] {
+            let mut a = Columns::new(rows);
+            for _ in 0..cols {
+                let column: Vec<f64> = (0..rows).map(|_| next()).collect();
+                a.push(&column);
+            }
+            let r: Vec<f64> = (0..rows).map(|_| next()).collect();
+            let mut w = vec![0.0; cols];
+            gradient(&rows_of(&a), &r, &mut w);
+            for (j, wj) in w.iter().enumerate() {
+                assert_eq!(wj.to_bits(), dot(a.column(j), &r).to_bits(), "column {j} of {rows} x {cols}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_entering_column_is_the_last_maximum_in_the_total_order() {
+        let pick = |w: &[f64], passive: &[bool]| {
+            (0..w.len())
+                .filter(|j| !passive[*j])
+                .map(|j| (j, w[j]))
+                .max_by(|p, q| p.1.total_cmp(&q.1))
+                .map(|(j, _)| j)
+        };
+        let cases: [&[f64]; 6] = [
+            &[1.0, 3.0, 2.0, 3.0],
+            &[0.0, -0.0, -0.0],
+            &[-0.0, 0.0, -0.0],
+            &[f64::NAN, 1.0, 2.0],
+            &[-1.0, -f64::NAN, -2.0],
+            &[-5.0, -4.0, -4.0, -6.0],
+        ];
+        for w in cases {
+            for skip in 0..=w.len() {
+                let passive: Vec<bool> = (0..w.len()).map(|j| j == skip).collect();
+                assert_eq!(entering(w, &passive).map(|(j, _)| j), pick(w, &passive), "{w:?} without {skip}");
+            }
+        }
+        assert_eq!(entering(&[1.0], &[true]), None);
+    }
 
     fn matrix(rows: usize, cols: &[&[f64]]) -> Columns {
         let mut a = Columns::new(rows);
