@@ -110,13 +110,16 @@ fn print_row(label: &str, total: f64, out: &Synthesis, report: &Report) {
     let stage2 = out.stage2.as_ref().expect("stage 2 runs by default");
     println!("{label}:");
     println!(
-        "  stage 1 {:8.4} s ({} iterations)  stage 2 {:8.4} s ({} iterations, {} rounds, targets {:.4} s)  total {:8.4} s",
+        "  stage 1 {:8.4} s ({} iterations, linear solves {:.4} s)  stage 2 {:8.4} s ({} iterations, {} rounds, targets {:.4} s, linear solves {:.4} s)  set-up {:.4} s  total {:8.4} s",
         out.stage1.seconds,
         out.stage1.iterations,
+        out.stage1.linear_seconds,
         stage2.seconds,
         stage2.iterations,
         stage2.rounds,
         stage2.target_seconds,
+        stage2.linear_seconds,
+        total - out.stage1.seconds - stage2.seconds,
         total
     );
     let costs = |c: &[f64; Term::COUNT]| -> String {

@@ -1,6 +1,8 @@
 //! Minimizers over an [`Objective`]: Levenberg-Marquardt on the block-banded normal
 //! equations, and the reference implementation's Adam for comparison.
 
+use std::time::Instant;
+
 use cams_core::hand::DOF_LIMITS;
 
 use crate::banded::BandedCholesky;
@@ -50,6 +52,9 @@ pub struct SolveStats {
     pub costs: [f64; Term::COUNT],
     /// Whether it stopped by its convergence test (not by the iteration cap).
     pub converged: bool,
+    /// Of the solve's time, factoring and solving the normal equations, seconds (zero for
+    /// a first-order method).
+    pub linear_seconds: f64,
 }
 
 impl SolveStats {
@@ -149,6 +154,7 @@ pub fn levenberg_marquardt_in<O: Objective>(
         initial_cost,
         costs: current.costs,
         converged: false,
+        linear_seconds: 0.0,
     };
     while stats.iterations < settings.max_iterations {
         stats.iterations += 1;
@@ -163,11 +169,16 @@ pub fn levenberg_marquardt_in<O: Objective>(
             }
         }
         let hess = current.hess.as_ref().expect("the workspace keeps the matrix");
-        if factor.factor_damped(hess, lambda, pinned).is_err() {
+        let linear = Instant::now();
+        let factored = factor.factor_damped(hess, lambda, pinned);
+        if factored.is_ok() {
+            factor.solve_in_place(step);
+        }
+        stats.linear_seconds += linear.elapsed().as_secs_f64();
+        if factored.is_err() {
             lambda *= 10.0;
             continue;
         }
-        factor.solve_in_place(step);
         for ((t, xf), df) in trial.iter_mut().zip(x.iter()).zip(step.iter()) {
             *t = std::array::from_fn(|k| xf[k] + df[k]);
             clamp_to_limits(t);
@@ -238,5 +249,6 @@ pub fn adam<O: Objective>(objective: &O, x: &mut [Vars], fix_first: bool, settin
         initial_cost,
         costs,
         converged: false,
+        linear_seconds: 0.0,
     }
 }

@@ -117,6 +117,9 @@ pub struct StageReport {
     pub seconds: f64,
     /// Of which recomputing targets (closest points, inside tests), seconds.
     pub target_seconds: f64,
+    /// Of which factoring and solving the normal equations, seconds (zero for the
+    /// reference mode).
+    pub linear_seconds: f64,
     /// Cost per term at the end ([`Term::ALL`] order; terms the stage lacks are zero).
     pub costs: [f64; Term::COUNT],
     /// Whether every solve stopped by its convergence test.
@@ -128,6 +131,7 @@ impl StageReport {
         self.iterations += stats.iterations;
         self.evaluations += stats.evaluations;
         self.rounds += 1;
+        self.linear_seconds += stats.linear_seconds;
         self.costs = stats.costs;
         self.converged &= stats.converged;
     }
@@ -139,6 +143,7 @@ impl StageReport {
             rounds: 0,
             seconds: 0.0,
             target_seconds: 0.0,
+            linear_seconds: 0.0,
             costs: [0.0; Term::COUNT],
             converged: true,
         }
