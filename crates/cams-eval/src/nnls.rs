@@ -241,7 +241,11 @@ mod tests {
             let mut w = vec![0.0; cols];
             gradient(&rows_of(&a), &r, &mut w);
             for (j, wj) in w.iter().enumerate() {
-                assert_eq!(wj.to_bits(), dot(a.column(j), &r).to_bits(), "column {j} of {rows} x {cols}");
+                assert_eq!(
+                    wj.to_bits(),
+                    dot(a.column(j), &r).to_bits(),
+                    "column {j} of {rows} x {cols}"
+                );
             }
         }
     }
@@ -266,7 +270,11 @@ mod tests {
         for w in cases {
             for skip in 0..=w.len() {
                 let passive: Vec<bool> = (0..w.len()).map(|j| j == skip).collect();
-                assert_eq!(entering(w, &passive).map(|(j, _)| j), pick(w, &passive), "{w:?} without {skip}");
+                assert_eq!(
+                    entering(w, &passive).map(|(j, _)| j),
+                    pick(w, &passive),
+                    "{w:?} without {skip}"
+                );
             }
         }
         assert_eq!(entering(&[1.0], &[true]), None);
