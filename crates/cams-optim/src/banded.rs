@@ -438,10 +438,11 @@ fn axpy(a: f64, x: &Vars, out: &mut Vars) {
     }
 }
 
-/// Segment length for [`axpy_from`] and [`axpy_to`]: a quarter of the variables, even
-/// (whole two-wide steps).
+/// Segment length for [`axpy_from`] and [`axpy_to`]: about a quarter of the variables,
+/// even (whole two-wide steps). The kernels use four segments, the last one from
+/// `3 * SEGMENT` to the end.
 const SEGMENT: usize = 6;
-const _: () = assert!(3 * SEGMENT < NUM_VARS && NUM_VARS <= 4 * SEGMENT + 2);
+const _: () = assert!(3 * SEGMENT < NUM_VARS);
 
 /// `out[FROM..] += a x[FROM..]`, for `x` zero before `FROM` (a fixed length, unrolled).
 #[inline(always)]
