@@ -364,14 +364,14 @@ impl BandedCholesky {
                 for (i, ri) in r.iter_mut().enumerate() {
                     let c = self.scale2[f][i];
                     if c != 0.0 {
-                        *ri -= c * dot(&u2[i], &b[f - 2]);
+                        *ri -= c * dot_upper(i, &u2[i], &b[f - 2]);
                     }
                 }
             }
             // L^{-1} r = U^T r for U = L^{-T}.
             let mut y = ZERO_VARS;
             for (k, rk) in r.iter().enumerate() {
-                axpy(*rk, &self.inv_t[f][k], &mut y);
+                axpy_upper(k, *rk, &self.inv_t[f][k], &mut y);
             }
             b[f] = y;
         }
@@ -389,12 +389,12 @@ impl BandedCholesky {
                 for (k, xk) in b[f + 2].iter().enumerate() {
                     let c = self.scale2[f + 2][k] * xk;
                     if c != 0.0 {
-                        axpy(-c, &u[k], &mut r);
+                        axpy_upper(k, -c, &u[k], &mut r);
                     }
                 }
             }
             let u = &self.inv_t[f];
-            b[f] = std::array::from_fn(|i| dot(&u[i], &r));
+            b[f] = std::array::from_fn(|i| dot_upper(i, &u[i], &r));
         }
     }
 }
@@ -452,6 +452,18 @@ fn axpy_from<const FROM: usize>(a: f64, x: &Vars, out: &mut Vars) {
     }
 }
 
+/// `out += a x` for row `k` of an upper triangular block (zero before column `k`): the
+/// segment it starts in onwards.
+#[inline(always)]
+fn axpy_upper(k: usize, a: f64, x: &Vars, out: &mut Vars) {
+    match k / SEGMENT {
+        0 => axpy_from::<0>(a, x, out),
+        1 => axpy_from::<SEGMENT>(a, x, out),
+        2 => axpy_from::<{ 2 * SEGMENT }>(a, x, out),
+        _ => axpy_from::<{ 3 * SEGMENT }>(a, x, out),
+    }
+}
+
 /// `out[..TO] += a x[..TO]`, where only those entries are read (a fixed length, unrolled).
 #[inline(always)]
 fn axpy_to<const TO: usize>(a: f64, x: &Vars, out: &mut Vars) {
@@ -472,6 +484,21 @@ fn transpose(m: &Block, out: &mut Block) {
 #[inline(always)]
 fn dot_from<const FROM: usize>(a: &Vars, b: &Vars) -> f64 {
     dot(&a[FROM..], &b[FROM..])
+}
+
+/// [`dot`] with row `i` of an upper triangular block (zero before column `i`): the whole
+/// chunks of four before it are left out, which leaves the sum as it is.
+#[inline(always)]
+fn dot_upper(i: usize, row: &Vars, x: &Vars) -> f64 {
+    match i / 4 {
+        0 => dot_from::<0>(row, x),
+        1 => dot_from::<4>(row, x),
+        2 => dot_from::<8>(row, x),
+        3 => dot_from::<12>(row, x),
+        4 => dot_from::<16>(row, x),
+        5 => dot_from::<20>(row, x),
+        _ => dot_from::<24>(row, x),
+    }
 }
 
 /// A dot product with four independent sums, so that it vectorizes (a single running sum
