@@ -603,7 +603,8 @@ pub fn synthesize_in(
     reporter: &mut dyn Reporter,
 ) -> Result<Synthesis, SynthError> {
     let matched = MatchedContacts::new(scene.input.plan, &scene.surfaces, settings.patch_angle, reporter);
-    let (stage1_params, stage1) = fit_plan(scene, &matched, settings);
+    let mut workspace = None;
+    let (stage1_params, stage1) = fit_plan_in(scene, &matched, settings, &mut workspace);
     if !stage1.converged {
         reporter.warn("stage 1 stopped at its iteration cap before converging");
     }
@@ -625,7 +626,7 @@ pub fn synthesize_in(
             stage2: None,
         });
     }
-    let (hand_params, stage2) = contact_stage(scene, &matched, &stage1_params, settings);
+    let (hand_params, stage2) = contact_stage_in(scene, &matched, &stage1_params, settings, &mut workspace);
     if !stage2.converged {
         reporter.warn("stage 2 stopped at its iteration cap in some round before converging");
     }
@@ -644,6 +645,17 @@ pub fn fit_plan(
     matched: &MatchedContacts,
     settings: &SynthSettings,
 ) -> (Vec<HandParams>, StageReport) {
+    fit_plan_in(scene, matched, settings, &mut None)
+}
+
+/// [`fit_plan`] with a solver workspace to reuse (the contact stage takes it next: its
+/// buffers are megabytes, allocated and faulted in once).
+fn fit_plan_in(
+    scene: &Scene<'_>,
+    matched: &MatchedContacts,
+    settings: &SynthSettings,
+    workspace: &mut Option<LmWorkspace>,
+) -> (Vec<HandParams>, StageReport) {
     let start = Instant::now();
     let hand = scene.input.hand;
     let objective = Stage1 {
@@ -659,7 +671,7 @@ pub fn fit_plan(
         settings.method,
         &settings.lm,
         REFERENCE_STAGE1,
-        &mut None,
+        workspace,
     );
     let mut report = StageReport::new();
     report.add(&stats);
@@ -674,6 +686,17 @@ pub fn contact_stage(
     matched: &MatchedContacts,
     start_params: &[HandParams],
     settings: &SynthSettings,
+) -> (Vec<HandParams>, StageReport) {
+    contact_stage_in(scene, matched, start_params, settings, &mut None)
+}
+
+/// [`contact_stage`] with a solver workspace to reuse (kept across its rounds).
+fn contact_stage_in(
+    scene: &Scene<'_>,
+    matched: &MatchedContacts,
+    start_params: &[HandParams],
+    settings: &SynthSettings,
+    workspace: &mut Option<LmWorkspace>,
 ) -> (Vec<HandParams>, StageReport) {
     let clock = Instant::now();
     let hand = scene.input.hand;
@@ -691,7 +714,6 @@ pub fn contact_stage(
         Method::LevenbergMarquardt => &settings.smoothing,
         Method::ReferenceAdam => &REFERENCE_SMOOTHING,
     };
-    let mut workspace = None;
     for &smooth in rounds {
         let targets_clock = Instant::now();
         objective.targets = scene.stage2_targets(matched, &x, settings);
@@ -703,7 +725,7 @@ pub fn contact_stage(
             settings.method,
             &settings.round_lm,
             REFERENCE_ROUND,
-            &mut workspace,
+            workspace,
         );
         report.add(&stats);
     }
