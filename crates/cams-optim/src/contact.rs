@@ -7,7 +7,6 @@ use cams_core::object::{ArticulatedObject, Npcs, ObjectState, Rigid, stage_of_fr
 use cams_core::plan::{CamsPlan, ContactTarget, FingerEmbedding, FingerState, StagePlan};
 use cams_geom::{BuildQuality, MeshBvh, closest_point_on_triangle};
 use glam::DVec3;
-use rustc_hash::FxHashMap;
 
 /// The hand's vertices by finger segment.
 #[derive(Clone, Debug)]
@@ -46,8 +45,10 @@ pub struct PartSurface {
     /// The mesh's bounding box, part frame.
     pub bounds: (DVec3, DVec3),
     face_normals: Vec<DVec3>,
-    /// Triangles sharing an edge with each triangle.
-    neighbours: Vec<Vec<u32>>,
+    /// Triangles sharing an edge with each triangle, increasing: triangle `t`'s are
+    /// `neighbours[neighbour_starts[t]..neighbour_starts[t + 1]]`.
+    neighbour_starts: Vec<usize>,
+    neighbours: Vec<u32>,
 }
 
 impl PartSurface {
@@ -61,34 +62,14 @@ impl PartSurface {
                 (b - a).cross(c - a).normalize_or_zero()
             })
             .collect();
-        let mut by_edge: FxHashMap<(u32, u32), Vec<u32>> =
-            FxHashMap::with_capacity_and_hasher(mesh.triangles.len() * 2, Default::default());
-        for (ti, t) in mesh.triangles.iter().enumerate() {
-            for k in 0..3 {
-                let (a, b) = (t[k], t[(k + 1) % 3]);
-                by_edge.entry((a.min(b), a.max(b))).or_default().push(ti as u32);
-            }
-        }
-        let mut neighbours = vec![Vec::new(); mesh.triangles.len()];
-        for tris in by_edge.values() {
-            for &a in tris {
-                for &b in tris {
-                    if a != b {
-                        neighbours[a as usize].push(b);
-                    }
-                }
-            }
-        }
-        for n in &mut neighbours {
-            n.sort_unstable();
-            n.dedup();
-        }
+        let (neighbour_starts, neighbours) = edge_neighbours(mesh);
         Self {
             bvh: MeshBvh::with_quality(mesh, BuildQuality::Balanced),
             npcs: Npcs::of_mesh(mesh),
             bounds: mesh.bounds(),
             mesh: mesh.clone(),
             face_normals,
+            neighbour_starts,
             neighbours,
         }
     }
@@ -97,6 +78,68 @@ impl PartSurface {
     pub fn near_bounds(&self, p: DVec3, margin: f64) -> bool {
         p.cmpge(self.bounds.0 - margin).all() && p.cmple(self.bounds.1 + margin).all()
     }
+}
+
+/// Per triangle, the other triangles with an edge (an unordered pair of vertex indices)
+/// in common, increasing and without repeats, as offsets into one list: from the
+/// triangles around each vertex (a counting sort), no map of lists.
+fn edge_neighbours(mesh: &TriMesh) -> (Vec<usize>, Vec<u32>) {
+    let mut around = vec![0usize; mesh.vertices.len() + 1];
+    for t in &mesh.triangles {
+        for &v in t {
+            around[v as usize + 1] += 1;
+        }
+    }
+    for v in 0..mesh.vertices.len() {
+        around[v + 1] += around[v];
+    }
+    // Increasing triangle indices per vertex (a triangle that repeats a vertex is there
+    // twice in a row).
+    let mut incident = vec![0u32; around[mesh.vertices.len()]];
+    let mut fill = around.clone();
+    for (ti, t) in mesh.triangles.iter().enumerate() {
+        for &v in t {
+            incident[fill[v as usize]] = ti as u32;
+            fill[v as usize] += 1;
+        }
+    }
+    let of = |v: u32| &incident[around[v as usize]..around[v as usize + 1]];
+    let mut starts = Vec::with_capacity(mesh.triangles.len() + 1);
+    starts.push(0);
+    let mut list = Vec::with_capacity(3 * mesh.triangles.len());
+    let mut mine = Vec::new();
+    for (ti, t) in mesh.triangles.iter().enumerate() {
+        let ti = ti as u32;
+        mine.clear();
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            if a == b {
+                // A degenerate edge (a, a): the other triangles that repeat a.
+                mine.extend(of(a).windows(2).filter(|w| w[0] == w[1] && w[0] != ti).map(|w| w[0]));
+                continue;
+            }
+            // Triangles around both ends: both sorted, so one merge.
+            let (mut i, mut j, la, lb) = (0, 0, of(a), of(b));
+            while i < la.len() && j < lb.len() {
+                match la[i].cmp(&lb[j]) {
+                    std::cmp::Ordering::Less => i += 1,
+                    std::cmp::Ordering::Greater => j += 1,
+                    std::cmp::Ordering::Equal => {
+                        if la[i] != ti {
+                            mine.push(la[i]);
+                        }
+                        i += 1;
+                        j += 1;
+                    }
+                }
+            }
+        }
+        mine.sort_unstable();
+        mine.dedup();
+        list.extend_from_slice(&mine);
+        starts.push(list.len());
+    }
+    (starts, list)
 }
 
 /// A contact target matched to the real surface: the connected patch whose normals lie
@@ -144,7 +187,7 @@ impl ContactPatch {
         while next < patch.len() {
             let t = patch[next];
             next += 1;
-            for &nb in &surface.neighbours[t] {
+            for &nb in &surface.neighbours[surface.neighbour_starts[t]..surface.neighbour_starts[t + 1]] {
                 let nb = nb as usize;
                 if !in_patch[nb] && surface.face_normals[nb].dot(normal) >= cos {
                     in_patch[nb] = true;
@@ -346,5 +389,49 @@ pub fn extract_plan_with(
         num_parts,
         contacts,
         stages,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn edge_neighbours_are_the_triangles_with_an_edge_in_common() {
+        // A strip of quads, a triangle repeating a vertex, a point triangle and a
+        // duplicate: every kind of edge a user's mesh may have.
+        let mut triangles = Vec::new();
+        for i in 0..6u32 {
+            triangles.push([i, i + 1, i + 8]);
+            triangles.push([i + 1, i + 9, i + 8]);
+        }
+        triangles.extend([
+            [2, 2, 3],
+            [3, 2, 2],
+            [5, 5, 5],
+            [0, 1, 8],
+            [7, 15, 14],
+            [9, 9, 10],
+            [9, 12, 9],
+        ]);
+        let mesh = TriMesh {
+            vertices: (0..16)
+                .map(|i| DVec3::new(f64::from(i % 8), f64::from(i / 8), 0.0))
+                .collect(),
+            triangles,
+        };
+        let edges = |t: &[u32; 3]| -> Vec<(u32, u32)> {
+            (0..3)
+                .map(|k| (t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3])))
+                .collect()
+        };
+        let (starts, list) = edge_neighbours(&mesh);
+        for (a, ta) in mesh.triangles.iter().enumerate() {
+            let expected: Vec<u32> = (0..mesh.triangles.len())
+                .filter(|&b| b != a && edges(ta).iter().any(|e| edges(&mesh.triangles[b]).contains(e)))
+                .map(|b| b as u32)
+                .collect();
+            assert_eq!(&list[starts[a]..starts[a + 1]], expected.as_slice(), "triangle {a}");
+        }
     }
 }
