@@ -536,9 +536,12 @@ impl Builder {
                 count[n.first_index as usize] + count[n.first_index as usize + 1]
             };
         }
-        let prims_under = |k: usize, out: &mut Vec<u32>| {
+        // The stack is reused: one per call was an allocation per child.
+        let mut todo = Vec::new();
+        let mut prims_under = |k: usize, out: &mut Vec<u32>| {
             out.clear();
-            let mut todo = vec![k];
+            todo.clear();
+            todo.push(k);
             while let Some(k) = todo.pop() {
                 let n = &n2[k];
                 if n.is_leaf() {
@@ -558,9 +561,11 @@ impl Builder {
         let first_node = self.nodes.len();
         self.push_node();
         let mut work = vec![(0usize, first_node)];
+        let mut children = Vec::with_capacity(4);
         while let Some((k, node)) = work.pop() {
             let n = &n2[k];
-            let mut children = vec![n.first_index as usize, n.first_index as usize + 1];
+            children.clear();
+            children.extend([n.first_index as usize, n.first_index as usize + 1]);
             while children.len() < 4 {
                 let widest = children
                     .iter()
