@@ -784,7 +784,13 @@ fn pack(origin: DVec3, lanes: [Option<&Tri>; 4]) -> Pack {
 fn oriented_box(verts: &[DVec3]) -> Obb {
     // The summed area normal: the triangles' cross products, three vertices each.
     let area_normal: DVec3 = verts.chunks_exact(3).map(|t| (t[1] - t[0]).cross(t[2] - t[0])).sum();
-    let aligned = Obb::along(Obb::EMPTY.axes, verts.iter().copied());
+    // Along the coordinate axes the projections are the coordinates (dot products with
+    // them differ only in the sign of a zero).
+    let aligned = verts.iter().fold(Obb::EMPTY, |b, v| Obb {
+        lo: b.lo.min(*v),
+        hi: b.hi.max(*v),
+        ..b
+    });
     let n = area_normal.try_normalize().unwrap_or(DVec3::Z);
     let (u0, v0) = n.any_orthonormal_pair();
     let mean = verts.iter().sum::<DVec3>() / verts.len() as f64;
