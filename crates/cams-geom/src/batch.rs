@@ -81,6 +81,7 @@ impl MeshBvh {
         &self,
         points: &[DVec3],
         upper: f64,
+        in_order: bool,
         scratch: &mut QueryScratch,
         mut done: impl FnMut(usize, Option<Hit>, &mut [Entry]),
     ) {
@@ -92,7 +93,12 @@ impl MeshBvh {
         } = scratch;
         stack.resize(self.stack + self.stack_len(), Entry::default());
         let (walk_stack, rest) = stack.split_at_mut(self.stack);
-        order(self.lo, self.hi, points, keys, tmp);
+        if in_order {
+            keys.clear();
+            keys.extend(0..points.len() as u64);
+        } else {
+            order(self.lo, self.hi, points, keys, tmp);
+        }
         // Gathered in one pass, whose loads overlap; read inside the search loop, each
         // one waited for its cache miss.
         sorted.clear();
@@ -117,7 +123,7 @@ impl MeshBvh {
     }
 
     pub(crate) fn batch_signed(&self, points: &[DVec3], scratch: &mut QueryScratch, out: &mut [f64]) {
-        self.batch_nearest(points, f64::INFINITY, scratch, |i, hit, stack| {
+        self.batch_nearest(points, f64::INFINITY, false, scratch, |i, hit, stack| {
             out[i] = self.signed_with(points[i], hit.as_ref(), stack);
         });
     }
@@ -126,10 +132,11 @@ impl MeshBvh {
         &self,
         points: &[DVec3],
         max_distance: f64,
+        in_order: bool,
         scratch: &mut QueryScratch,
         out: &mut [Option<ClosestPoint>],
     ) {
-        self.batch_nearest(points, max_distance, scratch, |i, hit, _| {
+        self.batch_nearest(points, max_distance, in_order, scratch, |i, hit, _| {
             out[i] = hit.map(|h| self.to_closest(&h));
         });
     }

@@ -282,7 +282,25 @@ impl MeshBvh {
         out: &mut [Option<ClosestPoint>],
     ) {
         assert_eq!(points.len(), out.len(), "one output per point");
-        self.batch_closest(points, max_distance, scratch, out);
+        self.batch_closest(points, max_distance, false, scratch, out);
+    }
+
+    /// [`closest_points`](Self::closest_points), visiting the points in the order given:
+    /// for points already neighbours in that order (a mesh region's vertices, say), whose
+    /// searches then start from the previous one's answer at no sorting cost. The same
+    /// answers either way.
+    ///
+    /// # Panics
+    /// If `out` and `points` differ in length.
+    pub fn closest_points_in_order(
+        &self,
+        points: &[DVec3],
+        max_distance: f64,
+        scratch: &mut QueryScratch,
+        out: &mut [Option<ClosestPoint>],
+    ) {
+        assert_eq!(points.len(), out.len(), "one output per point");
+        self.batch_closest(points, max_distance, true, scratch, out);
     }
 }
 

@@ -217,6 +217,10 @@ fn batched_queries_equal_single_ones() {
             for (p, c) in points.iter().zip(&out) {
                 assert_eq!(*c, bvh.closest_point_within(*p, radius), "{p:?}");
             }
+            // Visited in the given order (here random), the same answers.
+            let mut in_order = vec![None; points.len()];
+            bvh.closest_points_in_order(&points, radius, &mut scratch, &mut in_order);
+            assert_eq!(in_order, out);
         }
         // Small batches are not reordered, and must agree too.
         let mut few = vec![0.0; 10];

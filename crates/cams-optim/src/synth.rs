@@ -501,17 +501,18 @@ impl<'a> Scene<'a> {
                         .collect();
                     // Vertices far beyond the nearest one get no weight: search within a
                     // cap first, and everywhere only when the whole finger is farther.
-                    // One batch per finger: its vertices are neighbours, so each search
-                    // starts from the previous one's answer.
+                    // One batch per finger, in vertex order: the segment's vertices are
+                    // neighbours in that order, so each search starts from the previous
+                    // one's answer (a Morton sort made searches 7 % dearer).
                     found.clear();
                     found.resize(distal.len(), None);
                     patch
                         .bvh
-                        .closest_points(&local, CONTACT_SEARCH_M, &mut scratch, &mut found);
+                        .closest_points_in_order(&local, CONTACT_SEARCH_M, &mut scratch, &mut found);
                     if found.iter().all(Option::is_none) {
                         patch
                             .bvh
-                            .closest_points(&local, f64::INFINITY, &mut scratch, &mut found);
+                            .closest_points_in_order(&local, f64::INFINITY, &mut scratch, &mut found);
                     }
                     let hits: Vec<(u32, DVec3, DVec3, f64)> = distal
                         .iter()
