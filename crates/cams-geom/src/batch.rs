@@ -33,10 +33,10 @@ fn spread(x: u32) -> u64 {
 
 /// A visiting order for `points` in `keys`: `(morton << 32) | index`, sorted (LSD
 /// radix sort on the 30 key bits, or a comparison sort for fewer than `RADIX_MIN`), or
-/// plain indices for small batches.
-fn order(lo: DVec3, hi: DVec3, points: &[DVec3], keys: &mut Vec<u64>, tmp: &mut Vec<u64>) {
+/// plain indices for small batches or without `sort`.
+fn order(lo: DVec3, hi: DVec3, points: &[DVec3], sort: bool, keys: &mut Vec<u64>, tmp: &mut Vec<u64>) {
     keys.clear();
-    if points.len() < SORT_MIN {
+    if !sort || points.len() < SORT_MIN {
         keys.extend(0..points.len() as u64);
         return;
     }
@@ -93,12 +93,7 @@ impl MeshBvh {
         } = scratch;
         stack.resize(self.stack + self.stack_len(), Entry::default());
         let (walk_stack, rest) = stack.split_at_mut(self.stack);
-        if in_order {
-            keys.clear();
-            keys.extend(0..points.len() as u64);
-        } else {
-            order(self.lo, self.hi, points, keys, tmp);
-        }
+        order(self.lo, self.hi, points, !in_order, keys, tmp);
         // Gathered in one pass, whose loads overlap; read inside the search loop, each
         // one waited for its cache miss.
         sorted.clear();
@@ -136,6 +131,7 @@ impl MeshBvh {
         scratch: &mut QueryScratch,
         out: &mut [Option<ClosestPoint>],
     ) {
+        assert_eq!(points.len(), out.len(), "one output per point");
         self.batch_nearest(points, max_distance, in_order, scratch, |i, hit, _| {
             out[i] = hit.map(|h| self.to_closest(&h));
         });
@@ -167,7 +163,7 @@ mod tests {
                 })
                 .collect();
             let (mut keys, mut tmp) = (Vec::new(), Vec::new());
-            order(DVec3::ZERO, DVec3::ONE, &points, &mut keys, &mut tmp);
+            order(DVec3::ZERO, DVec3::ONE, &points, true, &mut keys, &mut tmp);
             assert!(keys.windows(2).all(|w| w[0] < w[1]), "{n} points");
             let mut idx: Vec<u64> = keys.iter().map(|k| k & 0xffff_ffff).collect();
             idx.sort_unstable();

@@ -281,7 +281,6 @@ impl MeshBvh {
         scratch: &mut QueryScratch,
         out: &mut [Option<ClosestPoint>],
     ) {
-        assert_eq!(points.len(), out.len(), "one output per point");
         self.batch_closest(points, max_distance, false, scratch, out);
     }
 
@@ -299,7 +298,6 @@ impl MeshBvh {
         scratch: &mut QueryScratch,
         out: &mut [Option<ClosestPoint>],
     ) {
-        assert_eq!(points.len(), out.len(), "one output per point");
         self.batch_closest(points, max_distance, true, scratch, out);
     }
 }
