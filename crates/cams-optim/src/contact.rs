@@ -31,6 +31,43 @@ impl HandRegions {
     pub fn distal(&self, finger: Finger) -> &[u32] {
         &self.segments[finger.index()][2]
     }
+
+    /// A finger's distal vertices in farthest-point order on `hand`'s rest vertices,
+    /// starting at its tip (or the segment's first vertex where the tip lies outside it):
+    /// each next vertex is the one farthest from those before it (the first such on
+    /// ties), so any prefix spreads evenly over the segment.
+    pub fn distal_by_spread(&self, hand: &Hand, finger: Finger) -> Vec<u32> {
+        let ids = self.distal(finger);
+        let rest = hand.rest_vertices();
+        let tip = hand.model().tip_vertices()[finger.index()];
+        let Some(first) = ids.iter().position(|&i| i == tip).or((!ids.is_empty()).then_some(0)) else {
+            return Vec::new();
+        };
+        let mut order = vec![ids[first]];
+        // Squared distance of every vertex to the nearest chosen one (chosen: -1).
+        let mut gap: Vec<f64> = ids
+            .iter()
+            .map(|&i| (rest[i as usize] - rest[ids[first] as usize]).length_squared())
+            .collect();
+        gap[first] = -1.0;
+        while order.len() < ids.len() {
+            let mut next = 0;
+            for (k, &g) in gap.iter().enumerate() {
+                if g > gap[next] {
+                    next = k;
+                }
+            }
+            let chosen = rest[ids[next] as usize];
+            order.push(ids[next]);
+            gap[next] = -1.0;
+            for (g, &i) in gap.iter_mut().zip(ids) {
+                if *g >= 0.0 {
+                    *g = g.min((rest[i as usize] - chosen).length_squared());
+                }
+            }
+        }
+        order
+    }
 }
 
 /// A part's surface with what contact queries need: its BVH, face normals, edge adjacency
@@ -395,6 +432,60 @@ pub fn extract_plan_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn distal_vertices_by_spread_follow_the_farthest_point_rule() {
+        let hand = Hand::open();
+        let regions = HandRegions::new(&hand);
+        let rest = hand.rest_vertices();
+        for finger in Finger::ALL {
+            let order = regions.distal_by_spread(&hand, finger);
+            let mut sorted = order.clone();
+            sorted.sort_unstable();
+            assert_eq!(
+                sorted,
+                regions.distal(finger),
+                "{finger:?}: a permutation of the segment"
+            );
+            assert_eq!(
+                order[0],
+                hand.model().tip_vertices()[finger.index()],
+                "{finger:?} starts at its tip"
+            );
+            // Each next vertex is the first (in segment order) of those farthest from the
+            // ones before it.
+            for k in 1..order.len() {
+                let gap = |i: u32| {
+                    order[..k]
+                        .iter()
+                        .map(|&c| (rest[i as usize] - rest[c as usize]).length_squared())
+                        .fold(f64::INFINITY, f64::min)
+                };
+                let rest_ids: Vec<u32> = regions
+                    .distal(finger)
+                    .iter()
+                    .copied()
+                    .filter(|i| !order[..k].contains(i))
+                    .collect();
+                let best = rest_ids.iter().copied().map(gap).fold(f64::NEG_INFINITY, f64::max);
+                let expected = rest_ids.iter().copied().find(|&i| gap(i) == best).unwrap();
+                assert_eq!(order[k], expected, "{finger:?}, vertex {k}");
+            }
+            // So a quarter of the vertices covers the segment evenly: every vertex lies
+            // within a quarter of the segment's reach from the tip (5.7 mm on the thumb)
+            // of the nearest of them.
+            let quarter = &order[..order.len() / 4];
+            let nearest = |i: u32, of: &[u32]| {
+                of.iter()
+                    .map(|&c| (rest[i as usize] - rest[c as usize]).length())
+                    .fold(f64::INFINITY, f64::min)
+            };
+            let distal = regions.distal(finger);
+            let cover = distal.iter().map(|&i| nearest(i, quarter)).fold(0.0, f64::max);
+            let reach = distal.iter().map(|&i| nearest(i, &order[..1])).fold(0.0, f64::max);
+            assert!(cover < 0.25 * reach, "{finger:?}: {cover} of {reach}");
+        }
+    }
 
     #[test]
     fn edge_neighbours_are_the_triangles_with_an_edge_in_common() {

@@ -63,6 +63,15 @@ pub struct SynthSettings {
     pub contact_tangential: f64,
     /// Hand vertices outside a part but within this of it get a one-sided guard, metres.
     pub guard_m: f64,
+    /// Contact vertices per in-contact finger: this many of its distal segment's vertices,
+    /// spread evenly over it (the first of their farthest-point order from the tip), each
+    /// weighted by the share of the segment it stands for, so the term keeps its weight;
+    /// `None`: every distal vertex. The open hand's distal segments have 137 vertices,
+    /// about 3.4 times MANO's density; 34 of them (every vertex within 5.7 mm of one) keep
+    /// every held-out mean over latent seeds 0-3 within 0.004 of all 137 (the kettle's Mov
+    /// 0.965 vs 0.962) at a third less synthesis time. Unweighted, the kettle's grip goes
+    /// slack (Mov 0.942). The reference mode uses the same samples (the same residuals).
+    pub contact_samples: Option<usize>,
 }
 
 impl Default for SynthSettings {
@@ -83,6 +92,7 @@ impl Default for SynthSettings {
             contact_falloff_m: 0.002,
             contact_tangential: 0.3,
             guard_m: 0.002,
+            contact_samples: Some(34),
         }
     }
 }
@@ -259,7 +269,8 @@ impl MatchedContacts {
 pub struct Scene<'a> {
     input: SynthInput<'a>,
     surfaces: Arc<[PartSurface]>,
-    regions: HandRegions,
+    /// Per finger, its distal vertices in farthest-point order (contact samples are a prefix).
+    distal_by_spread: [Vec<u32>; 5],
     world_from_part: Vec<Vec<Rigid>>,
     /// The inverses, as matrices (the hot loops transform many points).
     part_from_world: Vec<Vec<DAffine3>>,
@@ -363,7 +374,10 @@ impl<'a> Scene<'a> {
             .collect();
         Ok(Self {
             surfaces,
-            regions: HandRegions::new(input.hand),
+            distal_by_spread: {
+                let regions = HandRegions::new(input.hand);
+                std::array::from_fn(|fi| regions.distal_by_spread(input.hand, Finger::ALL[fi]))
+            },
             skin_groups: SkinGroups::new(input.hand),
             world_from_part,
             part_from_world,
@@ -466,6 +480,17 @@ impl<'a> Scene<'a> {
         settings: &SynthSettings,
     ) -> Vec<Vec<PlaneTarget>> {
         let hand = self.input.hand;
+        // Each finger's contact vertices in index order (neighbours in it, for the batch's
+        // seeds), and the share of the segment each stands for.
+        let contact_vertices: [(Vec<u32>, f64); 5] = std::array::from_fn(|fi| {
+            let all = &self.distal_by_spread[fi];
+            let n = settings
+                .contact_samples
+                .map_or(all.len(), |n| n.clamp(1, all.len().max(1)));
+            let mut ids = all[..n.min(all.len())].to_vec();
+            ids.sort_unstable();
+            (ids, all.len() as f64 / n as f64)
+        });
         let sqrt_contact = settings.stage2.contact.sqrt();
         let sqrt_penetration = settings.stage2.penetration.sqrt();
         let mut group_boxes = Vec::new();
@@ -494,7 +519,7 @@ impl<'a> Scene<'a> {
                 for (p, fi, patch) in self.contact_fingers(matched, f) {
                     let pose = &self.world_from_part[f][p];
                     let to_part = self.part_from_world[f][p];
-                    let distal = self.regions.distal(Finger::ALL[fi]);
+                    let (distal, share) = &contact_vertices[fi];
                     let local: Vec<DVec3> = distal
                         .iter()
                         .map(|&i| to_part.transform_point3(vertex(i as usize)))
@@ -528,7 +553,7 @@ impl<'a> Scene<'a> {
                                 vertex: i,
                                 point: pose.transform_point(q),
                                 normal: pose.transform_vector(n),
-                                sqrt_weight: sqrt_contact * w.sqrt(),
+                                sqrt_weight: sqrt_contact * (w * share).sqrt(),
                                 kind: PlaneKind::Contact {
                                     tangential: settings.contact_tangential,
                                 },

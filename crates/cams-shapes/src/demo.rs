@@ -433,6 +433,7 @@ fn solve_grasp(
             relative_tolerance: 1e-4,
             ..LmSettings::default()
         },
+        contact_samples: None,
         ..SynthSettings::default()
     };
     let out = Scene::with_surfaces(input, surfaces.clone())
@@ -456,6 +457,7 @@ fn demonstration_settings() -> SynthSettings {
             relative_tolerance: 1e-2,
             initial_damping: 1e-3,
         },
+        contact_samples: None,
         ..SynthSettings::default()
     }
 }
