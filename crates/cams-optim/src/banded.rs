@@ -148,6 +148,13 @@ impl BlockBanded {
 /// (upper triangular: products with it have no dependency chains, unlike substitution)
 /// and `L(f, f - 1)`; `L(f, f - 2)` is `diag(H(f, f - 2)) L(f-2, f-2)^{-T}`, formed
 /// where it is used.
+///
+/// A variable that no diagonal block couples with another (a finger no residual of the
+/// motion touches: only its smoothness terms) is its own scalar band system: the
+/// factorization reorders the coupled variables first and runs the dense kernels over
+/// only as many slots as they need (10, 14, 18, 22 or 26: the six global variables and
+/// whole fingers of four), the others as scalar recurrences. Everything it keeps is in
+/// that slot order.
 #[derive(Clone, Debug)]
 pub struct BandedCholesky {
     /// `L(f, f)^{-T}`, upper triangular.
@@ -156,7 +163,17 @@ pub struct BandedCholesky {
     sub1: Vec<Block>,
     /// The diagonal of `H(f, f - 2)`.
     scale2: Vec<Vars>,
+    /// `order[slot]`: the variable in that slot (the coupled ones first, each group in
+    /// variable order).
+    order: [usize; NUM_VARS],
+    /// The dense kernels' width of the last factorization (one of [`WIDTHS`]).
+    width: usize,
+    /// Whether uncoupled variables are split off (see [`Self::set_split_uncoupled`]).
+    split_uncoupled: bool,
 }
+
+/// The dense kernels' widths: the global variables and 1 to 5 fingers' worth of slots.
+const WIDTHS: [usize; 5] = [10, 14, 18, 22, NUM_VARS];
 
 impl BandedCholesky {
     /// Buffers for matrices of `n` block rows.
@@ -165,7 +182,18 @@ impl BandedCholesky {
             inv_t: vec![ZERO_BLOCK; n],
             sub1: vec![ZERO_BLOCK; n],
             scale2: vec![ZERO_VARS; n],
+            order: std::array::from_fn(|v| v),
+            width: NUM_VARS,
+            split_uncoupled: true,
         }
+    }
+
+    /// Whether later factorizations split uncoupled variables off as scalar chains (the
+    /// default): the same solution up to rounding, at a fraction of the dense work where
+    /// fingers go untouched. Off, every variable goes through the full-width kernels: the
+    /// arithmetic, to the bit, of the factorizations before the split existed.
+    pub fn set_split_uncoupled(&mut self, on: bool) {
+        self.split_uncoupled = on;
     }
 
     /// Factors `h` (which must have the size given to [`BandedCholesky::new`]).
@@ -187,6 +215,47 @@ impl BandedCholesky {
         let n = h.len();
         assert_eq!(n, self.inv_t.len(), "the factorization's size");
         assert!(pinned.is_empty() || pinned.len() == n, "one pin mask per block row");
+        // Coupled: any nonzero off the diagonal of some diagonal block (before pins,
+        // which only take couplings away).
+        let mut coupled = [!self.split_uncoupled; NUM_VARS];
+        for d in h.diag.iter().take(if self.split_uncoupled { n } else { 0 }) {
+            for i in 1..NUM_VARS {
+                for j in 0..i {
+                    if d[i][j] != 0.0 {
+                        coupled[i] = true;
+                        coupled[j] = true;
+                    }
+                }
+            }
+        }
+        let count = coupled.iter().filter(|&&c| c).count();
+        self.width = WIDTHS.into_iter().find(|&w| count <= w).unwrap_or(NUM_VARS);
+        // At the full width every slot is dense: no reordering.
+        let coupled_first = |v: &usize| coupled[*v] || self.width == NUM_VARS;
+        let (first, rest): (Vec<usize>, Vec<usize>) = (0..NUM_VARS).partition(coupled_first);
+        for (slot, v) in first.into_iter().chain(rest).enumerate() {
+            self.order[slot] = v;
+        }
+        match self.width {
+            10 => self.factor_rows::<10>(h, lambda, pinned, count),
+            14 => self.factor_rows::<14>(h, lambda, pinned, count),
+            18 => self.factor_rows::<18>(h, lambda, pinned, count),
+            22 => self.factor_rows::<22>(h, lambda, pinned, count),
+            _ => self.factor_rows::<NUM_VARS>(h, lambda, pinned, count),
+        }
+    }
+
+    /// [`Self::factor_damped`] with the dense kernels over the first `N` slots (the
+    /// `coupled` coupled variables first among them) and scalar recurrences for the rest.
+    fn factor_rows<const N: usize>(
+        &mut self,
+        h: &BlockBanded,
+        lambda: f64,
+        pinned: &[[bool; NUM_VARS]],
+        coupled: usize,
+    ) -> Result<(), NotPositiveDefinite> {
+        let n = h.len();
+        let order = self.order;
         // `L(f-1, f-2)^T` and `L(f, f-1)^T`: transposed so that products are axpys.
         let mut prev_sub1_t = ZERO_BLOCK;
         let mut sub1_t = ZERO_BLOCK;
@@ -203,15 +272,35 @@ impl BandedCholesky {
             if !pinned.is_empty() {
                 pin_in_row(pinned, f, &mut d, &mut c1, &mut c2);
             }
+            // Into slot order: the lower triangle among the coupled slots (which keep
+            // their variables' order), the diagonal of the rest (nothing off it).
+            if N < NUM_VARS {
+                let mut slots = ZERO_BLOCK;
+                for i in 0..coupled {
+                    for j in 0..i {
+                        slots[i][j] = d[order[i]][order[j]];
+                    }
+                }
+                for i in 0..NUM_VARS {
+                    slots[i][i] = d[order[i]][order[i]];
+                }
+                d = slots;
+                c1 = order.map(|v| c1[v]);
+                c2 = order.map(|v| c2[v]);
+            }
             let (c1, c2) = (&c1, &c2);
             self.scale2[f] = *c2;
             if diagonal && is_diagonal(&d) {
-                self.factor_diagonal_row(f, &d, c1, c2, &prev_sub1_t, &mut sub1_t)?;
+                self.scalar_slots(f, 0, &d, c1, c2, &prev_sub1_t)?;
+                sub1_t = self.sub1[f];
                 std::mem::swap(&mut prev_sub1_t, &mut sub1_t);
                 continue;
             }
             diagonal = false;
-            let has2 = f >= 2 && c2.iter().any(|&c| c != 0.0);
+            let has2 = f >= 2 && c2[..N].iter().any(|&c| c != 0.0);
+            // The uncoupled slots first: scalar recurrences, their rows of both factors
+            // diagonal.
+            self.scalar_slots(f, N, &d, c1, c2, &prev_sub1_t)?;
             if f >= 1 {
                 let u1 = &self.inv_t[f - 1];
                 let l1 = &mut self.sub1[f];
@@ -221,43 +310,46 @@ impl BandedCholesky {
                     // Every entry is written: built row by row, not over a zeroed block.
                     let m: Block = std::array::from_fn(|i| {
                         let mut row = ZERO_VARS;
+                        if i >= N {
+                            return row;
+                        }
                         // U = L(f-2,f-2)^{-T} is upper triangular: its zeros add nothing
                         // (sums from +0.0 stay the same to the bit).
-                        for k in i..NUM_VARS {
-                            axpy(u2[i][k], &prev_sub1_t[k], &mut row);
+                        for k in i..N {
+                            axpy_to::<N>(u2[i][k], &prev_sub1_t[k], &mut row);
                         }
                         let mut m = row.map(|r| -c2[i] * r);
                         m[i] += c1[i];
                         m
                     });
-                    for i in 0..NUM_VARS {
+                    for i in 0..N {
                         let mut row = ZERO_VARS;
                         // Row k of the upper triangular U1 is zero before column k: the
                         // axpys skip whole segments of zeros (fixed lengths, unrolled).
                         let (m, mut k) = (&m[i], 0);
-                        while k < SEGMENT {
-                            axpy_from::<0>(m[k], &u1[k], &mut row);
+                        while k < SEGMENT.min(N) {
+                            axpy_between::<0, N>(m[k], &u1[k], &mut row);
                             k += 1;
                         }
-                        while k < 2 * SEGMENT {
-                            axpy_from::<SEGMENT>(m[k], &u1[k], &mut row);
+                        while k < (2 * SEGMENT).min(N) {
+                            axpy_between::<SEGMENT, N>(m[k], &u1[k], &mut row);
                             k += 1;
                         }
-                        while k < 3 * SEGMENT {
-                            axpy_from::<{ 2 * SEGMENT }>(m[k], &u1[k], &mut row);
+                        while k < (3 * SEGMENT).min(N) {
+                            axpy_between::<{ 2 * SEGMENT }, N>(m[k], &u1[k], &mut row);
                             k += 1;
                         }
-                        while k < NUM_VARS {
-                            axpy_from::<{ 3 * SEGMENT }>(m[k], &u1[k], &mut row);
+                        while k < N {
+                            axpy_between::<{ 3 * SEGMENT }, N>(m[k], &u1[k], &mut row);
                             k += 1;
                         }
                         l1[i] = row;
                     }
                 } else {
                     // No second neighbour: L(f,f-1) = diag(c1) L(f-1,f-1)^{-T}, upper triangular.
-                    for i in 0..NUM_VARS {
+                    for i in 0..N {
                         l1[i] = ZERO_VARS;
-                        for j in i..NUM_VARS {
+                        for j in i..N {
                             l1[i][j] = c1[i] * u1[i][j];
                         }
                     }
@@ -265,16 +357,16 @@ impl BandedCholesky {
                 transpose(l1, &mut sub1_t);
                 // d -= L(f,f-1) L(f,f-1)^T (lower triangle). Without a second neighbour
                 // L(f,f-1) is upper triangular: row i starts at column i.
-                for i in 0..NUM_VARS {
+                for i in 0..N {
                     let mut row = ZERO_VARS;
                     // Only columns up to i are needed (the lower triangle): axpys over
                     // the segments that reach them.
-                    let ks = (if has2 { 0 } else { i })..NUM_VARS;
+                    let ks = (if has2 { 0 } else { i })..N;
                     match i / SEGMENT {
                         0 => ks.for_each(|k| axpy_to::<SEGMENT>(l1[i][k], &sub1_t[k], &mut row)),
                         1 => ks.for_each(|k| axpy_to::<{ 2 * SEGMENT }>(l1[i][k], &sub1_t[k], &mut row)),
                         2 => ks.for_each(|k| axpy_to::<{ 3 * SEGMENT }>(l1[i][k], &sub1_t[k], &mut row)),
-                        _ => ks.for_each(|k| axpy(l1[i][k], &sub1_t[k], &mut row)),
+                        _ => ks.for_each(|k| axpy_to::<N>(l1[i][k], &sub1_t[k], &mut row)),
                     }
                     for j in 0..=i {
                         d[i][j] -= row[j];
@@ -284,53 +376,54 @@ impl BandedCholesky {
             if has2 {
                 // d -= L(f,f-2) L(f,f-2)^T = diag(c2) U U^T diag(c2), U = L(f-2,f-2)^{-T}.
                 let u2 = &self.inv_t[f - 2];
-                for i in 0..NUM_VARS {
+                for i in 0..N {
                     // Both rows are zero before column i: whole chunks of four before it
                     // are left out (`dot` sums chunk-wise, so the sum is the same), at a
                     // start fixed per chunk so that each dot is unrolled.
                     let (d, c2i, ui) = (&mut d[i], c2[i], &u2[i]);
                     let js = 0..=i;
                     match i / 4 {
-                        0 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_from::<0>(ui, &u2[j])),
-                        1 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_from::<4>(ui, &u2[j])),
-                        2 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_from::<8>(ui, &u2[j])),
-                        3 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_from::<12>(ui, &u2[j])),
-                        4 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_from::<16>(ui, &u2[j])),
-                        5 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_from::<20>(ui, &u2[j])),
-                        _ => js.for_each(|j| d[j] -= c2i * c2[j] * dot_from::<24>(ui, &u2[j])),
+                        0 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<0, N>(ui, &u2[j])),
+                        1 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<4, N>(ui, &u2[j])),
+                        2 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<8, N>(ui, &u2[j])),
+                        3 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<12, N>(ui, &u2[j])),
+                        4 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<16, N>(ui, &u2[j])),
+                        5 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<20, N>(ui, &u2[j])),
+                        _ => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<24, N>(ui, &u2[j])),
                     }
                 }
             }
-            cholesky_in_place(&mut d).map_err(|()| NotPositiveDefinite { block: f })?;
-            inverse_transpose_lower(&d, &mut self.inv_t[f]);
+            cholesky_in_place::<N>(&mut d).map_err(|()| NotPositiveDefinite { block: f })?;
+            inverse_transpose_lower::<N>(&d, &mut self.inv_t[f]);
             std::mem::swap(&mut prev_sub1_t, &mut sub1_t);
         }
         Ok(())
     }
 
-    /// Block row `f` of the factorization where `H(f, f)` and every earlier factor are
-    /// diagonal: the general recurrences of [`Self::factor`] on their diagonals alone.
-    fn factor_diagonal_row(
+    /// Slots `from..` of block row `f`, whose variables no block couples with another
+    /// (and, from 0, a row where `H(f, f)` and every earlier factor are diagonal): the
+    /// general recurrences of [`Self::factor`] on the diagonals alone. Their rows of
+    /// `L(f, f)^{-T}` and `L(f, f-1)` are written whole (zero off the diagonal).
+    fn scalar_slots(
         &mut self,
         f: usize,
+        from: usize,
         d: &Block,
         c1: &Vars,
         c2: &Vars,
         prev_sub1_t: &Block,
-        sub1_t: &mut Block,
     ) -> Result<(), NotPositiveDefinite> {
-        let mut inv_t = ZERO_BLOCK;
-        let mut l1 = ZERO_BLOCK;
-        for i in 0..NUM_VARS {
+        for i in from..NUM_VARS {
             let mut d = d[i][i];
+            let mut l1 = 0.0;
             if f >= 1 {
                 // M = diag(c1) - L(f,f-2) L(f-1,f-2)^T, L(f,f-1) = M L(f-1,f-1)^{-T}.
                 let mut m = c1[i];
                 if f >= 2 {
                     m -= c2[i] * self.inv_t[f - 2][i][i] * prev_sub1_t[i][i];
                 }
-                l1[i][i] = m * self.inv_t[f - 1][i][i];
-                d -= l1[i][i] * l1[i][i];
+                l1 = m * self.inv_t[f - 1][i][i];
+                d -= l1 * l1;
             }
             if f >= 2 {
                 let l2 = c2[i] * self.inv_t[f - 2][i][i];
@@ -339,11 +432,11 @@ impl BandedCholesky {
             if d <= 0.0 || !d.is_finite() {
                 return Err(NotPositiveDefinite { block: f });
             }
-            inv_t[i][i] = 1.0 / d.sqrt();
+            self.inv_t[f][i] = ZERO_VARS;
+            self.inv_t[f][i][i] = 1.0 / d.sqrt();
+            self.sub1[f][i] = ZERO_VARS;
+            self.sub1[f][i][i] = l1;
         }
-        self.inv_t[f] = inv_t;
-        self.sub1[f] = l1;
-        *sub1_t = l1;
         Ok(())
     }
 
@@ -351,27 +444,66 @@ impl BandedCholesky {
     pub fn solve_in_place(&self, b: &mut [Vars]) {
         let n = b.len();
         assert_eq!(n, self.inv_t.len(), "the factorization's size");
+        let order = self.order;
+        let permuted = order.iter().enumerate().any(|(slot, &v)| slot != v);
+        if permuted {
+            for bf in b.iter_mut() {
+                *bf = order.map(|v| bf[v]);
+            }
+        }
+        match self.width {
+            10 => self.solve_slots::<10>(b),
+            14 => self.solve_slots::<14>(b),
+            18 => self.solve_slots::<18>(b),
+            22 => self.solve_slots::<22>(b),
+            _ => self.solve_slots::<NUM_VARS>(b),
+        }
+        if permuted {
+            for bf in b.iter_mut() {
+                let slots = *bf;
+                for (slot, &v) in order.iter().enumerate() {
+                    bf[v] = slots[slot];
+                }
+            }
+        }
+    }
+
+    /// [`Self::solve_in_place`] in slot order: the block recurrences over the first `N`
+    /// slots, the scalar ones (their rows diagonal) over the rest.
+    fn solve_slots<const N: usize>(&self, b: &mut [Vars]) {
+        let n = b.len();
         // Forward: y(f) = L(f,f)^{-1} (b(f) - L(f,f-1) y(f-1) - L(f,f-2) y(f-2)).
         for f in 0..n {
             let mut r = b[f];
+            let (l1, u) = (&self.sub1[f], &self.inv_t[f]);
             if f >= 1 {
-                for (ri, row) in r.iter_mut().zip(&self.sub1[f]) {
-                    *ri -= dot(row, &b[f - 1]);
+                for i in 0..N {
+                    r[i] -= dot_between::<0, N>(&l1[i], &b[f - 1]);
+                }
+                for i in N..NUM_VARS {
+                    r[i] -= l1[i][i] * b[f - 1][i];
                 }
             }
             if f >= 2 {
                 let u2 = &self.inv_t[f - 2];
-                for (i, ri) in r.iter_mut().enumerate() {
+                for i in 0..NUM_VARS {
                     let c = self.scale2[f][i];
                     if c != 0.0 {
-                        *ri -= c * dot_upper(i, &u2[i], &b[f - 2]);
+                        r[i] -= c * if i < N {
+                            dot_upper::<N>(i, &u2[i], &b[f - 2])
+                        } else {
+                            u2[i][i] * b[f - 2][i]
+                        };
                     }
                 }
             }
             // L^{-1} r = U^T r for U = L^{-T}.
             let mut y = ZERO_VARS;
-            for (k, rk) in r.iter().enumerate() {
-                axpy_upper(k, *rk, &self.inv_t[f][k], &mut y);
+            for k in 0..N {
+                axpy_upper::<N>(k, r[k], &u[k], &mut y);
+            }
+            for k in N..NUM_VARS {
+                y[k] = r[k] * u[k][k];
             }
             b[f] = y;
         }
@@ -379,22 +511,35 @@ impl BandedCholesky {
         for f in (0..n).rev() {
             let mut r = b[f];
             if f + 1 < n {
-                for (k, xk) in b[f + 1].iter().enumerate() {
-                    axpy(-xk, &self.sub1[f + 1][k], &mut r);
+                let l1 = &self.sub1[f + 1];
+                for k in 0..N {
+                    axpy_to::<N>(-b[f + 1][k], &l1[k], &mut r);
                 }
-            }
-            if f + 2 < n {
-                // L(f+2,f)^T x = U^T diag(c2) x, U = L(f,f)^{-T}.
-                let u = &self.inv_t[f];
-                for (k, xk) in b[f + 2].iter().enumerate() {
-                    let c = self.scale2[f + 2][k] * xk;
-                    if c != 0.0 {
-                        axpy_upper(k, -c, &u[k], &mut r);
-                    }
+                for k in N..NUM_VARS {
+                    r[k] -= b[f + 1][k] * l1[k][k];
                 }
             }
             let u = &self.inv_t[f];
-            b[f] = std::array::from_fn(|i| dot_upper(i, &u[i], &r));
+            if f + 2 < n {
+                // L(f+2,f)^T x = U^T diag(c2) x, U = L(f,f)^{-T}.
+                for (k, xk) in b[f + 2].iter().enumerate() {
+                    let c = self.scale2[f + 2][k] * xk;
+                    if c != 0.0 {
+                        if k < N {
+                            axpy_upper::<N>(k, -c, &u[k], &mut r);
+                        } else {
+                            r[k] -= c * u[k][k];
+                        }
+                    }
+                }
+            }
+            b[f] = std::array::from_fn(|i| {
+                if i < N {
+                    dot_upper::<N>(i, &u[i], &r)
+                } else {
+                    u[i][i] * r[i]
+                }
+            });
         }
     }
 }
@@ -429,25 +574,20 @@ fn is_diagonal(block: &Block) -> bool {
         .all(|(i, row)| row[..i].iter().all(|&v| v == 0.0))
 }
 
-/// `out += a x`, over the whole row even where `x` is known to be zero (triangular
-/// factors): a fixed length lets the compiler keep `out` in registers across a loop of
-/// these, which measured faster than skipping the zeros.
-fn axpy(a: f64, x: &Vars, out: &mut Vars) {
-    for (o, v) in out.iter_mut().zip(x) {
-        *o += a * v;
-    }
-}
-
-/// Segment length for [`axpy_from`] and [`axpy_to`]: about a quarter of the variables,
+/// Segment length for [`axpy_between`] and [`axpy_to`]: about a quarter of the variables,
 /// even (whole two-wide steps). The kernels use four segments, the last one from
 /// `3 * SEGMENT` to the end.
 const SEGMENT: usize = 6;
 const _: () = assert!(3 * SEGMENT < NUM_VARS);
 
-/// `out[FROM..] += a x[FROM..]`, for `x` zero before `FROM` (a fixed length, unrolled).
+/// `out[FROM..TO] += a x[FROM..TO]`, for `x` zero before `FROM` and only those entries
+/// read (a fixed length, unrolled; nothing where `FROM >= TO`).
 #[inline(always)]
-fn axpy_from<const FROM: usize>(a: f64, x: &Vars, out: &mut Vars) {
-    for (o, v) in out[FROM..].iter_mut().zip(&x[FROM..]) {
+fn axpy_between<const FROM: usize, const TO: usize>(a: f64, x: &Vars, out: &mut Vars) {
+    if FROM >= TO {
+        return;
+    }
+    for (o, v) in out[FROM..TO].iter_mut().zip(&x[FROM..TO]) {
         *o += a * v;
     }
 }
@@ -455,12 +595,12 @@ fn axpy_from<const FROM: usize>(a: f64, x: &Vars, out: &mut Vars) {
 /// `out += a x` for row `k` of an upper triangular block (zero before column `k`): the
 /// segment it starts in onwards.
 #[inline(always)]
-fn axpy_upper(k: usize, a: f64, x: &Vars, out: &mut Vars) {
+fn axpy_upper<const N: usize>(k: usize, a: f64, x: &Vars, out: &mut Vars) {
     match k / SEGMENT {
-        0 => axpy_from::<0>(a, x, out),
-        1 => axpy_from::<SEGMENT>(a, x, out),
-        2 => axpy_from::<{ 2 * SEGMENT }>(a, x, out),
-        _ => axpy_from::<{ 3 * SEGMENT }>(a, x, out),
+        0 => axpy_between::<0, N>(a, x, out),
+        1 => axpy_between::<SEGMENT, N>(a, x, out),
+        2 => axpy_between::<{ 2 * SEGMENT }, N>(a, x, out),
+        _ => axpy_between::<{ 3 * SEGMENT }, N>(a, x, out),
     }
 }
 
@@ -480,24 +620,28 @@ fn transpose(m: &Block, out: &mut Block) {
     }
 }
 
-/// [`dot`] of `a[FROM..]` and `b[FROM..]`: a fixed length, unrolled.
+/// [`dot`] of `a[FROM..TO]` and `b[FROM..TO]`: a fixed length, unrolled (zero where
+/// `FROM >= TO`).
 #[inline(always)]
-fn dot_from<const FROM: usize>(a: &Vars, b: &Vars) -> f64 {
-    dot(&a[FROM..], &b[FROM..])
+fn dot_between<const FROM: usize, const TO: usize>(a: &Vars, b: &Vars) -> f64 {
+    if FROM >= TO {
+        return 0.0;
+    }
+    dot(&a[FROM..TO], &b[FROM..TO])
 }
 
 /// [`dot`] with row `i` of an upper triangular block (zero before column `i`): the whole
 /// chunks of four before it are left out, which leaves the sum as it is.
 #[inline(always)]
-fn dot_upper(i: usize, row: &Vars, x: &Vars) -> f64 {
+fn dot_upper<const N: usize>(i: usize, row: &Vars, x: &Vars) -> f64 {
     match i / 4 {
-        0 => dot_from::<0>(row, x),
-        1 => dot_from::<4>(row, x),
-        2 => dot_from::<8>(row, x),
-        3 => dot_from::<12>(row, x),
-        4 => dot_from::<16>(row, x),
-        5 => dot_from::<20>(row, x),
-        _ => dot_from::<24>(row, x),
+        0 => dot_between::<0, N>(row, x),
+        1 => dot_between::<4, N>(row, x),
+        2 => dot_between::<8, N>(row, x),
+        3 => dot_between::<12, N>(row, x),
+        4 => dot_between::<16, N>(row, x),
+        5 => dot_between::<20, N>(row, x),
+        _ => dot_between::<24, N>(row, x),
     }
 }
 
@@ -521,13 +665,14 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     sum
 }
 
-/// The lower Cholesky factor of a symmetric block (lower triangle read), in place:
-/// column by column, each at its own fixed length so that its dots are unrolled.
-fn cholesky_in_place(m: &mut Block) -> Result<(), ()> {
+/// The lower Cholesky factor of a symmetric block's leading `N x N` part (lower
+/// triangle read), in place: column by column, each at its own fixed length so that its
+/// dots are unrolled.
+fn cholesky_in_place<const N: usize>(m: &mut Block) -> Result<(), ()> {
     // One call per column; the list must name every column.
     const _: () = assert!(NUM_VARS == 26);
     macro_rules! columns {
-        ($($j:literal)*) => { $( cholesky_column::<$j>(m)?; )* };
+        ($($j:literal)*) => { $( if $j < N { cholesky_column::<$j, N>(m)?; } )* };
     }
     columns!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25);
     Ok(())
@@ -535,7 +680,7 @@ fn cholesky_in_place(m: &mut Block) -> Result<(), ()> {
 
 /// Column `J` of [`cholesky_in_place`] (the columns before it done).
 #[inline(always)]
-fn cholesky_column<const J: usize>(m: &mut Block) -> Result<(), ()> {
+fn cholesky_column<const J: usize, const N: usize>(m: &mut Block) -> Result<(), ()> {
     let d = m[J][J] - dot(&m[J][..J], &m[J][..J]);
     if d <= 0.0 || !d.is_finite() {
         return Err(());
@@ -544,19 +689,20 @@ fn cholesky_column<const J: usize>(m: &mut Block) -> Result<(), ()> {
     m[J][J] = d;
     let (upper, lower) = m.split_at_mut(J + 1);
     let row_j = &upper[J];
-    for row_i in lower.iter_mut() {
+    for row_i in lower.iter_mut().take(N.saturating_sub(J + 1)) {
         row_i[J] = (row_i[J] - dot(&row_i[..J], &row_j[..J])) / d;
     }
     upper[J][J + 1..].fill(0.0);
     Ok(())
 }
 
-/// `out = L^{-T}` for lower-triangular `l` (upper triangular).
-fn inverse_transpose_lower(l: &Block, out: &mut Block) {
+/// `out = L^{-T}` for the lower-triangular leading `N x N` part of `l` (upper triangular;
+/// rows from `N` on are left as they are, the other rows zero from column `N`).
+fn inverse_transpose_lower<const N: usize>(l: &Block, out: &mut Block) {
     // Rows of L^{-1} into `out` (every entry written), then transposed in place:
     // inv[i] = (e_i - sum_{k<i} L[i][k] inv[k]) / L[i][i], where inv[k] is zero after
     // column k, so its axpys stop at the end of k's segment.
-    for i in 0..NUM_VARS {
+    for i in 0..N {
         let mut row = ZERO_VARS;
         let (done, _) = out.split_at(i);
         for (k, inv_k) in done.iter().enumerate() {
@@ -565,7 +711,7 @@ fn inverse_transpose_lower(l: &Block, out: &mut Block) {
                 0 => axpy_to::<SEGMENT>(a, inv_k, &mut row),
                 1 => axpy_to::<{ 2 * SEGMENT }>(a, inv_k, &mut row),
                 2 => axpy_to::<{ 3 * SEGMENT }>(a, inv_k, &mut row),
-                _ => axpy(a, inv_k, &mut row),
+                _ => axpy_to::<N>(a, inv_k, &mut row),
             }
         }
         row[i] += 1.0;
@@ -575,7 +721,7 @@ fn inverse_transpose_lower(l: &Block, out: &mut Block) {
         }
         out[i] = row;
     }
-    for i in 0..NUM_VARS {
+    for i in 0..N {
         for j in 0..i {
             let t = out[i][j];
             out[i][j] = out[j][i];
@@ -637,20 +783,85 @@ mod tests {
             .fold(0.0, f64::max)
     }
 
+    /// Solves `h x = h x0` for a fixed `x0`, checks the solution is `x0` and returns the
+    /// right-hand side and the solution.
+    fn solves_back(h: &BlockBanded, what: &str) -> (Vec<Vars>, Vec<Vars>) {
+        let x: Vec<Vars> = (0..h.len())
+            .map(|f| std::array::from_fn(|a| ((f * 31 + a * 7) % 11) as f64 - 5.0))
+            .collect();
+        let b = h.mul(&x);
+        let solved = h.solve(&b).unwrap();
+        let err = max_difference(&solved, &x);
+        assert!(err < 1e-8, "{what}: error {err}");
+        (b, solved)
+    }
+
     #[test]
     fn solve_inverts_mul() {
         for second in [false, true] {
             for n in [1, 2, 3, 7, 40] {
-                let h = random_band(n, n as u64, second);
-                let x: Vec<Vars> = (0..n)
-                    .map(|f| std::array::from_fn(|a| ((f * 31 + a * 7) % 11) as f64 - 5.0))
-                    .collect();
-                let b = h.mul(&x);
-                let solved = h.solve(&b).unwrap();
-                let err = max_difference(&solved, &x);
-                assert!(err < 1e-8, "n = {n}, second = {second}: error {err}");
+                solves_back(
+                    &random_band(n, n as u64, second),
+                    &format!("n = {n}, second = {second}"),
+                );
             }
         }
+    }
+
+    /// `h` with every variable outside `coupled` cut loose from the others in every
+    /// diagonal block (its own diagonal and temporal couplings kept).
+    fn decoupled(mut h: BlockBanded, coupled: &[usize]) -> BlockBanded {
+        for d in &mut h.diag {
+            for a in 0..NUM_VARS {
+                for b in 0..NUM_VARS {
+                    if a != b && !(coupled.contains(&a) && coupled.contains(&b)) {
+                        d[a][b] = 0.0;
+                    }
+                }
+            }
+        }
+        h
+    }
+
+    #[test]
+    fn uncoupled_variables_solve_as_scalar_chains_at_every_width() {
+        // Coupled sets of every kernel width (and between them), not in variable order.
+        let sets: [Vec<usize>; 6] = [
+            vec![],
+            (0..6).collect(),
+            (0..6).chain(14..22).collect(),
+            (0..6).chain([7, 9, 11, 13, 18, 19, 20]).collect(),
+            (0..21).filter(|v| v % 7 != 3).collect(),
+            (1..NUM_VARS).collect(),
+        ];
+        let mut factor = BandedCholesky::new(40);
+        for (k, set) in sets.iter().enumerate() {
+            for second in [false, true] {
+                for n in [1, 2, 3, 7, 40] {
+                    let mut h = decoupled(random_band(n, (k * 10 + n) as u64, second), set);
+                    // Frames before any coupling (the diagonal rows' path) on one of them.
+                    if n == 40 && k == 3 {
+                        let diagonal = decoupled(h.clone(), &[]);
+                        h.diag[..5].copy_from_slice(&diagonal.diag[..5]);
+                    }
+                    let (b, solved) = solves_back(&h, &format!("set {k}, n = {n}, second = {second}"));
+                    // A factorization reused after another width leaves nothing stale.
+                    if n == 40 {
+                        let mut y = b.clone();
+                        factor.factor(&h).unwrap();
+                        factor.solve_in_place(&mut y);
+                        assert_eq!(y, solved, "set {k}: reuse");
+                    }
+                }
+            }
+        }
+        // An indefinite uncoupled variable is reported at its row.
+        let mut h = decoupled(random_band(5, 1, true), &(0..6).collect::<Vec<_>>());
+        h.diag[3][20][20] = -50.0;
+        assert_eq!(
+            h.solve(&vec![[1.0; NUM_VARS]; 5]).unwrap_err(),
+            NotPositiveDefinite { block: 3 }
+        );
     }
 
     #[test]
@@ -718,7 +929,15 @@ mod tests {
 
     #[test]
     fn damping_and_pins_on_the_fly_equal_a_modified_copy() {
-        let h = random_band(8, 11, true);
+        for h in [
+            random_band(8, 11, true),
+            decoupled(random_band(8, 12, true), &(0..14).collect::<Vec<_>>()),
+        ] {
+            damped_and_pinned_as_a_copy(h);
+        }
+    }
+
+    fn damped_and_pinned_as_a_copy(h: BlockBanded) {
         let mut pinned = vec![[false; NUM_VARS]; 8];
         pinned[0] = [true; NUM_VARS];
         pinned[3][7] = true;

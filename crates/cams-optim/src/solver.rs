@@ -18,6 +18,12 @@ pub struct LmSettings {
     pub relative_tolerance: f64,
     /// Initial damping, relative to the matrix diagonal.
     pub initial_damping: f64,
+    /// Solve variables that no residual couples with another (a finger nothing touches:
+    /// only its smoothness terms) as scalar chains, and the dense block kernels over the
+    /// rest ([`BandedCholesky::set_split_uncoupled`]): the same steps up to rounding.
+    /// Off: the full-width arithmetic of the demonstrations the shipped planners were
+    /// trained on, which keeps `cams dataset` reproducing them to the bit.
+    pub split_uncoupled: bool,
 }
 
 impl Default for LmSettings {
@@ -26,6 +32,7 @@ impl Default for LmSettings {
             max_iterations: 30,
             relative_tolerance: 1e-3,
             initial_damping: 1e-3,
+            split_uncoupled: true,
         }
     }
 }
@@ -141,6 +148,7 @@ pub fn levenberg_marquardt_in<O: Objective>(
         step,
         trial,
     } = workspace;
+    factor.set_split_uncoupled(settings.split_uncoupled);
     for v in x.iter_mut() {
         clamp_to_limits(v);
     }

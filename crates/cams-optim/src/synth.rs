@@ -87,6 +87,7 @@ impl Default for SynthSettings {
                 max_iterations: 3,
                 relative_tolerance: 1e-2,
                 initial_damping: 1e-2,
+                split_uncoupled: true,
             },
             patch_angle: 45f64.to_radians(),
             contact_falloff_m: 0.002,

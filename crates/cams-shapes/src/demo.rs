@@ -404,7 +404,7 @@ fn solve_grasp(
         },
     };
     let mut x: Vec<Vars> = vec![guess, guess];
-    levenberg_marquardt(&objective, &mut x, true, &LmSettings::default());
+    levenberg_marquardt(&objective, &mut x, true, &exact_lm(LmSettings::default()));
     let tip_fit = params_from_vars(frames, &x[1]);
     // Stage 2 on a two-frame problem whose plan says "these fingers touch these patches".
     let (targets, fingers) = holding_plan(object, state, surfaces, contacts, &hand.pose(&tip_fit).keypoints());
@@ -428,11 +428,12 @@ fn solve_grasp(
     // A single frame is cheap: let every round converge.
     let settings = SynthSettings {
         smoothing: vec![0.01, 0.01, 0.01],
-        round_lm: LmSettings {
+        lm: exact_lm(LmSettings::default()),
+        round_lm: exact_lm(LmSettings {
             max_iterations: 20,
             relative_tolerance: 1e-4,
             ..LmSettings::default()
-        },
+        }),
         contact_samples: None,
         ..SynthSettings::default()
     };
@@ -445,6 +446,15 @@ fn solve_grasp(
     Ok(out.hand_params[1])
 }
 
+/// `settings` with the full-width factorizations the shipped training data was made with
+/// (to the bit; see [`LmSettings::split_uncoupled`]).
+fn exact_lm(settings: LmSettings) -> LmSettings {
+    LmSettings {
+        split_uncoupled: false,
+        ..settings
+    }
+}
+
 /// The synthesizer settings that turn a scripted motion's plan into a demonstration. They
 /// are fixed here rather than taken from [`SynthSettings::default`], so that tuning the
 /// synthesizer leaves every dataset, and the planners trained on them, reproducible: a
@@ -452,11 +462,13 @@ fn solve_grasp(
 fn demonstration_settings() -> SynthSettings {
     SynthSettings {
         smoothing: vec![1.0, 10.0, 500.0],
-        round_lm: LmSettings {
+        lm: exact_lm(LmSettings::default()),
+        round_lm: exact_lm(LmSettings {
             max_iterations: 4,
             relative_tolerance: 1e-2,
             initial_damping: 1e-3,
-        },
+            ..LmSettings::default()
+        }),
         contact_samples: None,
         ..SynthSettings::default()
     }
