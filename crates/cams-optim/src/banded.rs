@@ -262,6 +262,7 @@ impl BandedCholesky {
         // While every block so far is diagonal, so is every factor: O(d) per row, not
         // O(d^3) (a motion's frames before any contact carry smoothness terms only).
         let mut diagonal = true;
+        let mut slots = ZERO_BLOCK;
         for f in 0..n {
             let (mut d, mut c1, mut c2) = (h.diag[f], h.sub1[f], h.sub2[f]);
             if lambda != 0.0 {
@@ -273,9 +274,9 @@ impl BandedCholesky {
                 pin_in_row(pinned, f, &mut d, &mut c1, &mut c2);
             }
             // Into slot order: the lower triangle among the coupled slots (which keep
-            // their variables' order), the diagonal of the rest (nothing off it).
+            // their variables' order), the diagonal of the rest (nothing off it: those
+            // entries of `slots` stay zero from the start).
             if N < NUM_VARS {
-                let mut slots = ZERO_BLOCK;
                 for i in 0..coupled {
                     for j in 0..i {
                         slots[i][j] = d[order[i]][order[j]];
