@@ -18,15 +18,26 @@ pub fn skew(a: DVec3) -> DMat3 {
 /// Rodrigues' formula: the rotation matrix of the axis-angle vector `theta`
 /// (axis times angle in radians).
 pub fn exp(theta: DVec3) -> DMat3 {
-    let angle_sq = theta.length_squared();
     let k = skew(theta);
-    let (a, b) = if angle_sq < SMALL_ANGLE * SMALL_ANGLE {
-        (1.0 - angle_sq / 6.0, 0.5 - angle_sq / 24.0)
+    let [a, b, _] = coefficients(theta.length_squared());
+    DMat3::IDENTITY + k * a + k * k * b
+}
+
+/// The coefficients `[a, b, c]` of `exp = I + a K + b K^2` and
+/// `left_jacobian = I + b K + c K^2` (`K` the cross-product matrix of `theta`, `angle_sq`
+/// its squared length): `sin t / t`, `(1 - cos t) / t^2`, `(t - sin t) / t^3`.
+fn coefficients(angle_sq: f64) -> [f64; 3] {
+    if angle_sq < SMALL_ANGLE * SMALL_ANGLE {
+        [
+            1.0 - angle_sq / 6.0,
+            0.5 - angle_sq / 24.0,
+            1.0 / 6.0 - angle_sq / 120.0,
+        ]
     } else {
         let angle = angle_sq.sqrt();
-        (angle.sin() / angle, (1.0 - angle.cos()) / angle_sq)
-    };
-    DMat3::IDENTITY + k * a + k * k * b
+        let (sin, cos) = (angle.sin(), angle.cos());
+        [sin / angle, (1.0 - cos) / angle_sq, (angle - sin) / (angle_sq * angle)]
+    }
 }
 
 /// The axis-angle vector of a rotation matrix, with angle in `[0, pi]`.
@@ -67,18 +78,18 @@ pub fn log(r: DMat3) -> DVec3 {
 /// for a small `d`. It maps a change of the axis-angle numbers to the angular velocity
 /// of the rotated frame, expressed in the frame the rotation is applied in.
 pub fn left_jacobian(theta: DVec3) -> DMat3 {
-    let angle_sq = theta.length_squared();
     let k = skew(theta);
-    let (a, b) = if angle_sq < SMALL_ANGLE * SMALL_ANGLE {
-        (0.5 - angle_sq / 24.0, 1.0 / 6.0 - angle_sq / 120.0)
-    } else {
-        let angle = angle_sq.sqrt();
-        (
-            (1.0 - angle.cos()) / angle_sq,
-            (angle - angle.sin()) / (angle_sq * angle),
-        )
-    };
-    DMat3::IDENTITY + k * a + k * k * b
+    let [_, b, c] = coefficients(theta.length_squared());
+    DMat3::IDENTITY + k * b + k * k * c
+}
+
+/// [`exp`] and [`left_jacobian`] of one vector, sharing the angle's sine and cosine and
+/// the cross-product matrix (each result the same to the bit as alone).
+pub fn exp_and_left_jacobian(theta: DVec3) -> (DMat3, DMat3) {
+    let k = skew(theta);
+    let kk = k * k;
+    let [a, b, c] = coefficients(theta.length_squared());
+    (DMat3::IDENTITY + k * a + kk * b, DMat3::IDENTITY + k * b + kk * c)
 }
 
 #[cfg(test)]
@@ -110,6 +121,26 @@ mod tests {
         let theta = DVec3::new(1.0, -2.0, 0.5).normalize() * (std::f64::consts::PI - 1e-9);
         let back = log(exp(theta));
         assert!(max_abs(exp(back) - exp(theta)) < 1e-8);
+    }
+
+    #[test]
+    fn exp_and_left_jacobian_together_equal_each_alone() {
+        for theta in [
+            DVec3::new(0.3, -0.2, 0.9),
+            DVec3::new(1e-7, 2e-7, -1e-7),
+            DVec3::new(0.0, 3.1, 0.0),
+            DVec3::ZERO,
+        ] {
+            let (r, jl) = exp_and_left_jacobian(theta);
+            assert_eq!(
+                r.to_cols_array().map(f64::to_bits),
+                exp(theta).to_cols_array().map(f64::to_bits)
+            );
+            assert_eq!(
+                jl.to_cols_array().map(f64::to_bits),
+                left_jacobian(theta).to_cols_array().map(f64::to_bits)
+            );
+        }
     }
 
     #[test]

@@ -62,7 +62,8 @@ impl Hand {
         let mut omega = [DMat3::IDENTITY; NUM_JOINTS];
         for k in 0..NUM_JOINTS {
             let theta = params.joint(k);
-            local[k] = so3::exp(theta);
+            let (rotation, left_jacobian) = so3::exp_and_left_jacobian(theta);
+            local[k] = rotation;
             let (parent_rot, position) = match PARENTS[k] {
                 None => (DMat3::IDENTITY, params.wrist),
                 Some(p) => (
@@ -72,7 +73,7 @@ impl Hand {
             };
             world_rot[k] = parent_rot * local[k];
             joints[k] = position;
-            omega[k] = parent_rot * so3::left_jacobian(theta);
+            omega[k] = parent_rot * left_jacobian;
         }
         let features = self.model.data.pose_dirs.as_ref().map(|_| pose_features(&local));
         let dof_axes = std::array::from_fn(|dof| {
