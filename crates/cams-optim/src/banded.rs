@@ -256,14 +256,16 @@ impl BandedCholesky {
     ) -> Result<(), NotPositiveDefinite> {
         let n = h.len();
         let order = self.order;
-        // `L(f-1, f-2)^T` and `L(f, f-1)^T`: transposed so that products are axpys.
-        let mut prev_sub1_t = ZERO_BLOCK;
-        let mut sub1_t = ZERO_BLOCK;
+        // `L(f, f-1)^T` and `L(f-1, f-2)^T` (transposed so that products are axpys), in
+        // two buffers that take turns.
+        let mut sub1_ts = [ZERO_BLOCK; 2];
         // While every block so far is diagonal, so is every factor: O(d) per row, not
         // O(d^3) (a motion's frames before any contact carry smoothness terms only).
         let mut diagonal = true;
-        let mut slots = ZERO_BLOCK;
+        let (mut slots, mut m) = (ZERO_BLOCK, ZERO_BLOCK);
         for f in 0..n {
+            let [even, odd] = &mut sub1_ts;
+            let (sub1_t, prev_sub1_t) = if f % 2 == 0 { (even, &*odd) } else { (odd, &*even) };
             let (mut d, mut c1, mut c2) = (h.diag[f], h.sub1[f], h.sub2[f]);
             if lambda != 0.0 {
                 for v in 0..NUM_VARS {
@@ -292,37 +294,32 @@ impl BandedCholesky {
             let (c1, c2) = (&c1, &c2);
             self.scale2[f] = *c2;
             if diagonal && is_diagonal(&d) {
-                self.scalar_slots(f, 0, &d, c1, c2, &prev_sub1_t)?;
-                sub1_t = self.sub1[f];
-                std::mem::swap(&mut prev_sub1_t, &mut sub1_t);
+                self.scalar_slots(f, 0, &d, c1, c2, prev_sub1_t)?;
+                *sub1_t = self.sub1[f];
                 continue;
             }
             diagonal = false;
             let has2 = f >= 2 && c2[..N].iter().any(|&c| c != 0.0);
             // The uncoupled slots first: scalar recurrences, their rows of both factors
             // diagonal.
-            self.scalar_slots(f, N, &d, c1, c2, &prev_sub1_t)?;
+            self.scalar_slots(f, N, &d, c1, c2, prev_sub1_t)?;
             if f >= 1 {
                 let u1 = &self.inv_t[f - 1];
                 let l1 = &mut self.sub1[f];
                 if has2 {
                     // M = diag(c1) - L(f,f-2) L(f-1,f-2)^T, then L(f,f-1) = M L(f-1,f-1)^{-T}.
                     let u2 = &self.inv_t[f - 2];
-                    // Every entry is written: built row by row, not over a zeroed block.
-                    let m: Block = std::array::from_fn(|i| {
+                    // Rows up to N, each written whole (the others are not read).
+                    for i in 0..N {
                         let mut row = ZERO_VARS;
-                        if i >= N {
-                            return row;
-                        }
                         // U = L(f-2,f-2)^{-T} is upper triangular: its zeros add nothing
                         // (sums from +0.0 stay the same to the bit).
                         for k in i..N {
                             axpy_to::<N>(u2[i][k], &prev_sub1_t[k], &mut row);
                         }
-                        let mut m = row.map(|r| -c2[i] * r);
-                        m[i] += c1[i];
-                        m
-                    });
+                        m[i] = row.map(|r| -c2[i] * r);
+                        m[i][i] += c1[i];
+                    }
                     for i in 0..N {
                         let mut row = ZERO_VARS;
                         // Row k of the upper triangular U1 is zero before column k: the
@@ -355,7 +352,7 @@ impl BandedCholesky {
                         }
                     }
                 }
-                transpose(l1, &mut sub1_t);
+                transpose_slots::<N>(l1, sub1_t);
                 // d -= L(f,f-1) L(f,f-1)^T (lower triangle). Without a second neighbour
                 // L(f,f-1) is upper triangular: row i starts at column i.
                 for i in 0..N {
@@ -396,15 +393,16 @@ impl BandedCholesky {
             }
             cholesky_in_place::<N>(&mut d).map_err(|()| NotPositiveDefinite { block: f })?;
             inverse_transpose_lower::<N>(&d, &mut self.inv_t[f]);
-            std::mem::swap(&mut prev_sub1_t, &mut sub1_t);
         }
         Ok(())
     }
 
     /// Slots `from..` of block row `f`, whose variables no block couples with another
     /// (and, from 0, a row where `H(f, f)` and every earlier factor are diagonal): the
-    /// general recurrences of [`Self::factor`] on the diagonals alone. Their rows of
-    /// `L(f, f)^{-T}` and `L(f, f-1)` are written whole (zero off the diagonal).
+    /// general recurrences of [`Self::factor`] on the diagonals alone. Their diagonal
+    /// entries of `L(f, f)^{-T}` and `L(f, f-1)` are written; from 0 the whole blocks
+    /// (zero off the diagonal), which the next rows read whole. Beyond the dense width
+    /// nothing reads off the diagonal.
     fn scalar_slots(
         &mut self,
         f: usize,
@@ -433,9 +431,11 @@ impl BandedCholesky {
             if d <= 0.0 || !d.is_finite() {
                 return Err(NotPositiveDefinite { block: f });
             }
-            self.inv_t[f][i] = ZERO_VARS;
+            if from == 0 {
+                self.inv_t[f][i] = ZERO_VARS;
+                self.sub1[f][i] = ZERO_VARS;
+            }
             self.inv_t[f][i][i] = 1.0 / d.sqrt();
-            self.sub1[f][i] = ZERO_VARS;
             self.sub1[f][i][i] = l1;
         }
         Ok(())
@@ -613,11 +613,16 @@ fn axpy_to<const TO: usize>(a: f64, x: &Vars, out: &mut Vars) {
     }
 }
 
-fn transpose(m: &Block, out: &mut Block) {
-    for i in 0..NUM_VARS {
-        for j in 0..NUM_VARS {
+/// The transpose of `m`'s leading `N x N` part and of its diagonal beyond (the entries
+/// that [`BandedCholesky::factor_damped`] reads back) into `out`.
+fn transpose_slots<const N: usize>(m: &Block, out: &mut Block) {
+    for i in 0..N {
+        for j in 0..N {
             out[j][i] = m[i][j];
         }
+    }
+    for i in N..NUM_VARS {
+        out[i][i] = m[i][i];
     }
 }
 
