@@ -43,28 +43,26 @@ impl HandRegions {
         let Some(first) = ids.iter().position(|&i| i == tip).or((!ids.is_empty()).then_some(0)) else {
             return Vec::new();
         };
-        let mut order = vec![ids[first]];
-        // Squared distance of every vertex to the nearest chosen one (chosen: -1).
-        let mut gap: Vec<f64> = ids
-            .iter()
-            .map(|&i| (rest[i as usize] - rest[ids[first] as usize]).length_squared())
-            .collect();
-        gap[first] = -1.0;
+        // The segment's positions side by side (the loop below runs over them often).
+        let points: Vec<DVec3> = ids.iter().map(|&i| rest[i as usize]).collect();
+        let mut order = Vec::with_capacity(ids.len());
+        // Squared distance of every vertex to the nearest chosen one; chosen ones hold -1,
+        // which every later minimum keeps.
+        let mut gap = vec![f64::INFINITY; ids.len()];
+        let mut next = first;
         while order.len() < ids.len() {
-            let mut next = 0;
-            for (k, &g) in gap.iter().enumerate() {
-                if g > gap[next] {
-                    next = k;
-                }
-            }
-            let chosen = rest[ids[next] as usize];
+            let chosen = points[next];
             order.push(ids[next]);
             gap[next] = -1.0;
-            for (g, &i) in gap.iter_mut().zip(ids) {
-                if *g >= 0.0 {
-                    *g = g.min((rest[i as usize] - chosen).length_squared());
+            // Update the gaps and find the farthest in one pass (the first on ties).
+            let mut farthest = (0, f64::NEG_INFINITY);
+            for (k, (g, p)) in gap.iter_mut().zip(&points).enumerate() {
+                *g = g.min((*p - chosen).length_squared());
+                if *g > farthest.1 {
+                    farthest = (k, *g);
                 }
             }
+            next = farthest.0;
         }
         order
     }
