@@ -498,6 +498,7 @@ impl<'a> Scene<'a> {
         let mut scratch = QueryScratch::default();
         let mut found = Vec::new();
         let mut skinned = vec![(usize::MAX, DVec3::ZERO); hand.num_vertices()];
+        let mut part_targets: Vec<Vec<PlaneTarget>> = vec![Vec::new(); self.surfaces.len()];
         (0..self.num_frames())
             .map(|f| {
                 let mut targets = Vec::new();
@@ -565,25 +566,36 @@ impl<'a> Scene<'a> {
                 if let Some(groups) = &self.skin_groups {
                     posed.group_boxes(groups, &mut group_boxes);
                 }
-                for (p, surface) in self.surfaces.iter().enumerate() {
-                    let pose = &self.world_from_part[f][p];
-                    let (lo, hi) = self.world_bounds[f][p];
-                    let (lo, hi) = (lo - settings.guard_m, hi + settings.guard_m);
-                    let meets = |(a, b): &(DVec3, DVec3)| a.cmple(hi).all() && b.cmpge(lo).all();
-                    let groups_near: Vec<bool> = group_boxes.iter().map(meets).collect();
-                    let to_part = self.part_from_world[f][p];
-                    for i in 0..hand.num_vertices() {
-                        if let Some(groups) = &self.skin_groups
-                            && !groups_near[groups.group_of(i)]
-                        {
+                // Each part's guarded world box and the vertex groups that meet it; one pass
+                // over the hand for all parts, each part's targets in vertex order.
+                let boxes: Vec<(DVec3, DVec3)> = self.world_bounds[f]
+                    .iter()
+                    .map(|(lo, hi)| (*lo - settings.guard_m, *hi + settings.guard_m))
+                    .collect();
+                let near: Vec<Vec<bool>> = boxes
+                    .iter()
+                    .map(|(lo, hi)| {
+                        group_boxes
+                            .iter()
+                            .map(|(a, b)| a.cmple(*hi).all() && b.cmpge(*lo).all())
+                            .collect()
+                    })
+                    .collect();
+                let near_any: Vec<bool> = (0..group_boxes.len()).map(|g| near.iter().any(|n| n[g])).collect();
+                part_targets.iter_mut().for_each(Vec::clear);
+                for i in 0..hand.num_vertices() {
+                    let group = self.skin_groups.as_ref().map(|groups| groups.group_of(i));
+                    if group.is_some_and(|g| !near_any[g]) {
+                        continue;
+                    }
+                    let v = vertex(i);
+                    for (p, surface) in self.surfaces.iter().enumerate() {
+                        // The group's box, then the vertex's own world box.
+                        let (lo, hi) = boxes[p];
+                        if group.is_some_and(|g| !near[p][g]) || !(v.cmpge(lo).all() && v.cmple(hi).all()) {
                             continue;
                         }
-                        let v = vertex(i);
-                        // Then the vertex's own world box test.
-                        if !(v.cmpge(lo).all() && v.cmple(hi).all()) {
-                            continue;
-                        }
-                        let local = to_part.transform_point3(v);
+                        let local = self.part_from_world[f][p].transform_point3(v);
                         if !surface.near_bounds(local, settings.guard_m) {
                             continue;
                         }
@@ -597,7 +609,8 @@ impl<'a> Scene<'a> {
                             }
                         });
                         if let Some(c) = hit {
-                            targets.push(PlaneTarget {
+                            let pose = &self.world_from_part[f][p];
+                            part_targets[p].push(PlaneTarget {
                                 vertex: i as u32,
                                 point: pose.transform_point(c.point),
                                 normal: pose.transform_vector(c.normal),
@@ -606,6 +619,9 @@ impl<'a> Scene<'a> {
                             });
                         }
                     }
+                }
+                for part in &part_targets {
+                    targets.extend_from_slice(part);
                 }
                 targets
             })
