@@ -406,7 +406,13 @@ fn shells_of(mesh: &TriMesh, weld: &[u32], tris: &[Tri]) -> (Vec<Vec<u32>>, Vec<
 fn params(quality: BuildQuality) -> BvhBuildParams {
     let preset = match quality {
         BuildQuality::Best => BvhBuildParams::very_slow_build(),
-        BuildQuality::Balanced => BvhBuildParams::medium_build(),
+        // The medium preset's reinsertion passes cost more build than a synthesis or a
+        // scoring wins back in queries.
+        BuildQuality::Balanced => BvhBuildParams {
+            reinsertion_batch_ratio: 0.0,
+            post_collapse_reinsertion_batch_ratio_multiplier: 0.0,
+            ..BvhBuildParams::medium_build()
+        },
     };
     BvhBuildParams {
         pre_split: false,

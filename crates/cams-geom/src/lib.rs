@@ -177,9 +177,10 @@ pub enum BuildQuality {
     /// cell's starting leaf found on its first use.
     #[default]
     Best,
-    /// A tree built in about 40 % of the time whose single queries take 8-11 % longer
-    /// (obvhs' medium preset): for meshes queried a few times per triangle, as a
-    /// synthesis or a scoring does with each part.
+    /// A tree built with under a third of the work whose single queries take about 11 %
+    /// longer (obvhs' medium preset without its reinsertion passes; measured on the
+    /// laptop's, kettle's and bucket's parts): for meshes queried a few times per
+    /// triangle, as a synthesis or a scoring does with each part.
     Balanced,
 }
 
