@@ -70,6 +70,7 @@ impl HandRegions {
 
 /// A part's surface with what contact queries need: its BVH, face normals, edge adjacency
 /// and NPCS. Built once per part and shared by every query.
+#[derive(Debug)]
 pub struct PartSurface {
     /// The part's mesh, in its own frame.
     pub mesh: TriMesh,

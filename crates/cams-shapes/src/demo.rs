@@ -10,7 +10,7 @@ use cams_core::plan::{CamsPlan, ContactTarget, FingerEmbedding, FingerState, Sta
 use cams_core::request::default_initial_hand;
 use cams_core::request::hand_orientation;
 use cams_core::sequence::ride_with;
-use cams_eval::{EvalConfig, Report, evaluate_vertices};
+use cams_eval::{EvalConfig, Evaluator, Report};
 use cams_optim::{
     ContactPatch, ExtractSettings, FingerTarget, LmSettings, PartSurface, Scene, Silent, Stage1, Stage1Weights,
     SynthInput, SynthSettings, Vars, extract_plan_with, levenberg_marquardt, params_from_vars, synthesize_in,
@@ -267,6 +267,9 @@ pub struct Demonstration {
     pub grasp_frame: usize,
     /// The plan the motion was synthesized from.
     pub plan: CamsPlan,
+    /// The object's part surfaces the motion was made on (one per part, in order), so
+    /// that scoring it and extracting its plan build no BVH again.
+    pub surfaces: Arc<[PartSurface]>,
 }
 
 /// A demonstration that could not be made.
@@ -578,7 +581,7 @@ pub fn demonstrate(
         initial_hand,
         plan: &plan,
     };
-    let out = Scene::with_surfaces(input, surfaces)
+    let out = Scene::with_surfaces(input, surfaces.clone())
         .and_then(|scene| synthesize_in(&scene, &demonstration_settings(), &mut Silent))
         .map_err(|source| DemoError::Synth {
             style: style.name,
@@ -588,6 +591,7 @@ pub fn demonstrate(
         hand_params: out.hand_params,
         grasp_frame,
         plan,
+        surfaces,
     })
 }
 
@@ -734,11 +738,12 @@ pub struct Verdict {
     pub rejection: Option<String>,
 }
 
-/// Scores a demonstration with the paper's metrics and the joint limits.
+/// Scores a demonstration with the paper's metrics and the joint limits (on the parts'
+/// BVHs it was made on).
 pub fn score(hand: &Hand, task: &Task, demo: &Demonstration, acceptance: &Acceptance) -> Verdict {
     let vertices: Vec<Vec<DVec3>> = demo.hand_params.iter().map(|p| hand.pose(p).vertices()).collect();
-    let report = evaluate_vertices(
-        &task.object,
+    let bvhs: Vec<_> = demo.surfaces.iter().map(|s| &s.bvh).collect();
+    let report = Evaluator::with_bvhs(&task.object, &bvhs).evaluate_vertices(
         &task.trajectory.states,
         task.trajectory.fps,
         &vertices,

@@ -14,7 +14,7 @@ use cams_core::hand::{Hand, HandParams};
 use cams_core::object::{ArticulatedObject, Category, ObjectTrajectory};
 use cams_core::sequence::ManipulationSequence;
 use cams_io::dataset::{DemoMeta, DemoRecord, read_demo, write_demo};
-use cams_optim::ExtractSettings;
+use cams_optim::{ExtractSettings, PartSurface};
 use cams_shapes::demo::{Acceptance, DemoError, demonstrate_task, grasp_styles, sample_task, score};
 use rayon::prelude::*;
 use serde::Serialize;
@@ -78,8 +78,10 @@ enum Outcome {
     GaveUp(Vec<Rejected>),
 }
 
-/// The record of a motion: its plan extracted from the motion itself, keypoints, and
-/// each part's point cloud (seeded by `point_seed` and the part's index).
+/// The record of a motion: its plan extracted from the motion itself (on the object's
+/// prepared `surfaces`), keypoints, and each part's point cloud (seeded by `point_seed`
+/// and the part's index).
+#[allow(clippy::too_many_arguments)]
 pub(super) fn build_record(
     hand: &Hand,
     meta: DemoMeta,
@@ -88,9 +90,11 @@ pub(super) fn build_record(
     hand_params: Vec<HandParams>,
     points: usize,
     point_seed: u64,
+    surfaces: &[PartSurface],
 ) -> DemoRecord {
-    let plan = cams_optim::extract_plan(
+    let plan = cams_optim::extract_plan_with(
         hand,
+        surfaces,
         &hand_params,
         &object,
         &trajectory.states,
@@ -276,6 +280,7 @@ impl Plan<'_> {
                 demo.hand_params,
                 self.points,
                 instance_seed,
+                &demo.surfaces,
             );
             self.write(d, &record)?;
             return Ok(Outcome::Made(entry_of(d, i, &record), style, rejected));

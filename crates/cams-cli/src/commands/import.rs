@@ -3,11 +3,13 @@
 
 use std::io::Write;
 use std::process::ExitCode;
+use std::sync::Arc;
 
 use anyhow::Context;
 use cams_core::hand::Hand;
 use cams_core::object::{GoalSequence, StageGoal};
 use cams_io::dataset::DemoMeta;
+use cams_optim::PartSurface;
 use cams_shapes::demo::{Acceptance, Demonstration, Task, score};
 
 use super::dataset::{build_record, rejection_kinds};
@@ -77,6 +79,13 @@ pub fn run(global: &GlobalArgs, args: &ImportArgs) -> anyhow::Result<ExitCode> {
         contact_movement: 0.0,
         articulation: 0.0,
     };
+    // Prepared once for the plan extraction and the scoring.
+    let surfaces: Arc<[PartSurface]> = recorded
+        .object
+        .parts
+        .iter()
+        .map(|p| PartSurface::new(&p.mesh))
+        .collect();
     let mut record = build_record(
         &hand,
         meta,
@@ -85,11 +94,13 @@ pub fn run(global: &GlobalArgs, args: &ImportArgs) -> anyhow::Result<ExitCode> {
         recorded.hand_params,
         args.points,
         0,
+        &surfaces,
     );
     let demo = Demonstration {
         hand_params: record.hand_params.clone(),
         grasp_frame: record.trajectory.stage_end_frames[0],
         plan: record.plan.clone(),
+        surfaces,
     };
     let acceptance = Acceptance::default();
     let verdict = score(&hand, &task, &demo, &acceptance);
