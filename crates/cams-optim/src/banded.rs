@@ -215,19 +215,11 @@ impl BandedCholesky {
         let n = h.len();
         assert_eq!(n, self.inv_t.len(), "the factorization's size");
         assert!(pinned.is_empty() || pinned.len() == n, "one pin mask per block row");
-        // Coupled: any nonzero off the diagonal of some diagonal block (before pins,
-        // which only take couplings away).
-        let mut coupled = [!self.split_uncoupled; NUM_VARS];
-        for d in h.diag.iter().take(if self.split_uncoupled { n } else { 0 }) {
-            for i in 1..NUM_VARS {
-                for j in 0..i {
-                    if d[i][j] != 0.0 {
-                        coupled[i] = true;
-                        coupled[j] = true;
-                    }
-                }
-            }
-        }
+        let coupled = if self.split_uncoupled {
+            coupled_variables(h)
+        } else {
+            [true; NUM_VARS]
+        };
         let count = coupled.iter().filter(|&&c| c).count();
         self.width = WIDTHS.into_iter().find(|&w| count <= w).unwrap_or(NUM_VARS);
         // At the full width every slot is dense: no reordering.
@@ -543,6 +535,23 @@ impl BandedCholesky {
             });
         }
     }
+}
+
+/// Which variables some diagonal block of `h` couples with another (a nonzero off its
+/// diagonal; read before pins, which only take couplings away).
+fn coupled_variables(h: &BlockBanded) -> [bool; NUM_VARS] {
+    let mut coupled = [false; NUM_VARS];
+    for d in &h.diag {
+        for i in 1..NUM_VARS {
+            for j in 0..i {
+                if d[i][j] != 0.0 {
+                    coupled[i] = true;
+                    coupled[j] = true;
+                }
+            }
+        }
+    }
+    coupled
 }
 
 /// Applies the pins of block row `f` (and of its two predecessors' couplings) to the
