@@ -431,14 +431,12 @@ fn solve_grasp(
     // A single frame is cheap: let every round converge.
     let settings = SynthSettings {
         smoothing: vec![0.01, 0.01, 0.01],
-        lm: exact_lm(LmSettings::default()),
         round_lm: exact_lm(LmSettings {
             max_iterations: 20,
             relative_tolerance: 1e-4,
             ..LmSettings::default()
         }),
-        contact_samples: None,
-        ..SynthSettings::default()
+        ..demonstration_settings()
     };
     let out = Scene::with_surfaces(input, surfaces.clone())
         .and_then(|scene| synthesize_in(&scene, &settings, &mut Silent))
