@@ -485,12 +485,10 @@ impl<'a> Scene<'a> {
         // seeds), and the share of the segment each stands for.
         let contact_vertices: [(Vec<u32>, f64); 5] = std::array::from_fn(|fi| {
             let all = &self.distal_by_spread[fi];
-            let n = settings
-                .contact_samples
-                .map_or(all.len(), |n| n.clamp(1, all.len().max(1)));
-            let mut ids = all[..n.min(all.len())].to_vec();
+            let n = settings.contact_samples.map_or(all.len(), |n| n.max(1)).min(all.len());
+            let mut ids = all[..n].to_vec();
             ids.sort_unstable();
-            (ids, all.len() as f64 / n as f64)
+            (ids, all.len() as f64 / n.max(1) as f64)
         });
         let sqrt_contact = settings.stage2.contact.sqrt();
         let sqrt_penetration = settings.stage2.penetration.sqrt();
