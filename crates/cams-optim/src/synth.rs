@@ -565,7 +565,7 @@ impl<'a> Scene<'a> {
                     posed.group_boxes(groups, &mut group_boxes);
                 }
                 // Each part's guarded world box and the vertex groups that meet it; one pass
-                // over the hand for all parts, each part's targets in vertex order.
+                // over the hand for all parts.
                 let boxes: Vec<(DVec3, DVec3)> = self.world_bounds[f]
                     .iter()
                     .map(|(lo, hi)| (*lo - settings.guard_m, *hi + settings.guard_m))
@@ -579,14 +579,9 @@ impl<'a> Scene<'a> {
                             .collect()
                     })
                     .collect();
-                let near_any: Vec<bool> = (0..group_boxes.len()).map(|g| near.iter().any(|n| n[g])).collect();
                 part_targets.iter_mut().for_each(Vec::clear);
-                for i in 0..hand.num_vertices() {
-                    let group = self.skin_groups.as_ref().map(|groups| groups.group_of(i));
-                    if group.is_some_and(|g| !near_any[g]) {
-                        continue;
-                    }
-                    let v = vertex(i);
+                let mut guard = |i: u32, group: Option<usize>| {
+                    let v = vertex(i as usize);
                     for (p, surface) in self.surfaces.iter().enumerate() {
                         // The group's box, then the vertex's own world box.
                         let (lo, hi) = boxes[p];
@@ -609,7 +604,7 @@ impl<'a> Scene<'a> {
                         if let Some(c) = hit {
                             let pose = &self.world_from_part[f][p];
                             part_targets[p].push(PlaneTarget {
-                                vertex: i as u32,
+                                vertex: i,
                                 point: pose.transform_point(c.point),
                                 normal: pose.transform_vector(c.normal),
                                 sqrt_weight: sqrt_penetration,
@@ -617,6 +612,21 @@ impl<'a> Scene<'a> {
                             });
                         }
                     }
+                };
+                match &self.skin_groups {
+                    // Only the groups whose box meets some part's, then each part's
+                    // targets back in vertex order.
+                    Some(groups) => {
+                        for g in (0..groups.len()).filter(|&g| near.iter().any(|n| n[g])) {
+                            for &i in groups.members(g) {
+                                guard(i, Some(g));
+                            }
+                        }
+                        for part in &mut part_targets {
+                            part.sort_unstable_by_key(|t| t.vertex);
+                        }
+                    }
+                    None => (0..hand.num_vertices() as u32).for_each(|i| guard(i, None)),
                 }
                 for part in &part_targets {
                     targets.extend_from_slice(part);

@@ -10,8 +10,14 @@ use super::kinematics::{Hand, PosedHand};
 /// rounding (a vertex is then off the convex combination by far less than this).
 const SLACK_M: f64 = 1e-6;
 
-/// The hand's vertices grouped by the set of bones that skin them, each group with the
-/// sphere around its rest vertices.
+/// Groups of one bone set larger than this are split in space (halves along the longest
+/// side of their rest box): a palm's few hundred vertices would otherwise be one box that
+/// some part always meets. Smaller groups cost more boxes per pose; 32 skinned the fewest
+/// vertices for the least box work on the open hand.
+const MAX_GROUP_VERTICES: usize = 32;
+
+/// The hand's vertices grouped by the set of bones that skin them (a large set split in
+/// space), each group with the sphere around its rest vertices.
 ///
 /// Skinning moves a vertex `x` to `sum_k w_k T_k x`, a convex combination of its bones'
 /// rigid images of `x`. A rigid motion keeps distances, so every `T_k x` of a group lies
@@ -21,6 +27,8 @@ const SLACK_M: f64 = 1e-6;
 pub struct SkinGroups {
     groups: Vec<Group>,
     group_of_vertex: Vec<u16>,
+    /// Every group's vertices, increasing, one group after another.
+    members: Vec<u32>,
 }
 
 #[derive(Clone, Debug)]
@@ -28,6 +36,9 @@ struct Group {
     bones: Vec<u8>,
     rest_centre: DVec3,
     radius: f64,
+    /// Its vertices: `members[first..first + count]`.
+    first: usize,
+    count: usize,
 }
 
 impl SkinGroups {
@@ -41,9 +52,8 @@ impl SkinGroups {
         }
         let skin = model.skin();
         let rest = hand.rest_vertices();
-        let mut groups: Vec<Group> = Vec::new();
-        let mut members: Vec<Vec<usize>> = Vec::new();
-        let mut group_of_vertex = Vec::with_capacity(rest.len());
+        let mut bone_sets: Vec<Vec<u8>> = Vec::new();
+        let mut by_set: Vec<Vec<usize>> = Vec::new();
         for i in 0..rest.len() {
             let weights = skin.vertex(i);
             let sum: f64 = weights.iter().map(|(_, w)| w).sum();
@@ -52,37 +62,58 @@ impl SkinGroups {
             }
             let mut bones: Vec<u8> = weights.iter().map(|(j, _)| *j).collect();
             bones.sort_unstable();
-            let g = match groups.iter().position(|g| g.bones == bones) {
-                Some(g) => g,
+            match bone_sets.iter().position(|b| *b == bones) {
+                Some(k) => by_set[k].push(i),
                 None => {
-                    groups.push(Group {
-                        bones,
-                        rest_centre: DVec3::ZERO,
-                        radius: 0.0,
-                    });
-                    members.push(Vec::new());
-                    groups.len() - 1
+                    bone_sets.push(bones);
+                    by_set.push(vec![i]);
                 }
-            };
-            members[g].push(i);
-            group_of_vertex.push(u16::try_from(g).ok()?);
+            }
         }
-        for (group, vertices) in groups.iter_mut().zip(&members) {
-            let (lo, hi) = vertices
-                .iter()
-                .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &i| {
-                    (lo.min(rest[i]), hi.max(rest[i]))
+        let mut groups = Vec::new();
+        let mut members = Vec::with_capacity(rest.len());
+        let mut group_of_vertex = vec![0u16; rest.len()];
+        for (bones, vertices) in bone_sets.into_iter().zip(by_set) {
+            let mut pending = vec![vertices];
+            while let Some(mut vertices) = pending.pop() {
+                let (lo, hi) = vertices
+                    .iter()
+                    .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &i| {
+                        (lo.min(rest[i]), hi.max(rest[i]))
+                    });
+                if vertices.len() > MAX_GROUP_VERTICES {
+                    let axis = (hi - lo).max_position();
+                    vertices.sort_by(|&a, &b| rest[a][axis].total_cmp(&rest[b][axis]).then(a.cmp(&b)));
+                    let upper = vertices.split_off(vertices.len() / 2);
+                    pending.push(upper);
+                    pending.push(vertices);
+                    continue;
+                }
+                vertices.sort_unstable();
+                let g = u16::try_from(groups.len()).ok()?;
+                let rest_centre = (lo + hi) * 0.5;
+                let radius = vertices
+                    .iter()
+                    .map(|&i| rest[i].distance(rest_centre))
+                    .fold(0.0, f64::max)
+                    + SLACK_M;
+                for &i in &vertices {
+                    group_of_vertex[i] = g;
+                }
+                groups.push(Group {
+                    bones: bones.clone(),
+                    rest_centre,
+                    radius,
+                    first: members.len(),
+                    count: vertices.len(),
                 });
-            group.rest_centre = (lo + hi) * 0.5;
-            group.radius = vertices
-                .iter()
-                .map(|&i| rest[i].distance(group.rest_centre))
-                .fold(0.0, f64::max)
-                + SLACK_M;
+                members.extend(vertices.iter().map(|&i| i as u32));
+            }
         }
         Some(Self {
             groups,
             group_of_vertex,
+            members,
         })
     }
 
@@ -99,6 +130,12 @@ impl SkinGroups {
     /// The group vertex `i` belongs to.
     pub fn group_of(&self, i: usize) -> usize {
         self.group_of_vertex[i] as usize
+    }
+
+    /// The vertices of group `g`, increasing.
+    pub fn members(&self, g: usize) -> &[u32] {
+        let group = &self.groups[g];
+        &self.members[group.first..group.first + group.count]
     }
 }
 
@@ -130,6 +167,21 @@ mod tests {
         let hand = Hand::open();
         let groups = SkinGroups::new(&hand).expect("the open hand's weights are a partition of unity");
         assert!(groups.len() > 5 && groups.len() < hand.num_vertices());
+        // The members partition the vertices, each group's increasing and small.
+        let mut seen = vec![false; hand.num_vertices()];
+        for g in 0..groups.len() {
+            let members = groups.members(g);
+            assert!(!members.is_empty() && members.len() <= MAX_GROUP_VERTICES);
+            assert!(members.windows(2).all(|w| w[0] < w[1]), "group {g} not increasing");
+            for &i in members {
+                assert_eq!(groups.group_of(i as usize), g);
+                assert!(
+                    !std::mem::replace(&mut seen[i as usize], true),
+                    "vertex {i} in two groups"
+                );
+            }
+        }
+        assert!(seen.iter().all(|&s| s), "every vertex has a group");
         let mut boxes = Vec::new();
         let mut tight = 0.0f64;
         for preset in Preset::ALL {
