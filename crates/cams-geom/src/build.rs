@@ -408,6 +408,7 @@ fn params(quality: BuildQuality) -> BvhBuildParams {
         BuildQuality::Best => BvhBuildParams::very_slow_build(),
         // The medium preset's reinsertion passes cost more build than a synthesis or a
         // scoring wins back in queries.
+        BuildQuality::Fast => BvhBuildParams::fastest_build(),
         BuildQuality::Balanced => BvhBuildParams {
             reinsertion_batch_ratio: 0.0,
             post_collapse_reinsertion_batch_ratio_multiplier: 0.0,
@@ -564,6 +565,9 @@ impl Builder {
             prims_under(0, &mut prims);
             return make_leaf(self, &prims);
         }
+        // A fast build bounds nodes by their axis-aligned boxes, from the children's: the
+        // oriented boxes look at every vertex under every node.
+        let oriented = self.quality != BuildQuality::Fast;
         let first_node = self.nodes.len();
         self.push_node();
         let mut work = vec![(0usize, first_node)];
@@ -583,9 +587,14 @@ impl Builder {
                 children.push(n2[c].first_index as usize + 1);
             }
             for (slot, &c) in children.iter().enumerate() {
-                prims_under(c, &mut prims);
-                self.node_obbs[node][slot] = bound(&prims);
-                if count[c] <= leaf_max {
+                let leaf = count[c] <= leaf_max;
+                if leaf || oriented {
+                    prims_under(c, &mut prims);
+                }
+                if oriented {
+                    self.node_obbs[node][slot] = bound(&prims);
+                }
+                if leaf {
                     let (r, bx) = make_leaf(self, &prims);
                     self.nodes[node].child[slot] = r;
                     self.node_boxes[node][slot] = bx;
@@ -604,6 +613,14 @@ impl Builder {
                 if c != refs::EMPTY && refs::is_node(c) {
                     let bx = self.node_boxes[c as usize].iter().fold(DBox::EMPTY, |a, b| a.union(*b));
                     self.node_boxes[node][slot] = bx;
+                }
+                if !oriented {
+                    let bx = self.node_boxes[node][slot];
+                    self.node_obbs[node][slot] = Obb {
+                        lo: bx.lo - self.origin,
+                        hi: bx.hi - self.origin,
+                        ..Obb::EMPTY
+                    };
                 }
             }
         }

@@ -180,8 +180,11 @@ pub enum BuildQuality {
     /// A tree built with under a third of the work whose single queries take about 11 %
     /// longer (obvhs' medium preset without its reinsertion passes; measured on the
     /// laptop's, kettle's and bucket's parts): for meshes queried a few times per
-    /// triangle, as a synthesis or a scoring does with each part.
+    /// triangle, as a scoring does with each part.
     Balanced,
+    /// The cheapest tree: obvhs' fastest preset, nodes bounded by axis-aligned boxes only;
+    /// for meshes queried a few thousand times in all.
+    Fast,
 }
 
 impl MeshBvh {

@@ -86,7 +86,8 @@ fn every_category_part_matches_brute_force() {
 
 fn check_mesh(mesh: &TriMesh, what: &str, seed: u64) {
     // Every build quality answers alike.
-    let bvhs = [BuildQuality::Best, BuildQuality::Balanced].map(|q| (q, MeshBvh::with_quality(mesh, q)));
+    let bvhs =
+        [BuildQuality::Best, BuildQuality::Balanced, BuildQuality::Fast].map(|q| (q, MeshBvh::with_quality(mesh, q)));
     let summary = bvhs[0].1.summary();
     assert_eq!(
         summary.open_triangles, 0,

@@ -88,8 +88,17 @@ pub struct PartSurface {
 }
 
 impl PartSurface {
-    /// Prepares a part mesh (given in its canonical frame).
+    /// Prepares a part mesh (given in its canonical frame) for one synthesis, which asks it
+    /// a few thousand questions: its BVH is built at [`BuildQuality::Fast`], the build
+    /// being most of the cost.
     pub fn new(mesh: &TriMesh) -> Self {
+        Self::with_quality(mesh, BuildQuality::Fast)
+    }
+
+    /// [`new`](Self::new) with the BVH at `quality`: [`BuildQuality::Balanced`] for
+    /// surfaces shared with a plan extraction or a scoring (hundreds of thousands of
+    /// queries).
+    pub fn with_quality(mesh: &TriMesh, quality: BuildQuality) -> Self {
         let face_normals = mesh
             .triangles
             .iter()
@@ -100,7 +109,7 @@ impl PartSurface {
             .collect();
         let (neighbour_starts, neighbours) = edge_neighbours(mesh);
         Self {
-            bvh: MeshBvh::with_quality(mesh, BuildQuality::Balanced),
+            bvh: MeshBvh::with_quality(mesh, quality),
             npcs: Npcs::of_mesh(mesh),
             bounds: mesh.bounds(),
             mesh: mesh.clone(),
@@ -311,7 +320,11 @@ pub fn extract_plan(
     stage_end_frames: &[usize],
     settings: &ExtractSettings,
 ) -> CamsPlan {
-    let surfaces: Vec<PartSurface> = object.parts.iter().map(|p| PartSurface::new(&p.mesh)).collect();
+    let surfaces: Vec<PartSurface> = object
+        .parts
+        .iter()
+        .map(|p| PartSurface::with_quality(&p.mesh, BuildQuality::Balanced))
+        .collect();
     extract_plan_with(hand, &surfaces, hand_params, object, states, stage_end_frames, settings)
 }
 

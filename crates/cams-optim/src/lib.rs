@@ -29,6 +29,8 @@ mod terms;
 mod vars;
 
 pub use banded::{BandedCholesky, Block, BlockBanded, NotPositiveDefinite};
+/// The BVH qualities of [`PartSurface::with_quality`].
+pub use cams_geom::BuildQuality;
 pub use contact::{ContactPatch, ExtractSettings, HandRegions, PartSurface, extract_plan, extract_plan_with};
 pub use objective::{NormalSink, Objective, PosedFrame, Sink, Term, difference_terms, unit_direction};
 pub use solver::{

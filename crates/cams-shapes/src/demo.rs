@@ -12,9 +12,9 @@ use cams_core::request::hand_orientation;
 use cams_core::sequence::ride_with;
 use cams_eval::{EvalConfig, Evaluator, Report};
 use cams_optim::{
-    ContactPatch, ExtractSettings, FingerTarget, LmSettings, PartSurface, Scene, Silent, Stage1, Stage1Weights,
-    SynthInput, SynthSettings, Vars, extract_plan_with, levenberg_marquardt, params_from_vars, synthesize_in,
-    vars_from_params, vars_from_pose,
+    BuildQuality, ContactPatch, ExtractSettings, FingerTarget, LmSettings, PartSurface, Scene, Silent, Stage1,
+    Stage1Weights, SynthInput, SynthSettings, Vars, extract_plan_with, levenberg_marquardt, params_from_vars,
+    synthesize_in, vars_from_params, vars_from_pose,
 };
 use glam::{DQuat, DVec3};
 
@@ -491,8 +491,13 @@ pub fn demonstrate(
     jitter: &[DVec3],
 ) -> Result<Demonstration, DemoError> {
     let frames = hand.anatomical_frames();
-    // Prepared once: the grasp, the plan extraction and the synthesis share them.
-    let surfaces: Arc<[PartSurface]> = object.parts.iter().map(|p| PartSurface::new(&p.mesh)).collect();
+    // Prepared once: the grasp, the plan extraction, the synthesis and the scoring share
+    // them (Balanced trees: the scoring asks the most).
+    let surfaces: Arc<[PartSurface]> = object
+        .parts
+        .iter()
+        .map(|p| PartSurface::with_quality(&p.mesh, BuildQuality::Balanced))
+        .collect();
     let contacts = match_style(&surfaces, style, jitter)?;
     let grasp_frame = stage_end_frames[0];
     let grasp = solve_grasp(hand, object, &surfaces, &states[grasp_frame], style, &contacts)?;

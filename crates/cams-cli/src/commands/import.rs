@@ -9,7 +9,7 @@ use anyhow::Context;
 use cams_core::hand::Hand;
 use cams_core::object::{GoalSequence, StageGoal};
 use cams_io::dataset::DemoMeta;
-use cams_optim::PartSurface;
+use cams_optim::{BuildQuality, PartSurface};
 use cams_shapes::demo::{Acceptance, Demonstration, Task, score};
 
 use super::dataset::{build_record, rejection_kinds};
@@ -84,7 +84,7 @@ pub fn run(global: &GlobalArgs, args: &ImportArgs) -> anyhow::Result<ExitCode> {
         .object
         .parts
         .iter()
-        .map(|p| PartSurface::new(&p.mesh))
+        .map(|p| PartSurface::with_quality(&p.mesh, BuildQuality::Balanced))
         .collect();
     let mut record = build_record(
         &hand,
