@@ -497,6 +497,7 @@ impl<'a> Scene<'a> {
         let mut found = Vec::new();
         let mut skinned = vec![(usize::MAX, DVec3::ZERO); hand.num_vertices()];
         let mut part_targets: Vec<Vec<PlaneTarget>> = vec![Vec::new(); self.surfaces.len()];
+        let mut near_cluster = vec![false; self.surfaces.len()];
         (0..self.num_frames())
             .map(|f| {
                 let mut targets = Vec::new();
@@ -580,12 +581,13 @@ impl<'a> Scene<'a> {
                     })
                     .collect();
                 part_targets.iter_mut().for_each(Vec::clear);
-                let mut guard = |i: u32, group: Option<usize>| {
+                // `near_part[p]`: whether vertex `i` may be near part `p` by its cluster.
+                let mut guard = |i: u32, near_part: &[bool]| {
                     let v = vertex(i as usize);
                     for (p, surface) in self.surfaces.iter().enumerate() {
-                        // The group's box, then the vertex's own world box.
+                        // The cluster's box, then the vertex's own world box.
                         let (lo, hi) = boxes[p];
-                        if group.is_some_and(|g| !near[p][g]) || !(v.cmpge(lo).all() && v.cmple(hi).all()) {
+                        if !(near_part[p] && v.cmpge(lo).all() && v.cmple(hi).all()) {
                             continue;
                         }
                         let local = self.part_from_world[f][p].transform_point3(v);
@@ -614,19 +616,40 @@ impl<'a> Scene<'a> {
                     }
                 };
                 match &self.skin_groups {
-                    // Only the groups whose box meets some part's, then each part's
-                    // targets back in vertex order.
+                    // Only the groups whose box meets some part's, in them only the
+                    // clusters whose box does (and whose sphere meets the part's own box
+                    // in its frame), then each part's targets back in vertex order.
                     Some(groups) => {
                         for g in (0..groups.len()).filter(|&g| near.iter().any(|n| n[g])) {
-                            for &i in groups.members(g) {
-                                guard(i, Some(g));
+                            for c in groups.clusters(g) {
+                                let (a, b) = posed.cluster_box(groups, c);
+                                for (p, surface) in self.surfaces.iter().enumerate() {
+                                    let (lo, hi) = boxes[p];
+                                    near_cluster[p] = near[p][g]
+                                        && a.cmple(hi).all()
+                                        && b.cmpge(lo).all()
+                                        && box_may_reach(
+                                            &self.part_from_world[f][p],
+                                            (a, b),
+                                            surface.bounds,
+                                            settings.guard_m,
+                                        );
+                                }
+                                if near_cluster.iter().any(|&n| n) {
+                                    for &i in groups.cluster_members(c) {
+                                        guard(i, &near_cluster);
+                                    }
+                                }
                             }
                         }
                         for part in &mut part_targets {
                             part.sort_unstable_by_key(|t| t.vertex);
                         }
                     }
-                    None => (0..hand.num_vertices() as u32).for_each(|i| guard(i, None)),
+                    None => {
+                        near_cluster.fill(true);
+                        (0..hand.num_vertices() as u32).for_each(|i| guard(i, &near_cluster));
+                    }
                 }
                 for part in &part_targets {
                     targets.extend_from_slice(part);
@@ -635,6 +658,18 @@ impl<'a> Scene<'a> {
             })
             .collect()
     }
+}
+
+/// Whether some point of the world box `(lo, hi)` may lie within `margin` of the
+/// part-frame box `bounds`: the box's bounding sphere, moved into the part's frame (rigid
+/// motions keep it a sphere), meets the grown box. Tighter than world boxes where the part
+/// is turned.
+fn box_may_reach(part_from_world: &DAffine3, (lo, hi): (DVec3, DVec3), bounds: (DVec3, DVec3), margin: f64) -> bool {
+    let centre = part_from_world.transform_point3(0.5 * (lo + hi));
+    let gap = (bounds.0 - margin - centre)
+        .max(centre - bounds.1 - margin)
+        .max(DVec3::ZERO);
+    gap.length_squared() <= 0.25 * (hi - lo).length_squared()
 }
 
 /// Synthesizes the motion a plan describes: stage 1, then (when enabled) stage 2.
@@ -793,4 +828,58 @@ fn to_params(hand: &Hand, x: &[Vars], first: &HandParams) -> Vec<HandParams> {
         .collect();
     out[0] = *first;
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::{DQuat, DVec3};
+
+    use super::*;
+
+    /// A small xorshift generator: the test's boxes and points, reproducible.
+    struct Rng(u64);
+
+    impl Rng {
+        fn unit(&mut self) -> f64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+
+        fn vec(&mut self, scale: f64) -> DVec3 {
+            DVec3::new(self.unit() - 0.5, self.unit() - 0.5, self.unit() - 0.5) * scale
+        }
+    }
+
+    #[test]
+    fn a_box_that_reaches_the_grown_part_box_is_never_culled() {
+        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+        let bounds = (DVec3::new(-0.15, -0.005, -0.1), DVec3::new(0.15, 0.005, 0.1));
+        let margin = 0.005;
+        let (mut reaching, mut culled) = (0, 0);
+        for _ in 0..2000 {
+            let rotation = DQuat::from_scaled_axis(rng.vec(4.0));
+            let part_from_world = DAffine3::from_rotation_translation(rotation, rng.vec(0.1));
+            let lo = rng.vec(0.4);
+            let hi = lo + (rng.vec(0.04) + DVec3::splat(0.02)).abs();
+            let may = box_may_reach(&part_from_world, (lo, hi), bounds, margin);
+            // Points of the box (corners included) within the margin of the part's box.
+            let reaches = (0..400).any(|k| {
+                let t = if k < 8 {
+                    DVec3::new((k & 1) as f64, ((k >> 1) & 1) as f64, ((k >> 2) & 1) as f64)
+                } else {
+                    DVec3::new(rng.unit(), rng.unit(), rng.unit())
+                };
+                let local = part_from_world.transform_point3(lo + t * (hi - lo));
+                let gap = (bounds.0 - local).max(local - bounds.1).max(DVec3::ZERO);
+                gap.length() <= margin
+            });
+            assert!(may || !reaches, "a reaching box {lo:?}..{hi:?} was culled");
+            reaching += usize::from(reaches);
+            culled += usize::from(!may);
+        }
+        // Both kinds occur, so the test sees the bound's two sides.
+        assert!(reaching > 50 && culled > 500, "{reaching} reaching, {culled} culled");
+    }
 }

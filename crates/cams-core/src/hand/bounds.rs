@@ -11,13 +11,18 @@ use super::kinematics::{Hand, PosedHand};
 const SLACK_M: f64 = 1e-6;
 
 /// Groups of one bone set larger than this are split in space (halves along the longest
-/// side of their rest box): a palm's few hundred vertices would otherwise be one box that
-/// some part always meets. Smaller groups cost more boxes per pose; 32 skinned the fewest
-/// vertices for the least box work on the open hand.
-const MAX_GROUP_VERTICES: usize = 32;
+/// side of their rest box), so that a palm is not one box that some part always meets.
+const MAX_GROUP_VERTICES: usize = 128;
+
+/// Each group is split the same way into clusters of at most this many vertices, whose
+/// boxes a query asks only inside a group that meets what it looks for. On the open hand
+/// in the synth bench, 128 and 8 left the penetration guard the least work (32 and 8:
+/// 6 % more; 64 and 16: 5 %; 128 and 4: 1 %).
+const MAX_CLUSTER_VERTICES: usize = 8;
 
 /// The hand's vertices grouped by the set of bones that skin them (a large set split in
-/// space), each group with the sphere around its rest vertices.
+/// space), each group split again into small clusters, every group and cluster with the
+/// sphere around its rest vertices.
 ///
 /// Skinning moves a vertex `x` to `sum_k w_k T_k x`, a convex combination of its bones'
 /// rigid images of `x`. A rigid motion keeps distances, so every `T_k x` of a group lies
@@ -26,8 +31,10 @@ const MAX_GROUP_VERTICES: usize = 32;
 #[derive(Clone, Debug)]
 pub struct SkinGroups {
     groups: Vec<Group>,
+    clusters: Vec<Group>,
     group_of_vertex: Vec<u16>,
-    /// Every group's vertices, increasing, one group after another.
+    /// Every cluster's vertices, increasing, one cluster after another; a group's
+    /// clusters are consecutive.
     members: Vec<u32>,
 }
 
@@ -36,7 +43,8 @@ struct Group {
     bones: Vec<u8>,
     rest_centre: DVec3,
     radius: f64,
-    /// Its vertices: `members[first..first + count]`.
+    /// A cluster's vertices: `members[first..first + count]`; a group's clusters:
+    /// `clusters[first..first + count]`.
     first: usize,
     count: usize,
 }
@@ -70,48 +78,51 @@ impl SkinGroups {
                 }
             }
         }
+        let sphere = |vertices: &[usize]| {
+            let (lo, hi) = vertices
+                .iter()
+                .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &i| {
+                    (lo.min(rest[i]), hi.max(rest[i]))
+                });
+            let centre = (lo + hi) * 0.5;
+            let radius = vertices.iter().map(|&i| rest[i].distance(centre)).fold(0.0, f64::max) + SLACK_M;
+            (centre, radius)
+        };
         let mut groups = Vec::new();
+        let mut clusters = Vec::new();
         let mut members = Vec::with_capacity(rest.len());
         let mut group_of_vertex = vec![0u16; rest.len()];
         for (bones, vertices) in bone_sets.into_iter().zip(by_set) {
-            let mut pending = vec![vertices];
-            while let Some(mut vertices) = pending.pop() {
-                let (lo, hi) = vertices
-                    .iter()
-                    .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &i| {
-                        (lo.min(rest[i]), hi.max(rest[i]))
-                    });
-                if vertices.len() > MAX_GROUP_VERTICES {
-                    let axis = (hi - lo).max_position();
-                    vertices.sort_by(|&a, &b| rest[a][axis].total_cmp(&rest[b][axis]).then(a.cmp(&b)));
-                    let upper = vertices.split_off(vertices.len() / 2);
-                    pending.push(upper);
-                    pending.push(vertices);
-                    continue;
-                }
-                vertices.sort_unstable();
+            for group in split_in_space(rest, vertices, MAX_GROUP_VERTICES) {
                 let g = u16::try_from(groups.len()).ok()?;
-                let rest_centre = (lo + hi) * 0.5;
-                let radius = vertices
-                    .iter()
-                    .map(|&i| rest[i].distance(rest_centre))
-                    .fold(0.0, f64::max)
-                    + SLACK_M;
-                for &i in &vertices {
-                    group_of_vertex[i] = g;
+                let first = clusters.len();
+                for cluster in split_in_space(rest, group.clone(), MAX_CLUSTER_VERTICES) {
+                    let (rest_centre, radius) = sphere(&cluster);
+                    for &i in &cluster {
+                        group_of_vertex[i] = g;
+                    }
+                    clusters.push(Group {
+                        bones: bones.clone(),
+                        rest_centre,
+                        radius,
+                        first: members.len(),
+                        count: cluster.len(),
+                    });
+                    members.extend(cluster.iter().map(|&i| i as u32));
                 }
+                let (rest_centre, radius) = sphere(&group);
                 groups.push(Group {
                     bones: bones.clone(),
                     rest_centre,
                     radius,
-                    first: members.len(),
-                    count: vertices.len(),
+                    first,
+                    count: clusters.len() - first,
                 });
-                members.extend(vertices.iter().map(|&i| i as u32));
             }
         }
         Some(Self {
             groups,
+            clusters,
             group_of_vertex,
             members,
         })
@@ -132,11 +143,43 @@ impl SkinGroups {
         self.group_of_vertex[i] as usize
     }
 
-    /// The vertices of group `g`, increasing.
-    pub fn members(&self, g: usize) -> &[u32] {
+    /// The clusters of group `g` (indices for [`Self::cluster_members`] and
+    /// [`PosedHand::cluster_box`]).
+    pub fn clusters(&self, g: usize) -> std::ops::Range<usize> {
         let group = &self.groups[g];
-        &self.members[group.first..group.first + group.count]
+        group.first..group.first + group.count
     }
+
+    /// The vertices of cluster `c`, increasing.
+    pub fn cluster_members(&self, c: usize) -> &[u32] {
+        let cluster = &self.clusters[c];
+        &self.members[cluster.first..cluster.first + cluster.count]
+    }
+}
+
+/// `vertices` in parts of at most `max`, each increasing: halves along the longest side
+/// of their rest box until small enough.
+fn split_in_space(rest: &[DVec3], vertices: Vec<usize>, max: usize) -> Vec<Vec<usize>> {
+    let mut done = Vec::new();
+    let mut pending = vec![vertices];
+    while let Some(mut vertices) = pending.pop() {
+        if vertices.len() <= max {
+            vertices.sort_unstable();
+            done.push(vertices);
+            continue;
+        }
+        let (lo, hi) = vertices
+            .iter()
+            .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &i| {
+                (lo.min(rest[i]), hi.max(rest[i]))
+            });
+        let axis = (hi - lo).max_position();
+        vertices.sort_by(|&a, &b| rest[a][axis].total_cmp(&rest[b][axis]).then(a.cmp(&b)));
+        let upper = vertices.split_off(vertices.len() / 2);
+        pending.push(upper);
+        pending.push(vertices);
+    }
+    done
 }
 
 impl PosedHand<'_> {
@@ -144,16 +187,24 @@ impl PosedHand<'_> {
     /// the group in this pose; costs a few bone transforms per group, no skinning.
     pub fn group_boxes(&self, groups: &SkinGroups, out: &mut Vec<(DVec3, DVec3)>) {
         out.clear();
-        out.extend(groups.groups.iter().map(|g| {
-            let (lo, hi) = g
-                .bones
-                .iter()
-                .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &k| {
-                    let c = self.world_from_rest(k as usize, g.rest_centre);
-                    (lo.min(c), hi.max(c))
-                });
-            (lo - g.radius, hi + g.radius)
-        }));
+        out.extend(groups.groups.iter().map(|g| self.box_of(g)));
+    }
+
+    /// The box (world frame) that holds every vertex of cluster `c` of `groups` in this
+    /// pose.
+    pub fn cluster_box(&self, groups: &SkinGroups, c: usize) -> (DVec3, DVec3) {
+        self.box_of(&groups.clusters[c])
+    }
+
+    fn box_of(&self, g: &Group) -> (DVec3, DVec3) {
+        let (lo, hi) = g
+            .bones
+            .iter()
+            .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &k| {
+                let c = self.world_from_rest(k as usize, g.rest_centre);
+                (lo.min(c), hi.max(c))
+            });
+        (lo - g.radius, hi + g.radius)
     }
 }
 
@@ -167,31 +218,47 @@ mod tests {
         let hand = Hand::open();
         let groups = SkinGroups::new(&hand).expect("the open hand's weights are a partition of unity");
         assert!(groups.len() > 5 && groups.len() < hand.num_vertices());
-        // The members partition the vertices, each group's increasing and small.
+        // The clusters partition the vertices, each increasing and small, inside its group.
         let mut seen = vec![false; hand.num_vertices()];
         for g in 0..groups.len() {
-            let members = groups.members(g);
-            assert!(!members.is_empty() && members.len() <= MAX_GROUP_VERTICES);
-            assert!(members.windows(2).all(|w| w[0] < w[1]), "group {g} not increasing");
-            for &i in members {
-                assert_eq!(groups.group_of(i as usize), g);
-                assert!(
-                    !std::mem::replace(&mut seen[i as usize], true),
-                    "vertex {i} in two groups"
-                );
+            let clusters = groups.clusters(g);
+            assert!(!clusters.is_empty());
+            let in_group: usize = clusters.clone().map(|c| groups.cluster_members(c).len()).sum();
+            assert!(in_group <= MAX_GROUP_VERTICES, "group {g} has {in_group} vertices");
+            for c in clusters {
+                let members = groups.cluster_members(c);
+                assert!(!members.is_empty() && members.len() <= MAX_CLUSTER_VERTICES);
+                assert!(members.windows(2).all(|w| w[0] < w[1]), "cluster {c} not increasing");
+                for &i in members {
+                    assert_eq!(groups.group_of(i as usize), g);
+                    assert!(!std::mem::replace(&mut seen[i as usize], true), "vertex {i} twice");
+                }
             }
         }
-        assert!(seen.iter().all(|&s| s), "every vertex has a group");
+        assert!(seen.iter().all(|&s| s), "every vertex has a cluster");
         let mut boxes = Vec::new();
         let mut tight = 0.0f64;
         for preset in Preset::ALL {
             let pose = preset.pose(DVec3::new(0.4, -1.1, 0.7), DVec3::new(0.1, -0.2, 0.3));
             let posed = hand.pose(&hand.anatomical_frames().to_params(&pose));
             posed.group_boxes(&groups, &mut boxes);
-            for (i, v) in posed.vertices().iter().enumerate() {
+            let vertices = posed.vertices();
+            for (i, v) in vertices.iter().enumerate() {
                 let (lo, hi) = boxes[groups.group_of(i)];
                 assert!(v.cmpge(lo).all() && v.cmple(hi).all(), "vertex {i} outside its box");
                 tight = tight.max((hi - lo).max_element());
+            }
+            for g in 0..groups.len() {
+                for c in groups.clusters(g) {
+                    let (lo, hi) = posed.cluster_box(&groups, c);
+                    for &i in groups.cluster_members(c) {
+                        let v = vertices[i as usize];
+                        assert!(
+                            v.cmpge(lo).all() && v.cmple(hi).all(),
+                            "vertex {i} outside its cluster's box"
+                        );
+                    }
+                }
             }
         }
         // The bound is useful: no group's box is larger than a hand.
