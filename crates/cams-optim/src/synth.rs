@@ -4,7 +4,7 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use cams_core::hand::{Finger, Hand, HandParams, SkinGroups};
+use cams_core::hand::{Finger, Hand, HandParams};
 use cams_core::object::{ArticulatedObject, ObjectState, Rigid, stage_of_frame};
 use cams_core::plan::{CamsPlan, PlanError};
 use cams_geom::QueryScratch;
@@ -277,8 +277,6 @@ pub struct Scene<'a> {
     part_from_world: Vec<Vec<DAffine3>>,
     /// Each part's world bounding box per frame.
     world_bounds: Vec<Vec<(DVec3, DVec3)>>,
-    /// The hand's vertex groups for culling (`None` where skinning admits no bound).
-    skin_groups: Option<SkinGroups>,
 }
 
 /// The reference implementation's stage-1 schedule.
@@ -379,7 +377,6 @@ impl<'a> Scene<'a> {
                 let regions = HandRegions::new(input.hand);
                 std::array::from_fn(|fi| regions.distal_by_spread(input.hand, Finger::ALL[fi]))
             },
-            skin_groups: SkinGroups::new(input.hand),
             world_from_part,
             part_from_world,
             world_bounds,
@@ -562,7 +559,7 @@ impl<'a> Scene<'a> {
                         }
                     }
                 }
-                if let Some(groups) = &self.skin_groups {
+                if let Some(groups) = hand.skin_groups() {
                     posed.group_boxes(groups, &mut group_boxes);
                 }
                 // Each part's guarded world box and the vertex groups that meet it; one pass
@@ -615,7 +612,7 @@ impl<'a> Scene<'a> {
                         }
                     }
                 };
-                match &self.skin_groups {
+                match self.input.hand.skin_groups() {
                     // Only the groups whose box meets some part's, in them only the
                     // clusters whose box does (and whose sphere meets the part's own box
                     // in its frame), then each part's targets back in vertex order.

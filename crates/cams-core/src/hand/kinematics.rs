@@ -3,6 +3,7 @@
 use glam::{DMat3, DVec3};
 
 use super::anatomy::{AnatomicalFrames, DOFS, NUM_DOFS, SparseJacobian};
+use super::bounds::SkinGroups;
 use super::model::{HandModel, HandModelError, NUM_POSE_FEATURES, pose_features};
 use super::params::HandParams;
 use super::skeleton::{KEYPOINTS, KeypointSource, NUM_JOINTS, NUM_KEYPOINTS, NUM_PARAMS, NUM_POSE, PARENTS};
@@ -15,6 +16,7 @@ pub struct Hand {
     rest_vertices: Vec<DVec3>,
     rest_joints: [DVec3; NUM_JOINTS],
     frames: AnatomicalFrames,
+    skin_groups: Option<SkinGroups>,
 }
 
 /// The derivative of one point with respect to the 51 hand parameters: column `i` is
@@ -52,6 +54,12 @@ impl Hand {
     /// Number of vertices.
     pub fn num_vertices(&self) -> usize {
         self.rest_vertices.len()
+    }
+
+    /// The vertices grouped for bounds without skinning ([`SkinGroups::new`], made with
+    /// the hand); `None` where the bound does not hold.
+    pub fn skin_groups(&self) -> Option<&SkinGroups> {
+        self.skin_groups.as_ref()
     }
 
     /// Poses the hand: joint transforms only; vertices are skinned on request.
@@ -99,12 +107,15 @@ impl HandModel {
     pub fn shaped(&self, betas: &[f64]) -> Result<Hand, HandModelError> {
         let (rest_vertices, rest_joints) = self.shape(betas)?;
         let tips = self.tip_vertices().map(|v| rest_vertices[v as usize]);
-        Ok(Hand {
+        let mut hand = Hand {
             model: self.clone(),
             frames: AnatomicalFrames::from_rest(&rest_joints, &tips),
             rest_vertices,
             rest_joints,
-        })
+            skin_groups: None,
+        };
+        hand.skin_groups = SkinGroups::new(&hand);
+        Ok(hand)
     }
 }
 
