@@ -115,7 +115,7 @@ struct Tri {
 
 pub(crate) fn build(mesh: &TriMesh, quality: BuildQuality) -> MeshBvh {
     let weld = welded_ids(mesh);
-    let (tris, ignored) = screen(mesh, &weld);
+    let (tris, ignored, edges) = screen(mesh, &weld);
     let (lo, hi) = tris.iter().fold(
         (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
         |(lo, hi), t| (lo.min(DBox::of(&t.v).lo), hi.max(DBox::of(&t.v).hi)),
@@ -127,7 +127,8 @@ pub(crate) fn build(mesh: &TriMesh, quality: BuildQuality) -> MeshBvh {
         .map(|v| (v - origin).length())
         .fold(0.0, f64::max);
 
-    let (components, kinds) = shells_of(mesh, &weld, &tris);
+    let (components, kinds) = shells_of(mesh.vertices.len(), &edges, &tris);
+    drop(edges);
     // Leaves hold up to four triangles, padded to four slots: twice the triangles is
     // room for the usual fill without regrowing.
     let slots = 2 * tris.len();
@@ -195,8 +196,103 @@ pub(crate) fn build(mesh: &TriMesh, quality: BuildQuality) -> MeshBvh {
     }
 }
 
-/// The valid triangles with their normals, and how many were ignored.
-fn screen(mesh: &TriMesh, weld: &[u32]) -> (Vec<Tri>, usize) {
+/// The valid triangles' edges over welded vertices: every half-edge (triangle `k`'s edge
+/// from corner `c` to `c + 1`, as `3 k + c`) in runs of the same undirected edge, each run
+/// in half-edge order. Found from the half-edges at each lower vertex (a counting sort,
+/// which beat both a map of edges and a comparison sort).
+struct EdgeRuns {
+    /// The valid triangles over welded vertex ids.
+    triangles: Vec<[u32; 3]>,
+    /// Half-edges, grouped by undirected edge.
+    half_edges: Vec<u32>,
+    /// Run `r` is `half_edges[starts[r]..starts[r + 1]]`.
+    starts: Vec<usize>,
+    /// The run of each half-edge.
+    run_of: Vec<u32>,
+}
+
+impl EdgeRuns {
+    fn new(wt: Vec<[u32; 3]>, num_vertices: usize) -> Self {
+        let ends = |h: usize| {
+            let (t, c) = (&wt[h / 3], h % 3);
+            (t[c], t[(c + 1) % 3])
+        };
+        let count = 3 * wt.len();
+        let by_lower = counting_sort(num_vertices, count, |h| {
+            let (a, b) = ends(h);
+            a.min(b)
+        });
+        let mut run_of = vec![u32::MAX; count];
+        let mut half_edges = Vec::with_capacity(count);
+        let mut starts = Vec::with_capacity(count / 2 + 1);
+        for bucket in by_lower.buckets() {
+            for (at, &h) in bucket.iter().enumerate() {
+                if run_of[h as usize] != u32::MAX {
+                    continue;
+                }
+                let run = starts.len() as u32;
+                starts.push(half_edges.len());
+                let (a, b) = ends(h as usize);
+                let upper = a.max(b);
+                for &g in &bucket[at..] {
+                    let (a, b) = ends(g as usize);
+                    if a.max(b) == upper {
+                        run_of[g as usize] = run;
+                        half_edges.push(g);
+                    }
+                }
+            }
+        }
+        starts.push(half_edges.len());
+        Self {
+            triangles: wt,
+            half_edges,
+            starts,
+            run_of,
+        }
+    }
+
+    fn runs(&self) -> impl Iterator<Item = &[u32]> {
+        self.starts.windows(2).map(|w| &self.half_edges[w[0]..w[1]])
+    }
+}
+
+/// Items `0..count` bucketed by `key(item) < buckets`, each bucket in item order.
+struct Buckets {
+    starts: Vec<usize>,
+    items: Vec<u32>,
+}
+
+impl Buckets {
+    fn bucket(&self, b: usize) -> &[u32] {
+        &self.items[self.starts[b]..self.starts[b + 1]]
+    }
+
+    fn buckets(&self) -> impl Iterator<Item = &[u32]> {
+        self.starts.windows(2).map(|w| &self.items[w[0]..w[1]])
+    }
+}
+
+fn counting_sort(buckets: usize, count: usize, key: impl Fn(usize) -> u32) -> Buckets {
+    let mut starts = vec![0usize; buckets + 1];
+    for i in 0..count {
+        starts[key(i) as usize + 1] += 1;
+    }
+    for b in 0..buckets {
+        starts[b + 1] += starts[b];
+    }
+    let mut cursor = starts.clone();
+    let mut items = vec![0u32; count];
+    for i in 0..count {
+        let k = key(i) as usize;
+        items[cursor[k]] = i as u32;
+        cursor[k] += 1;
+    }
+    Buckets { starts, items }
+}
+
+/// The valid triangles with their normals, how many were ignored, and their edges.
+fn screen(mesh: &TriMesh, weld: &[u32]) -> (Vec<Tri>, usize, EdgeRuns) {
     let nv = mesh.vertices.len();
     let finite: Vec<bool> = mesh.vertices.iter().map(|v| v.is_finite()).collect();
     let mut kept: Vec<(usize, [DVec3; 3])> = Vec::with_capacity(mesh.triangles.len());
@@ -220,45 +316,47 @@ fn screen(mesh: &TriMesh, weld: &[u32]) -> (Vec<Tri>, usize) {
 
     // Pseudo-normals over welded vertices (exact duplicates merged), so that a mesh split
     // along seams still gets shared edge and vertex normals.
+    let wt: Vec<[u32; 3]> = kept
+        .iter()
+        .map(|(i, _)| mesh.triangles[*i].map(|k| weld[k as usize]))
+        .collect();
+    let edges = EdgeRuns::new(wt, nv);
+    let wt = &edges.triangles;
     let mut vertex_n = vec![DVec3::ZERO; nv];
-    let mut edge_n: HashMap<(u32, u32), DVec3> = HashMap::with_capacity_and_hasher(kept.len() * 2, Default::default());
     let face_n: Vec<DVec3> = kept
         .iter()
         .map(|(_, v)| (v[1] - v[0]).cross(v[2] - v[0]).normalize())
         .collect();
-    for ((i, v), n) in kept.iter().zip(&face_n) {
-        let t = mesh.triangles[*i].map(|k| weld[k as usize]);
+    for ((_, v), (n, t)) in kept.iter().zip(face_n.iter().zip(wt)) {
         for c in 0..3 {
             let (e1, e2) = (v[(c + 1) % 3] - v[c], v[(c + 2) % 3] - v[c]);
             let angle = e1.cross(e2).length().atan2(e1.dot(e2));
             vertex_n[t[c] as usize] += angle * *n;
-            let (a, b) = (t[c], t[(c + 1) % 3]);
-            *edge_n.entry((a.min(b), a.max(b))).or_default() += *n;
         }
     }
+    // Each edge's normal: its triangles' face normals summed in triangle order.
+    let edge_n: Vec<DVec3> = edges
+        .runs()
+        .map(|run| run.iter().fold(DVec3::ZERO, |sum, &h| sum + face_n[h as usize / 3]))
+        .collect();
     let tris = kept
         .iter()
         .zip(&face_n)
-        .map(|((i, _), n)| {
-            let t = mesh.triangles[*i].map(|k| weld[k as usize]);
+        .enumerate()
+        .map(|(k, ((i, v), n))| {
             let unit_or_face = |m: DVec3| if m.length_squared() > 1e-24 { m.normalize() } else { *n };
-            SlotNormals {
-                face: *n,
-                edge: [0, 1, 2].map(|c| {
-                    let (a, b) = (t[c], t[(c + 1) % 3]);
-                    unit_or_face(edge_n[&(a.min(b), a.max(b))])
-                }),
-                vertex: t.map(|k| unit_or_face(vertex_n[k as usize])),
+            Tri {
+                v: *v,
+                id: *i as u32,
+                normals: SlotNormals {
+                    face: *n,
+                    edge: [0, 1, 2].map(|c| unit_or_face(edge_n[edges.run_of[3 * k + c] as usize])),
+                    vertex: wt[k].map(|w| unit_or_face(vertex_n[w as usize])),
+                },
             }
         })
-        .zip(&kept)
-        .map(|(normals, (i, v))| Tri {
-            v: *v,
-            id: *i as u32,
-            normals,
-        })
         .collect();
-    (tris, ignored)
+    (tris, ignored, edges)
 }
 
 /// For each vertex, the index of the first vertex at exactly the same position.
@@ -278,13 +376,9 @@ fn welded_ids(mesh: &TriMesh) -> Vec<u32> {
 /// Connected components of the valid triangles (indices into `tris`) and their kinds; at
 /// most one `Open` group, last, that gathers every component that is not a closed,
 /// consistently oriented, manifold shell enclosing a volume.
-fn shells_of(mesh: &TriMesh, weld: &[u32], tris: &[Tri]) -> (Vec<Vec<u32>>, Vec<ShellKind>) {
-    let wt: Vec<[u32; 3]> = tris
-        .iter()
-        .map(|t| mesh.triangles[t.id as usize].map(|k| weld[k as usize]))
-        .collect();
-
-    let mut parent: Vec<u32> = (0..mesh.vertices.len() as u32).collect();
+fn shells_of(num_vertices: usize, edges: &EdgeRuns, tris: &[Tri]) -> (Vec<Vec<u32>>, Vec<ShellKind>) {
+    let wt = &edges.triangles;
+    let mut parent: Vec<u32> = (0..num_vertices as u32).collect();
     fn root(p: &mut [u32], mut i: u32) -> u32 {
         while p[i as usize] != i {
             p[i as usize] = p[p[i as usize] as usize];
@@ -292,79 +386,75 @@ fn shells_of(mesh: &TriMesh, weld: &[u32], tris: &[Tri]) -> (Vec<Vec<u32>>, Vec<
         }
         i
     }
-    for t in &wt {
+    for t in wt {
         for k in 1..3 {
             let (a, b) = (root(&mut parent, t[0]), root(&mut parent, t[k]));
             parent[a as usize] = b;
         }
     }
-    let mut component_of_root: HashMap<u32, usize> = HashMap::default();
+    // Components numbered in the order of their first triangles.
+    let mut component_of_root = vec![u32::MAX; num_vertices];
     let mut components: Vec<Vec<u32>> = Vec::new();
     for (i, t) in wt.iter().enumerate() {
-        let r = root(&mut parent, t[0]);
-        let c = *component_of_root.entry(r).or_insert_with(|| {
+        let r = root(&mut parent, t[0]) as usize;
+        if component_of_root[r] == u32::MAX {
+            component_of_root[r] = components.len() as u32;
             components.push(Vec::new());
-            components.len() - 1
-        });
-        components[c].push(i as u32);
+        }
+        components[component_of_root[r] as usize].push(i as u32);
     }
 
-    // Edge uses: (count, uses in the low -> high direction).
-    let mut edges: HashMap<(u32, u32), (u32, u32)> =
-        HashMap::with_capacity_and_hasher(wt.len() * 2, Default::default());
-    for t in &wt {
-        for c in 0..3 {
-            let (a, b) = (t[c], t[(c + 1) % 3]);
-            let e = edges.entry((a.min(b), a.max(b))).or_default();
-            e.0 += 1;
-            e.1 += u32::from(a < b);
-        }
-    }
-    // Corners keyed by (vertex, previous vertex) -> next vertex, to walk vertex fans.
-    let mut next_of: HashMap<(u32, u32), u32> = HashMap::with_capacity_and_hasher(wt.len() * 3, Default::default());
-    for t in &wt {
-        for c in 0..3 {
-            next_of.insert((t[c], t[(c + 2) % 3]), t[(c + 1) % 3]);
-        }
-    }
+    // A manifold, consistently oriented edge: used twice, once in each direction.
+    let manifold_run: Vec<bool> = edges
+        .runs()
+        .map(|run| {
+            run.len() == 2 && {
+                let forward = |h: u32| {
+                    let (k, c) = (h as usize / 3, h as usize % 3);
+                    wt[k][c] < wt[k][(c + 1) % 3]
+                };
+                forward(run[0]) != forward(run[1])
+            }
+        })
+        .collect();
 
     let mut closed = Vec::new();
     let mut open: Vec<u32> = Vec::new();
-    let mut corners_at: HashMap<u32, (u32, u32, u32)> = HashMap::default(); // vertex -> (count, prev, next) of one corner
+    // Every vertex's corners (`3 k + c`), in triangle order.
+    let corners = counting_sort(num_vertices, 3 * wt.len(), |h| wt[h / 3][h % 3]);
+    let prev = |h: u32| wt[h as usize / 3][(h as usize % 3 + 2) % 3];
+    let next = |h: u32| wt[h as usize / 3][(h as usize % 3 + 1) % 3];
+    let mut checked = vec![false; num_vertices];
     for members in components {
-        let edge_ok = members.iter().all(|&i| {
-            let t = wt[i as usize];
-            (0..3).all(|c| {
-                let (a, b) = (t[c], t[(c + 1) % 3]);
-                edges[&(a.min(b), a.max(b))] == (2, 1)
-            })
-        });
+        let edge_ok = members
+            .iter()
+            .all(|&i| (0..3).all(|c| manifold_run[edges.run_of[3 * i as usize + c] as usize]));
         // Every vertex's triangles must form one fan (no pinched vertices), or the
-        // pseudo-normal there is meaningless.
-        let fan_ok = edge_ok && {
-            corners_at.clear();
-            for &i in &members {
-                let t = wt[i as usize];
-                for c in 0..3 {
-                    let e = corners_at.entry(t[c]).or_insert((0, t[(c + 2) % 3], t[(c + 1) % 3]));
-                    e.0 += 1;
-                }
-            }
-            corners_at.iter().all(|(&v, &(count, _, start))| {
-                let mut next = start;
-                let mut steps = 1;
-                loop {
-                    match next_of.get(&(v, next)) {
-                        Some(&n) if n == start => break steps == count,
-                        Some(&n) if steps < count => {
-                            next = n;
-                            steps += 1;
-                        }
-                        _ => break false,
+        // pseudo-normal there is meaningless: walking from a vertex's first corner to the
+        // corner that follows it (the one whose previous vertex is this one's next) comes
+        // back after all of them.
+        let fan_ok = edge_ok
+            && members.iter().all(|&i| {
+                wt[i as usize].iter().all(|&v| {
+                    if std::mem::replace(&mut checked[v as usize], true) {
+                        return true;
                     }
-                }
-            })
-        };
+                    let fan = corners.bucket(v as usize);
+                    let start = next(fan[0]);
+                    let mut following = start;
+                    let mut steps = 1;
+                    loop {
+                        match fan.iter().find(|&&c| prev(c) == following).map(|&c| next(c)) {
+                            Some(n) if n == start => break steps == fan.len(),
+                            Some(n) if steps < fan.len() => {
+                                following = n;
+                                steps += 1;
+                            }
+                            _ => break false,
+                        }
+                    }
+                })
+            });
         if !fan_ok {
             open.extend(&members);
             continue;
@@ -524,7 +614,8 @@ impl Builder {
     fn convert(&mut self, bvh: &Bvh2, leaf_max: u32, make_leaf: &mut MakeLeaf, bound: &Bound) -> (u32, DBox) {
         let n2 = &bvh.nodes;
         // Subtree primitive counts, children after parents in `order`.
-        let mut order = vec![0usize];
+        let mut order = Vec::with_capacity(n2.len());
+        order.push(0usize);
         let mut i = 0;
         while i < order.len() {
             let n = &n2[order[i]];
@@ -660,11 +751,13 @@ impl Builder {
             .iter()
             .zip(&self.node_obbs)
             .map(|(n, b)| {
-                let lanes = |f: &dyn Fn(&Obb) -> f32| Vec4::from_array([0, 1, 2, 3].map(|s| f(&b[s])));
+                fn lanes(b: &[Obb; 4], f: impl Fn(&Obb) -> f32) -> Vec4 {
+                    Vec4::from_array([0, 1, 2, 3].map(|s| f(&b[s])))
+                }
                 OrientedNode {
-                    axis: [0, 1, 2].map(|k| [0, 1, 2].map(|c| lanes(&|o| o.axes[k][c] as f32))),
-                    lo: [0, 1, 2].map(|k| lanes(&|o| round_down(o.lo[k]))),
-                    hi: [0, 1, 2].map(|k| lanes(&|o| round_up(o.hi[k]))),
+                    axis: [0, 1, 2].map(|k| [0, 1, 2].map(|c| lanes(b, |o| o.axes[k][c] as f32))),
+                    lo: [0, 1, 2].map(|k| lanes(b, |o| round_down(o.lo[k]))),
+                    hi: [0, 1, 2].map(|k| lanes(b, |o| round_up(o.hi[k]))),
                     child: n.child,
                 }
             })
