@@ -12,7 +12,7 @@ use cams_core::hand::{Finger, Hand, HandParams};
 use cams_core::object::{ArticulatedObject, Category, ObjectTrajectory};
 use cams_core::plan::CamsPlan;
 use cams_core::sequence::ManipulationSequence;
-use cams_optim::{Scene, SynthInput, SynthSettings, Synthesis};
+use cams_optim::{BuildQuality, PartSurface, Scene, SynthInput, SynthSettings, Synthesis};
 use cams_planner::{Condition, Config, Latent, Planner};
 use rayon::prelude::*;
 use serde_json::json;
@@ -79,16 +79,24 @@ pub(super) struct Task<'a> {
 }
 
 /// The prepared synthesis of `plan` for `task`; [`Scene::for_plan`] gives the task's
-/// other plans without preparing its parts again.
+/// other plans without preparing its parts again. The parts' trees are Balanced: the
+/// scoring shares them and asks them far more than a synthesis does.
 pub(super) fn scene_of<'a>(task: &Task<'a>, plan: &'a CamsPlan) -> anyhow::Result<Scene<'a>> {
-    Ok(Scene::new(SynthInput {
+    let surfaces = task
+        .object
+        .parts
+        .iter()
+        .map(|p| PartSurface::with_quality(&p.mesh, BuildQuality::Balanced))
+        .collect();
+    let input = SynthInput {
         hand: task.hand,
         object: task.object,
         states: &task.trajectory.states,
         stage_end_frames: &task.trajectory.stage_end_frames,
         initial_hand: task.initial_hand,
         plan,
-    })?)
+    };
+    Ok(Scene::with_surfaces(input, surfaces)?)
 }
 
 /// Synthesizes a prepared scene's plan (stage 2 unless `contact_stage` is false).
