@@ -167,7 +167,11 @@ pub(crate) fn build(mesh: &TriMesh, quality: BuildQuality) -> MeshBvh {
     };
 
     let nodes = b.frozen_nodes();
-    let oriented = b.frozen_oriented();
+    let oriented = if quality == BuildQuality::Fast {
+        Vec::new()
+    } else {
+        b.frozen_oriented()
+    };
     let shell_depth = shells.iter().map(|s| depth(&nodes, s.root)).max().unwrap_or(0);
     let top_depth = if top_nodes.is_empty() { 0 } else { depth(&nodes, root) };
     MeshBvh {

@@ -100,7 +100,9 @@ pub struct MeshBvh {
     lo: DVec3,
     hi: DVec3,
     nodes: Vec<Node4>,
-    /// Per node, its children's oriented boxes (for nearest-point searches).
+    /// Per node, its children's oriented boxes (for nearest-point searches); empty where
+    /// every box is axis-aligned (a [`BuildQuality::Fast`] tree), whose nearest-point
+    /// searches read `nodes`, the same boxes.
     oriented: Vec<OrientedNode>,
     packs: Vec<Pack>,
     /// Four per pack (unused lanes have `triangle == u32::MAX`).

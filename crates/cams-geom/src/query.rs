@@ -378,10 +378,16 @@ impl Walk {
         let mut t2 = self.s.t2;
         let mut cur = self.cur;
         let mut sp = 0usize;
+        let aligned = bvh.oriented.is_empty();
         loop {
             if refs::is_node(cur) {
-                let n = &bvh.oriented[cur as usize];
-                let lb = oriented_dist2(n, px, py, pz);
+                let (lb, child) = if aligned {
+                    let n = &bvh.nodes[cur as usize];
+                    (box_dist2(n, px, py, pz), &n.child)
+                } else {
+                    let n = &bvh.oriented[cur as usize];
+                    (oriented_dist2(n, px, py, pz), &n.child)
+                };
                 let within = lb.cmple(Vec4::splat(t2));
                 let mask = within.bitmask();
                 if mask != 0 {
@@ -391,10 +397,10 @@ impl Walk {
                         let masked = Vec4::select(within, lb, Vec4::INFINITY);
                         let nearest = masked.cmpeq(Vec4::splat(masked.min_element())).bitmask() & mask;
                         let first = nearest.trailing_zeros();
-                        push_lanes(mask & !(1 << first), lb.to_array(), &n.child, stack, &mut sp);
-                        cur = n.child[first as usize];
+                        push_lanes(mask & !(1 << first), lb.to_array(), child, stack, &mut sp);
+                        cur = child[first as usize];
                     } else {
-                        cur = n.child[mask.trailing_zeros() as usize];
+                        cur = child[mask.trailing_zeros() as usize];
                     }
                     continue;
                 }
