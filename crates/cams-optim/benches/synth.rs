@@ -1,7 +1,8 @@
 //! The synthesizer's speed on one core: a 120-frame, two-stage laptop opening synthesized
 //! from a scripted demonstration's plan, by Levenberg-Marquardt (cams) and by the
 //! reference implementation's Adam schedule over the same residuals, with the final costs
-//! and the paper's metrics of both. Run with `cargo bench -p cams-optim`.
+//! and the paper's metrics of both. cams' time is the median of 14 runs, seven on each
+//! side of the reference's one. Run with `cargo bench -p cams-optim`.
 
 use std::time::Instant;
 
@@ -71,32 +72,45 @@ fn main() {
         trajectory.stage_end_frames
     );
 
-    let runs = 7;
-    let mut lm: Vec<(f64, Synthesis)> = (0..runs)
-        .map(|_| {
-            let start = Instant::now();
-            let out = synthesize(input, &SynthSettings::default(), &mut Silent).expect("the plan fits");
-            (start.elapsed().as_secs_f64(), out)
-        })
-        .collect();
-    lm.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let (lm_total, lm_out) = &lm[runs / 2];
-    print_row(
-        &format!("cams (LM), median of {runs} runs (fastest {:.4} s)", lm[0].0),
-        *lm_total,
-        lm_out,
-        &report(&lm_out.hand_params),
-    );
-    if skip_reference {
-        return;
-    }
-    let settings = SynthSettings {
-        method: Method::ReferenceAdam,
-        ..SynthSettings::default()
+    // cams runs on both sides of the reference's one, so that a slow minute of this
+    // machine weighs on both methods alike.
+    let run_cams = |runs: usize| -> Vec<(f64, Synthesis)> {
+        (0..runs)
+            .map(|_| {
+                let start = Instant::now();
+                let out = synthesize(input, &SynthSettings::default(), &mut Silent).expect("the plan fits");
+                (start.elapsed().as_secs_f64(), out)
+            })
+            .collect()
     };
-    let start = Instant::now();
-    let adam_out = synthesize(input, &settings, &mut Silent).expect("the plan fits");
-    let adam_total = start.elapsed().as_secs_f64();
+    let runs = 7;
+    let mut lm = run_cams(runs);
+    let reference = (!skip_reference).then(|| {
+        let settings = SynthSettings {
+            method: Method::ReferenceAdam,
+            ..SynthSettings::default()
+        };
+        let start = Instant::now();
+        let out = synthesize(input, &settings, &mut Silent).expect("the plan fits");
+        let total = start.elapsed().as_secs_f64();
+        lm.extend(run_cams(runs));
+        (total, out)
+    });
+    lm.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (lm_total, lm_out) = &lm[lm.len() / 2];
+    let label = if skip_reference {
+        format!("cams (LM), median of {runs} runs (fastest {:.4} s)", lm[0].0)
+    } else {
+        format!(
+            "cams (LM), median of {} runs, half before and half after the reference (fastest {:.4} s)",
+            lm.len(),
+            lm[0].0
+        )
+    };
+    print_row(&label, *lm_total, lm_out, &report(&lm_out.hand_params));
+    let Some((adam_total, adam_out)) = reference else {
+        return;
+    };
     print_row(
         "reference mode (Adam)",
         adam_total,
