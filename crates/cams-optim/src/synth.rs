@@ -612,7 +612,7 @@ impl<'a> Scene<'a> {
                         }
                     }
                 };
-                match self.input.hand.skin_groups() {
+                match hand.skin_groups() {
                     // Only the groups whose box meets some part's, in them only the
                     // clusters whose box does (and whose sphere meets the part's own box
                     // in its frame), then each part's targets back in vertex order.

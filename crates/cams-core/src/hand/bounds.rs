@@ -96,7 +96,8 @@ impl SkinGroups {
             for group in split_in_space(rest, vertices, MAX_GROUP_VERTICES) {
                 let g = u16::try_from(groups.len()).ok()?;
                 let first = clusters.len();
-                for cluster in split_in_space(rest, group.clone(), MAX_CLUSTER_VERTICES) {
+                let (group_centre, group_radius) = sphere(&group);
+                for cluster in split_in_space(rest, group, MAX_CLUSTER_VERTICES) {
                     let (rest_centre, radius) = sphere(&cluster);
                     for &i in &cluster {
                         group_of_vertex[i] = g;
@@ -110,11 +111,10 @@ impl SkinGroups {
                     });
                     members.extend(cluster.iter().map(|&i| i as u32));
                 }
-                let (rest_centre, radius) = sphere(&group);
                 groups.push(Group {
                     bones: bones.clone(),
-                    rest_centre,
-                    radius,
+                    rest_centre: group_centre,
+                    radius: group_radius,
                     first,
                     count: clusters.len() - first,
                 });
