@@ -24,6 +24,10 @@ const DEGENERATE_RATIO: f64 = 1e-10;
 /// cubed enclose nothing (a double-sided sheet) and are treated as open.
 const FLAT_RATIO: f64 = 1e-10;
 
+/// Lists (a vertex's half-edges or corners) up to this long are searched by a scan;
+/// longer ones are sorted first.
+const SHORT_LIST: usize = 16;
+
 /// Triangles per SIMD pack.
 const LANES: usize = 4;
 /// Triangles per leaf at most: one pack (smaller leaves have tighter boxes, and the
@@ -226,24 +230,40 @@ impl EdgeRuns {
             let (a, b) = ends(h);
             a.min(b)
         });
+        let upper = |h: u32| {
+            let (a, b) = ends(h as usize);
+            a.max(b)
+        };
         let mut run_of = vec![u32::MAX; count];
         let mut half_edges = Vec::with_capacity(count);
         let mut starts = Vec::with_capacity(count / 2 + 1);
+        let mut by_upper = Vec::new();
         for bucket in by_lower.buckets() {
-            for (at, &h) in bucket.iter().enumerate() {
-                if run_of[h as usize] != u32::MAX {
-                    continue;
-                }
-                let run = starts.len() as u32;
-                starts.push(half_edges.len());
-                let (a, b) = ends(h as usize);
-                let upper = a.max(b);
-                for &g in &bucket[at..] {
-                    let (a, b) = ends(g as usize);
-                    if a.max(b) == upper {
+            if bucket.len() <= SHORT_LIST {
+                // A handful of half-edges: each run gathered by a scan.
+                for (at, &h) in bucket.iter().enumerate() {
+                    if run_of[h as usize] != u32::MAX {
+                        continue;
+                    }
+                    let (run, top) = (starts.len() as u32, upper(h));
+                    starts.push(half_edges.len());
+                    for &g in bucket[at..].iter().filter(|&&g| upper(g) == top) {
                         run_of[g as usize] = run;
                         half_edges.push(g);
                     }
+                }
+            } else {
+                // A vertex of high valence (a cone's apex): sorted, not scanned, so that
+                // no mesh makes this quadratic.
+                by_upper.clear();
+                by_upper.extend(bucket.iter().map(|&h| (upper(h), h)));
+                by_upper.sort_unstable();
+                for (at, &(top, h)) in by_upper.iter().enumerate() {
+                    if at == 0 || by_upper[at - 1].0 != top {
+                        starts.push(half_edges.len());
+                    }
+                    run_of[h as usize] = (starts.len() - 1) as u32;
+                    half_edges.push(h);
                 }
             }
         }
@@ -429,6 +449,7 @@ fn shells_of(num_vertices: usize, edges: &EdgeRuns, tris: &[Tri]) -> (Vec<Vec<u3
     let prev = |h: u32| wt[h as usize / 3][(h as usize % 3 + 2) % 3];
     let next = |h: u32| wt[h as usize / 3][(h as usize % 3 + 1) % 3];
     let mut checked = vec![false; num_vertices];
+    let mut by_prev = Vec::new();
     for members in components {
         let edge_ok = members
             .iter()
@@ -444,11 +465,26 @@ fn shells_of(num_vertices: usize, edges: &EdgeRuns, tris: &[Tri]) -> (Vec<Vec<u3
                         return true;
                     }
                     let fan = corners.bucket(v as usize);
+                    // The corner after one: found by a scan in a short fan, in a copy
+                    // sorted by previous vertex in a long one (unique in a manifold shell).
+                    let long = fan.len() > SHORT_LIST;
+                    if long {
+                        by_prev.clear();
+                        by_prev.extend(fan.iter().map(|&c| (prev(c), next(c))));
+                        by_prev.sort_unstable();
+                    }
+                    let after = |x: u32| {
+                        if long {
+                            by_prev.binary_search_by_key(&x, |e| e.0).ok().map(|k| by_prev[k].1)
+                        } else {
+                            fan.iter().find(|&&c| prev(c) == x).map(|&c| next(c))
+                        }
+                    };
                     let start = next(fan[0]);
                     let mut following = start;
                     let mut steps = 1;
                     loop {
-                        match fan.iter().find(|&&c| prev(c) == following).map(|&c| next(c)) {
+                        match after(following) {
                             Some(n) if n == start => break steps == fan.len(),
                             Some(n) if steps < fan.len() => {
                                 following = n;
@@ -1016,6 +1052,50 @@ mod tests {
         // A closed double-sided sheet encloses nothing.
         let sheet = TriMesh::new(vec![DVec3::ZERO, DVec3::X, DVec3::Y], vec![[0, 1, 2], [0, 2, 1]]);
         assert_eq!(summary(&sheet).open_triangles, 2);
+    }
+
+    /// A closed double cone around the z axis: two apexes of valence `n`, outward.
+    fn bicone(n: usize, centre: DVec3) -> TriMesh {
+        let mut vertices = vec![centre + DVec3::Z, centre - DVec3::Z];
+        vertices.extend((0..n).map(|k| {
+            let a = std::f64::consts::TAU * k as f64 / n as f64;
+            centre + DVec3::new(a.cos(), a.sin(), 0.0)
+        }));
+        let ring = |k: usize| (2 + k % n) as u32;
+        let triangles = (0..n)
+            .flat_map(|k| [[0, ring(k), ring(k + 1)], [1, ring(k + 1), ring(k)]])
+            .collect();
+        TriMesh::new(vertices, triangles)
+    }
+
+    #[test]
+    fn high_valence_vertices_are_classified_like_low_ones() {
+        // Apexes of valence 64 (past the scan's length) and 6 (within it).
+        for n in [64, 6] {
+            let s = summary(&bicone(n, DVec3::ZERO));
+            assert_eq!((s.solid_shells, s.open_triangles), (1, 0), "valence {n}: {s:?}");
+            // Pinched: a second double cone sharing one apex.
+            let mut pinched = bicone(n, DVec3::ZERO);
+            let other = bicone(n, DVec3::new(0.0, 0.0, 2.0));
+            let base = pinched.vertices.len() as u32;
+            pinched.vertices.extend(&other.vertices[..]);
+            // Its lower apex (index 1) is the first one's upper apex (index 0).
+            pinched.triangles.extend(
+                other
+                    .triangles
+                    .iter()
+                    .map(|t| t.map(|k| if k == 1 { 0 } else { base + k })),
+            );
+            let s = summary(&pinched);
+            assert_eq!((s.solid_shells, s.open_triangles), (0, 4 * n), "valence {n}: {s:?}");
+            // The apex's vertex pseudo-normal points along the axis.
+            let bvh = MeshBvh::new(&bicone(n, DVec3::ZERO));
+            let c = bvh.closest_point(DVec3::new(0.0, 0.0, 1.5)).expect("a surface");
+            assert!(
+                c.point.distance(DVec3::Z) < 1e-12 && c.normal.distance(DVec3::Z) < 1e-9,
+                "{c:?}"
+            );
+        }
     }
 
     #[test]
