@@ -451,21 +451,26 @@ impl<'a> Scene<'a> {
             .collect()
     }
 
-    /// Which fingers the plan puts in contact with which part on each frame, with the patch.
-    fn contact_fingers<'m>(&self, matched: &'m MatchedContacts, f: usize) -> Vec<(usize, usize, &'m ContactPatch)> {
-        let (stage, t) = stage_of_frame(self.input.stage_end_frames, f);
-        let sample = self.input.plan.sample(stage, t);
-        let mut out = Vec::new();
-        for (p, fingers) in sample.iter().enumerate() {
-            for (fi, state) in fingers.iter().enumerate() {
-                if state.contact > 0.5
-                    && let Some(patch) = matched.for_stage(stage, p, fi)
-                {
-                    out.push((p, fi, patch));
+    /// Which fingers the plan puts in contact with which part on each frame, with the
+    /// patch: sampled once per synthesis (every round's targets read it).
+    fn contact_schedule<'m>(&self, matched: &'m MatchedContacts) -> ContactSchedule<'m> {
+        (0..self.num_frames())
+            .map(|f| {
+                let (stage, t) = stage_of_frame(self.input.stage_end_frames, f);
+                let sample = self.input.plan.sample(stage, t);
+                let mut out = Vec::new();
+                for (p, fingers) in sample.iter().enumerate() {
+                    for (fi, state) in fingers.iter().enumerate() {
+                        if state.contact > 0.5
+                            && let Some(patch) = matched.for_stage(stage, p, fi)
+                        {
+                            out.push((p, fi, patch));
+                        }
+                    }
                 }
-            }
-        }
-        out
+                out
+            })
+            .collect()
     }
 
     /// Stage 2's targets at the current hand: contact vertices to their patches (the
@@ -474,6 +479,16 @@ impl<'a> Scene<'a> {
     pub fn stage2_targets(
         &self,
         matched: &MatchedContacts,
+        x: &[Vars],
+        settings: &SynthSettings,
+    ) -> Vec<Vec<PlaneTarget>> {
+        self.stage2_targets_in(&self.contact_schedule(matched), x, settings)
+    }
+
+    /// [`Self::stage2_targets`] with the plan's contacts already sampled.
+    fn stage2_targets_in(
+        &self,
+        schedule: &ContactSchedule<'_>,
         x: &[Vars],
         settings: &SynthSettings,
     ) -> Vec<Vec<PlaneTarget>> {
@@ -514,7 +529,7 @@ impl<'a> Scene<'a> {
                     }
                     *v
                 };
-                for (p, fi, patch) in self.contact_fingers(matched, f) {
+                for &(p, fi, patch) in &schedule[f] {
                     let pose = &self.world_from_part[f][p];
                     let to_part = self.part_from_world[f][p];
                     let (distal, share) = &contact_vertices[fi];
@@ -657,6 +672,9 @@ impl<'a> Scene<'a> {
     }
 }
 
+/// Per frame, the (part, finger, patch) of every finger the plan puts in contact.
+type ContactSchedule<'m> = Vec<Vec<(usize, usize, &'m ContactPatch)>>;
+
 /// Whether some point of the world box `(lo, hi)` may lie within `margin` of the
 /// part-frame box `bounds`: the box's bounding sphere, moved into the part's frame (rigid
 /// motions keep it a sphere), meets the grown box. Tighter than world boxes where the part
@@ -691,10 +709,11 @@ pub fn synthesize_in(
     if !stage1.converged {
         reporter.warn("stage 1 stopped at its iteration cap before converging");
     }
+    let schedule = scene.contact_schedule(&matched);
     let contacts = (0..scene.num_frames())
         .map(|f| {
             let mut fingers = [false; 5];
-            for (_, fi, _) in scene.contact_fingers(&matched, f) {
+            for &(_, fi, _) in &schedule[f] {
                 fingers[fi] = f > 0;
             }
             fingers
@@ -709,7 +728,7 @@ pub fn synthesize_in(
             stage2: None,
         });
     }
-    let (hand_params, stage2) = contact_stage_in(scene, &matched, &stage1_params, settings, &mut workspace);
+    let (hand_params, stage2) = contact_stage_in(scene, &schedule, &stage1_params, settings, &mut workspace);
     if !stage2.converged {
         reporter.warn("stage 2 stopped at its iteration cap in some round before converging");
     }
@@ -770,13 +789,19 @@ pub fn contact_stage(
     start_params: &[HandParams],
     settings: &SynthSettings,
 ) -> (Vec<HandParams>, StageReport) {
-    contact_stage_in(scene, matched, start_params, settings, &mut None)
+    contact_stage_in(
+        scene,
+        &scene.contact_schedule(matched),
+        start_params,
+        settings,
+        &mut None,
+    )
 }
 
 /// [`contact_stage`] with a solver workspace to reuse (kept across its rounds).
 fn contact_stage_in(
     scene: &Scene<'_>,
-    matched: &MatchedContacts,
+    schedule: &ContactSchedule<'_>,
     start_params: &[HandParams],
     settings: &SynthSettings,
     workspace: &mut Option<LmWorkspace>,
@@ -799,7 +824,7 @@ fn contact_stage_in(
     };
     for &smooth in rounds {
         let targets_clock = Instant::now();
-        objective.targets = scene.stage2_targets(matched, &x, settings);
+        objective.targets = scene.stage2_targets_in(schedule, &x, settings);
         report.target_seconds += targets_clock.elapsed().as_secs_f64();
         objective.smooth = smooth;
         let stats = minimize(
