@@ -507,6 +507,7 @@ impl<'a> Scene<'a> {
         let mut group_boxes = Vec::new();
         let mut scratch = QueryScratch::default();
         let mut found = Vec::new();
+        let (mut local, mut hits) = (Vec::new(), Vec::new());
         let mut skinned = vec![(usize::MAX, DVec3::ZERO); hand.num_vertices()];
         let mut part_targets: Vec<Vec<PlaneTarget>> = vec![Vec::new(); self.surfaces.len()];
         let mut near_cluster = vec![false; self.surfaces.len()];
@@ -533,10 +534,8 @@ impl<'a> Scene<'a> {
                     let pose = &self.world_from_part[f][p];
                     let to_part = self.part_from_world[f][p];
                     let (distal, share) = &contact_vertices[fi];
-                    let local: Vec<DVec3> = distal
-                        .iter()
-                        .map(|&i| to_part.transform_point3(vertex(i as usize)))
-                        .collect();
+                    local.clear();
+                    local.extend(distal.iter().map(|&i| to_part.transform_point3(vertex(i as usize))));
                     // Vertices far beyond the nearest one get no weight: search within a
                     // cap first, and everywhere only when the whole finger is farther.
                     // One batch per finger, in vertex order: the segment's vertices are
@@ -552,15 +551,23 @@ impl<'a> Scene<'a> {
                             .bvh
                             .closest_points_in_order(&local, f64::INFINITY, &mut scratch, &mut found);
                     }
-                    let hits: Vec<(u32, DVec3, DVec3, f64)> = distal
-                        .iter()
-                        .zip(&local)
-                        .zip(&found)
-                        .filter_map(|((&i, l), c)| c.map(|c| (i, c.point, c.normal, c.normal.dot(*l - c.point))))
-                        .collect();
+                    hits.clear();
+                    hits.extend(
+                        distal
+                            .iter()
+                            .zip(&local)
+                            .zip(&found)
+                            .filter_map(|((&i, l), c)| c.map(|c| (i, c.point, c.normal, c.normal.dot(*l - c.point)))),
+                    );
                     let d_min = hits.iter().map(|h| h.3).fold(f64::INFINITY, f64::min);
-                    for (i, q, n, d) in hits {
-                        let w = (-((d - d_min) / settings.contact_falloff_m).powi(2)).exp();
+                    for &(i, q, n, d) in &hits {
+                        let z2 = ((d - d_min) / settings.contact_falloff_m).powi(2);
+                        // exp(-z2) > 0.01 needs z2 < ln 100 = 4.60517...: beyond a hair
+                        // more, the weight is surely below it (no exp needed).
+                        if z2 > 4.6052 {
+                            continue;
+                        }
+                        let w = (-z2).exp();
                         if w > 0.01 {
                             targets.push(PlaneTarget {
                                 vertex: i,
