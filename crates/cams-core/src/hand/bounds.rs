@@ -79,11 +79,7 @@ impl SkinGroups {
             }
         }
         let sphere = |vertices: &[usize]| {
-            let (lo, hi) = vertices
-                .iter()
-                .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &i| {
-                    (lo.min(rest[i]), hi.max(rest[i]))
-                });
+            let (lo, hi) = rest_box(rest, vertices);
             let centre = (lo + hi) * 0.5;
             let radius = vertices.iter().map(|&i| rest[i].distance(centre)).fold(0.0, f64::max) + SLACK_M;
             (centre, radius)
@@ -157,6 +153,15 @@ impl SkinGroups {
     }
 }
 
+/// The box `(min, max)` of some rest vertices.
+fn rest_box(rest: &[DVec3], vertices: &[usize]) -> (DVec3, DVec3) {
+    vertices
+        .iter()
+        .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &i| {
+            (lo.min(rest[i]), hi.max(rest[i]))
+        })
+}
+
 /// `vertices` in parts of at most `max`, each increasing: halves along the longest side
 /// of their rest box until small enough.
 fn split_in_space(rest: &[DVec3], vertices: Vec<usize>, max: usize) -> Vec<Vec<usize>> {
@@ -168,11 +173,7 @@ fn split_in_space(rest: &[DVec3], vertices: Vec<usize>, max: usize) -> Vec<Vec<u
             done.push(vertices);
             continue;
         }
-        let (lo, hi) = vertices
-            .iter()
-            .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &i| {
-                (lo.min(rest[i]), hi.max(rest[i]))
-            });
+        let (lo, hi) = rest_box(rest, &vertices);
         let axis = (hi - lo).max_position();
         vertices.sort_by(|&a, &b| rest[a][axis].total_cmp(&rest[b][axis]).then(a.cmp(&b)));
         let upper = vertices.split_off(vertices.len() / 2);
