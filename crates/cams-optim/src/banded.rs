@@ -254,32 +254,39 @@ impl BandedCholesky {
         // While every block so far is diagonal, so is every factor: O(d) per row, not
         // O(d^3) (a motion's frames before any contact carry smoothness terms only).
         let mut diagonal = true;
-        let (mut slots, mut m) = (ZERO_BLOCK, ZERO_BLOCK);
+        // The row's diagonal block in slot order, worked on in place (made once: the
+        // entries the kernels never write, off the diagonal beyond the dense width, stay
+        // zero).
+        let (mut d, mut m) = (ZERO_BLOCK, ZERO_BLOCK);
         for f in 0..n {
             let [even, odd] = &mut sub1_ts;
             let (sub1_t, prev_sub1_t) = if f % 2 == 0 { (even, &*odd) } else { (odd, &*even) };
-            let (mut d, mut c1, mut c2) = (h.diag[f], h.sub1[f], h.sub2[f]);
-            if lambda != 0.0 {
-                for v in 0..NUM_VARS {
-                    d[v][v] += lambda * d[v][v].max(1e-6);
-                }
-            }
-            if !pinned.is_empty() {
-                pin_in_row(pinned, f, &mut d, &mut c1, &mut c2);
-            }
-            // Into slot order: the lower triangle among the coupled slots (which keep
-            // their variables' order), the diagonal of the rest (nothing off it: those
-            // entries of `slots` stay zero from the start).
-            if N < NUM_VARS {
-                for i in 0..coupled {
+            let source = &h.diag[f];
+            if N == NUM_VARS {
+                // At the full width the slots are the variables.
+                d = *source;
+            } else {
+                // The lower triangle among the coupled slots (which keep their variables'
+                // order), zero in the other dense rows, and every diagonal entry.
+                for i in 0..N {
                     for j in 0..i {
-                        slots[i][j] = d[order[i]][order[j]];
+                        d[i][j] = if i < coupled { source[order[i]][order[j]] } else { 0.0 };
                     }
                 }
                 for i in 0..NUM_VARS {
-                    slots[i][i] = d[order[i]][order[i]];
+                    d[i][i] = source[order[i]][order[i]];
                 }
-                d = slots;
+            }
+            if lambda != 0.0 {
+                for s in 0..NUM_VARS {
+                    d[s][s] += lambda * d[s][s].max(1e-6);
+                }
+            }
+            let (mut c1, mut c2) = (h.sub1[f], h.sub2[f]);
+            if !pinned.is_empty() {
+                pin_in_row(pinned, f, &order, &mut d, &mut c1, &mut c2);
+            }
+            if N < NUM_VARS {
                 c1 = order.map(|v| c1[v]);
                 c2 = order.map(|v| c2[v]);
             }
@@ -302,38 +309,43 @@ impl BandedCholesky {
                     // M = diag(c1) - L(f,f-2) L(f-1,f-2)^T, then L(f,f-1) = M L(f-1,f-1)^{-T}.
                     let u2 = &self.inv_t[f - 2];
                     // Rows up to N, each written whole (the others are not read).
+                    // Rows are summed where they are kept (a row-sized temporary costs a
+                    // copy call per row).
                     for i in 0..N {
-                        let mut row = ZERO_VARS;
+                        let row = &mut m[i];
+                        *row = ZERO_VARS;
                         // U = L(f-2,f-2)^{-T} is upper triangular: its zeros add nothing
                         // (sums from +0.0 stay the same to the bit).
                         for k in i..N {
-                            axpy_to::<N>(u2[i][k], &prev_sub1_t[k], &mut row);
+                            axpy_to::<N>(u2[i][k], &prev_sub1_t[k], row);
                         }
-                        m[i] = row.map(|r| -c2[i] * r);
-                        m[i][i] += c1[i];
+                        for r in row.iter_mut() {
+                            *r *= -c2[i];
+                        }
+                        row[i] += c1[i];
                     }
                     for i in 0..N {
-                        let mut row = ZERO_VARS;
+                        let row = &mut l1[i];
+                        *row = ZERO_VARS;
                         // Row k of the upper triangular U1 is zero before column k: the
                         // axpys skip whole segments of zeros (fixed lengths, unrolled).
                         let (m, mut k) = (&m[i], 0);
                         while k < SEGMENT.min(N) {
-                            axpy_between::<0, N>(m[k], &u1[k], &mut row);
+                            axpy_between::<0, N>(m[k], &u1[k], row);
                             k += 1;
                         }
                         while k < (2 * SEGMENT).min(N) {
-                            axpy_between::<SEGMENT, N>(m[k], &u1[k], &mut row);
+                            axpy_between::<SEGMENT, N>(m[k], &u1[k], row);
                             k += 1;
                         }
                         while k < (3 * SEGMENT).min(N) {
-                            axpy_between::<{ 2 * SEGMENT }, N>(m[k], &u1[k], &mut row);
+                            axpy_between::<{ 2 * SEGMENT }, N>(m[k], &u1[k], row);
                             k += 1;
                         }
                         while k < N {
-                            axpy_between::<{ 3 * SEGMENT }, N>(m[k], &u1[k], &mut row);
+                            axpy_between::<{ 3 * SEGMENT }, N>(m[k], &u1[k], row);
                             k += 1;
                         }
-                        l1[i] = row;
                     }
                 } else {
                     // No second neighbour: L(f,f-1) = diag(c1) L(f-1,f-1)^{-T}, upper triangular.
@@ -555,15 +567,23 @@ fn coupled_variables(h: &BlockBanded) -> [bool; NUM_VARS] {
 }
 
 /// Applies the pins of block row `f` (and of its two predecessors' couplings) to the
-/// row's blocks, as [`BlockBanded::pin`] does to the matrix.
-fn pin_in_row(pinned: &[[bool; NUM_VARS]], f: usize, d: &mut Block, c1: &mut Vars, c2: &mut Vars) {
-    for v in 0..NUM_VARS {
+/// row's blocks, as [`BlockBanded::pin`] does to the matrix: `d` in slot order
+/// (`order[slot]` its variable), `c1` and `c2` by variable.
+fn pin_in_row(
+    pinned: &[[bool; NUM_VARS]],
+    f: usize,
+    order: &[usize; NUM_VARS],
+    d: &mut Block,
+    c1: &mut Vars,
+    c2: &mut Vars,
+) {
+    for (s, &v) in order.iter().enumerate() {
         if pinned[f][v] {
-            d[v] = ZERO_VARS;
+            d[s] = ZERO_VARS;
             for row in d.iter_mut() {
-                row[v] = 0.0;
+                row[s] = 0.0;
             }
-            d[v][v] = 1.0;
+            d[s][s] = 1.0;
             c1[v] = 0.0;
             c2[v] = 0.0;
         }
@@ -718,15 +738,16 @@ fn inverse_transpose_lower<const N: usize>(l: &Block, out: &mut Block) {
     // inv[i] = (e_i - sum_{k<i} L[i][k] inv[k]) / L[i][i], where inv[k] is zero after
     // column k, so its axpys stop at the end of k's segment.
     for i in 0..N {
-        let mut row = ZERO_VARS;
-        let (done, _) = out.split_at(i);
+        let (done, rest) = out.split_at_mut(i);
+        let row = &mut rest[0];
+        *row = ZERO_VARS;
         for (k, inv_k) in done.iter().enumerate() {
             let a = -l[i][k];
             match k / SEGMENT {
-                0 => axpy_to::<SEGMENT>(a, inv_k, &mut row),
-                1 => axpy_to::<{ 2 * SEGMENT }>(a, inv_k, &mut row),
-                2 => axpy_to::<{ 3 * SEGMENT }>(a, inv_k, &mut row),
-                _ => axpy_to::<N>(a, inv_k, &mut row),
+                0 => axpy_to::<SEGMENT>(a, inv_k, row),
+                1 => axpy_to::<{ 2 * SEGMENT }>(a, inv_k, row),
+                2 => axpy_to::<{ 3 * SEGMENT }>(a, inv_k, row),
+                _ => axpy_to::<N>(a, inv_k, row),
             }
         }
         row[i] += 1.0;
@@ -734,7 +755,6 @@ fn inverse_transpose_lower<const N: usize>(l: &Block, out: &mut Block) {
         for v in &mut row[..=i] {
             *v *= s;
         }
-        out[i] = row;
     }
     for i in 0..N {
         for j in 0..i {
