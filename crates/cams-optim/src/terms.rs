@@ -53,7 +53,7 @@ pub struct Stage1<'a> {
 }
 
 /// The three joints a finger's directions aim at, distal first, then the wrist (joint 0).
-fn direction_joints(finger: Finger) -> [usize; 4] {
+pub(crate) fn direction_joints(finger: Finger) -> [usize; 4] {
     let [mcp, pip, dip] = finger.joints();
     [dip, pip, mcp, 0]
 }

@@ -471,6 +471,7 @@ fn demonstration_settings() -> SynthSettings {
             ..LmSettings::default()
         }),
         contact_samples: None,
+        aligned_start: false,
         ..SynthSettings::default()
     }
 }

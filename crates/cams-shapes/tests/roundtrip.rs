@@ -190,6 +190,41 @@ fn contact_stage_pushes_a_sunken_hand_out() {
 }
 
 #[test]
+fn the_aligned_start_reaches_as_low_a_stage_1_minimum_in_fewer_steps() {
+    // Stage 1 from the initial hand moved rigidly onto each frame's targets, against
+    // stage 1 from the initial hand on every frame: a minimum as low, sooner.
+    for (category, seed) in [(Category::Laptop, 0), (Category::Kettle, 0)] {
+        let case = Case::new(category, seed);
+        let scene = Scene::new(case.input()).unwrap();
+        let run = |aligned_start: bool| {
+            let settings = SynthSettings {
+                aligned_start,
+                ..SynthSettings::default()
+            };
+            let matched = MatchedContacts::new(&case.plan, scene.surfaces(), settings.patch_angle, &mut Silent);
+            fit_plan(&scene, &matched, &settings).1
+        };
+        let (aligned, initial) = (run(true), run(false));
+        println!(
+            "{category:?}: aligned start {} steps to {:.6}, initial hand {} steps to {:.6}",
+            aligned.iterations,
+            aligned.cost(),
+            initial.iterations,
+            initial.cost()
+        );
+        assert!(aligned.converged && initial.converged);
+        assert!(aligned.iterations < initial.iterations, "{category:?}");
+        // No worse a minimum (from the initial hand, the kettle's stage 1 stops in a worse one).
+        assert!(
+            aligned.cost() <= initial.cost() * (1.0 + 1e-3),
+            "{category:?}: {} vs {}",
+            aligned.cost(),
+            initial.cost()
+        );
+    }
+}
+
+#[test]
 fn synthesis_is_deterministic() {
     let case = Case::new(Category::Laptop, 2);
     let a = synthesize(case.input(), &SynthSettings::default(), &mut Silent).unwrap();
