@@ -64,40 +64,40 @@ impl Hand {
 
     /// Poses the hand: joint transforms only; vertices are skinned on request.
     pub fn pose(&self, params: &HandParams) -> PosedHand<'_> {
-        let mut local = [DMat3::IDENTITY; NUM_JOINTS];
-        let mut world_rot = [DMat3::IDENTITY; NUM_JOINTS];
-        let mut joints = [DVec3::ZERO; NUM_JOINTS];
-        let mut omega = [DMat3::IDENTITY; NUM_JOINTS];
-        for k in 0..NUM_JOINTS {
-            let theta = params.joint(k);
-            let (rotation, left_jacobian) = so3::exp_and_left_jacobian(theta);
-            local[k] = rotation;
-            let (parent_rot, position) = match PARENTS[k] {
-                None => (DMat3::IDENTITY, params.wrist),
-                Some(p) => (
-                    world_rot[p],
-                    joints[p] + world_rot[p] * (self.rest_joints[k] - self.rest_joints[p]),
-                ),
-            };
-            world_rot[k] = parent_rot * local[k];
-            joints[k] = position;
-            omega[k] = parent_rot * left_jacobian;
-        }
-        let features = self.model.data.pose_dirs.as_ref().map(|_| pose_features(&local));
-        let dof_axes = std::array::from_fn(|dof| {
-            let (joint, axis) = self.frames.dof_axis(dof);
-            omega[joint] * axis
-        });
-        PosedHand {
+        // Filled in place: arrays built apart and moved in cost copies of kilobytes.
+        let mut out = PosedHand {
             hand: self,
             params: *params,
-            local,
-            world_rot,
-            joints,
-            omega,
-            dof_axes,
-            features,
+            local: [DMat3::IDENTITY; NUM_JOINTS],
+            world_rot: [DMat3::IDENTITY; NUM_JOINTS],
+            joints: [DVec3::ZERO; NUM_JOINTS],
+            omega: [DMat3::IDENTITY; NUM_JOINTS],
+            dof_axes: [DVec3::ZERO; NUM_DOFS],
+            features: None,
+        };
+        for (k, parent) in PARENTS.iter().enumerate() {
+            let theta = params.joint(k);
+            let (rotation, left_jacobian) = so3::exp_and_left_jacobian(theta);
+            out.local[k] = rotation;
+            let (parent_rot, position) = match *parent {
+                None => (DMat3::IDENTITY, params.wrist),
+                Some(p) => (
+                    out.world_rot[p],
+                    out.joints[p] + out.world_rot[p] * (self.rest_joints[k] - self.rest_joints[p]),
+                ),
+            };
+            out.world_rot[k] = parent_rot * rotation;
+            out.joints[k] = position;
+            out.omega[k] = parent_rot * left_jacobian;
         }
+        if self.model.data.pose_dirs.is_some() {
+            out.features = Some(pose_features(&out.local));
+        }
+        for (dof, axis_out) in out.dof_axes.iter_mut().enumerate() {
+            let (joint, axis) = self.frames.dof_axis(dof);
+            *axis_out = out.omega[joint] * axis;
+        }
+        out
     }
 }
 
@@ -213,7 +213,8 @@ impl PosedHand<'_> {
     /// both, for solvers that need the two together.
     pub fn vertex_and_jacobian(&self, i: usize, out: &mut PointJacobian) -> DVec3 {
         out.fill(DVec3::ZERO);
-        let (position, weight_sum, lever) = self.skinned_levers(i);
+        let mut lever = [DVec3::ZERO; NUM_JOINTS];
+        let (position, weight_sum) = self.skinned_levers(i, &mut lever);
         for k in 0..NUM_JOINTS {
             if lever[k] != DVec3::ZERO {
                 for c in 0..3 {
@@ -229,12 +230,12 @@ impl PosedHand<'_> {
     }
 
     /// Vertex `i`'s world position, its skin weights' sum and, per joint `k`, the lever
-    /// about which rotating `k` moves it: for each joint above a weighted bone `j`,
-    /// rotating it moves `j`'s share of the vertex about its centre, so
-    /// `d v = omega_k d theta_k x sum_j w_j (v_j - p_k)`.
-    fn skinned_levers(&self, i: usize) -> (DVec3, f64, [DVec3; NUM_JOINTS]) {
+    /// about which rotating `k` moves it (added into `lever`, zero on entry): for each
+    /// joint above a weighted bone `j`, rotating it moves `j`'s share of the vertex about
+    /// its centre, so `d v = omega_k d theta_k x sum_j w_j (v_j - p_k)`. The levers are
+    /// written in place: returned, they cost a copy per call.
+    fn skinned_levers(&self, i: usize, lever: &mut [DVec3; NUM_JOINTS]) -> (DVec3, f64) {
         let x = self.corrected_rest_vertex(i);
-        let mut lever = [DVec3::ZERO; NUM_JOINTS];
         let mut weight_sum = 0.0;
         let mut position = DVec3::ZERO;
         for (j, w) in self.hand.model.skin().vertex(i) {
@@ -248,7 +249,7 @@ impl PosedHand<'_> {
                 k = PARENTS[kk];
             }
         }
-        (position, weight_sum, lever)
+        (position, weight_sum)
     }
 
     /// Vertex `i`'s world position and (into `out`) its derivative with respect to the
@@ -263,7 +264,8 @@ impl PosedHand<'_> {
             *out = SparseJacobian::from_dense(&self.hand.frames.chain_jacobian(&mano));
             return position;
         }
-        let (position, weight_sum, lever) = self.skinned_levers(i);
+        let mut lever = [DVec3::ZERO; NUM_JOINTS];
+        let (position, weight_sum) = self.skinned_levers(i, &mut lever);
         self.anatomical_columns(&lever, weight_sum, out);
         position
     }
