@@ -4,7 +4,7 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use cams_core::hand::{Finger, Hand, HandParams};
+use cams_core::hand::{Finger, Hand, HandParams, PosedHand};
 use cams_core::object::{ArticulatedObject, ObjectState, Rigid, stage_of_frame};
 use cams_core::plan::{CamsPlan, PlanError};
 use cams_core::so3;
@@ -43,18 +43,22 @@ pub struct SynthSettings {
     /// (500) irons out what it added, but on its own that lets a grip go slack where the
     /// plan is off by a few millimetres (a kettle's handle: held-out Mov 0.92); a last
     /// light round (10) re-seats the fingers on their patches from the smooth motion.
-    /// These three rounds of three steps (see `round_lm`) keep every held-out mean of the
-    /// earlier four rounds of four steps (1, 10, 500, 10) within 0.03 points of Pen % and
-    /// 0.006 of Mov and Art, at 40 % less stage-2 time (the reference's six rounds, 1, 1,
-    /// 10, 10, 500, 500, had given no better metrics than those four). [`Method::ReferenceAdam`]
-    /// always runs the reference's six.
+    /// Three rounds of three steps kept every held-out mean of the earlier four rounds of
+    /// four steps (1, 10, 500, 10) within 0.03 points of Pen % and 0.006 of Mov and Art, at
+    /// 40 % less stage-2 time (the reference's six rounds, 1, 1, 10, 10, 500, 500, had given
+    /// no better metrics than those four). [`Method::ReferenceAdam`] always runs the
+    /// reference's six.
     pub smoothing: Vec<f64>,
+    /// Levenberg-Marquardt steps of each stage-2 round, by position (a round without an
+    /// entry takes `round_lm.max_iterations`).
+    pub round_steps: Vec<usize>,
     /// Run stage 2 at all (`false`: the plan's fit only, "without contact optimization").
     pub contact_stage: bool,
     /// Levenberg-Marquardt settings of stage 1.
     pub lm: LmSettings,
-    /// Levenberg-Marquardt settings of each stage-2 round: a few steps suffice, since the
-    /// next round recomputes the targets anyway (an ICP). They start more damped than
+    /// Levenberg-Marquardt settings of each stage-2 round (their step caps: see
+    /// `round_steps`): a few steps suffice, since the next round recomputes the targets
+    /// anyway (an ICP). They start more damped than
     /// stage 1 (1e-2): new targets make the first full Gauss-Newton step overshoot, and a
     /// rejected step costs a whole evaluation.
     pub round_lm: LmSettings,
@@ -89,6 +93,7 @@ impl Default for SynthSettings {
             stage1: Stage1Weights::default(),
             stage2: Stage2Weights::default(),
             smoothing: vec![1.0, 500.0, 10.0],
+            round_steps: vec![3, 3, 3],
             contact_stage: true,
             lm: LmSettings::default(),
             round_lm: LmSettings {
@@ -491,15 +496,17 @@ impl<'a> Scene<'a> {
         x: &[Vars],
         settings: &SynthSettings,
     ) -> Vec<Vec<PlaneTarget>> {
-        self.stage2_targets_in(&self.contact_schedule(matched), x, settings)
+        self.stage2_targets_in(&self.contact_schedule(matched), x, settings, &mut Vec::new())
     }
 
-    /// [`Self::stage2_targets`] with the plan's contacts already sampled.
+    /// [`Self::stage2_targets`] with the plan's contacts already sampled; `posed` gets,
+    /// per frame, the posed hand where it has targets (for [`Stage2::posed`]).
     fn stage2_targets_in(
         &self,
         schedule: &ContactSchedule<'_>,
         x: &[Vars],
         settings: &SynthSettings,
+        posed_hands: &mut Vec<Option<PosedHand<'a>>>,
     ) -> Vec<Vec<PlaneTarget>> {
         let hand = self.input.hand;
         // Each finger's contact vertices in index order (neighbours in it, for the batch's
@@ -520,6 +527,8 @@ impl<'a> Scene<'a> {
         let mut skinned = vec![(usize::MAX, DVec3::ZERO); hand.num_vertices()];
         let mut part_targets: Vec<Vec<PlaneTarget>> = vec![Vec::new(); self.surfaces.len()];
         let mut near_cluster = vec![false; self.surfaces.len()];
+        posed_hands.clear();
+        posed_hands.resize_with(self.num_frames(), || None);
         (0..self.num_frames())
             .map(|f| {
                 let mut targets = Vec::new();
@@ -681,6 +690,9 @@ impl<'a> Scene<'a> {
                 }
                 for part in &part_targets {
                     targets.extend_from_slice(part);
+                }
+                if !targets.is_empty() {
+                    posed_hands[f] = Some(posed);
                 }
                 targets
             })
@@ -906,22 +918,37 @@ fn contact_stage_in(
         reference: x.clone(),
         weights: settings.stage2,
         smooth: 1.0,
+        posed: Vec::new(),
     };
     let mut report = StageReport::new();
     let rounds: &[f64] = match settings.method {
         Method::LevenbergMarquardt => &settings.smoothing,
         Method::ReferenceAdam => &REFERENCE_SMOOTHING,
     };
-    for &smooth in rounds {
-        let targets_clock = Instant::now();
-        objective.targets = scene.stage2_targets_in(schedule, &x, settings);
-        report.target_seconds += targets_clock.elapsed().as_secs_f64();
+    // Where the targets were last found: a round that rejected every step leaves the
+    // motion as it was, and its targets with it.
+    let mut targets_at: Option<Vec<Vars>> = None;
+    for (round, &smooth) in rounds.iter().enumerate() {
+        let round_lm = LmSettings {
+            max_iterations: settings
+                .round_steps
+                .get(round)
+                .copied()
+                .unwrap_or(settings.round_lm.max_iterations),
+            ..settings.round_lm
+        };
+        if !targets_at.as_ref().is_some_and(|at| same_bits(at, &x)) {
+            let targets_clock = Instant::now();
+            objective.targets = scene.stage2_targets_in(schedule, &x, settings, &mut objective.posed);
+            report.target_seconds += targets_clock.elapsed().as_secs_f64();
+            targets_at = Some(x.clone());
+        }
         objective.smooth = smooth;
         let stats = minimize(
             &objective,
             &mut x,
             settings.method,
-            &settings.round_lm,
+            &round_lm,
             REFERENCE_ROUND,
             workspace,
         );
@@ -929,6 +956,14 @@ fn contact_stage_in(
     }
     report.seconds = clock.elapsed().as_secs_f64();
     (to_params(hand, &x, &start_params[0]), report)
+}
+
+/// Whether two motions' variables are the same to the bit.
+fn same_bits(a: &[Vars], b: &[Vars]) -> bool {
+    a.len() == b.len()
+        && a.iter()
+            .zip(b)
+            .all(|(u, v)| u.iter().zip(v).all(|(p, q)| p.to_bits() == q.to_bits()))
 }
 
 /// MANO parameters of every frame; frame 0 is the given hand exactly (the variables drop

@@ -1,10 +1,10 @@
 //! The two stages' objectives (paper 4.3, settings from the reference implementation).
 
-use cams_core::hand::{Finger, Hand, SparseJacobian};
+use cams_core::hand::{Finger, Hand, PosedHand, SparseJacobian};
 use glam::DVec3;
 
 use crate::objective::{Objective, PosedFrame, Sink, Term, difference_terms, unit_direction};
-use crate::vars::{FIRST_DOF, NUM_VARS, Vars, WRIST};
+use crate::vars::{FIRST_DOF, NUM_VARS, Vars, WRIST, params_from_vars};
 
 /// Where one finger should be on one frame (stage 1), world frame.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -183,6 +183,21 @@ pub struct Stage2<'a> {
     pub weights: Stage2Weights,
     /// This round's smoothing multiplier.
     pub smooth: f64,
+    /// Per frame, the hand posed where the targets were found (or nothing): an evaluation
+    /// at the very same variables (a round's first) reads it instead of posing again.
+    pub posed: Vec<Option<PosedHand<'a>>>,
+}
+
+impl<'a> Stage2<'a> {
+    /// The hand at frame `f`'s variables `vars`: the kept pose where it was made at the
+    /// same parameters (to the bit), else `fresh`, posed now.
+    fn posed_at<'s>(&'s self, f: usize, vars: &Vars, fresh: &'s mut Option<PosedHand<'a>>) -> &'s PosedHand<'a> {
+        let params = params_from_vars(self.hand.anatomical_frames(), vars);
+        match self.posed.get(f).and_then(Option::as_ref) {
+            Some(kept) if kept.params().to_array().map(f64::to_bits) == params.to_array().map(f64::to_bits) => kept,
+            _ => fresh.insert(self.hand.pose(&params)),
+        }
+    }
 }
 
 impl Objective for Stage2<'_> {
@@ -203,17 +218,18 @@ impl Objective for Stage2<'_> {
             if targets.is_empty() {
                 continue;
             }
-            let frame = PosedFrame::new(self.hand, &x[f]);
+            let mut fresh = None;
+            let posed = self.posed_at(f, &x[f], &mut fresh);
             for t in targets {
                 let n = t.normal;
                 match t.kind {
                     PlaneKind::Contact { tangential } => {
                         let v = if sink.wants_derivatives() {
-                            frame.vertex(t.vertex as usize, &mut jac)
+                            posed.vertex_and_anatomical_jacobian(t.vertex as usize, &mut jac)
                         } else {
                             // The same position, bit for bit, without its derivative.
                             jac.clear();
-                            frame.posed.vertex(t.vertex as usize)
+                            posed.vertex(t.vertex as usize)
                         };
                         let map = |d: DVec3| {
                             let along = n * n.dot(d);
@@ -226,11 +242,11 @@ impl Objective for Stage2<'_> {
                     }
                     PlaneKind::Penetration => {
                         // Most guarded vertices are outside: their derivative is not needed.
-                        let s = n.dot(frame.posed.vertex(t.vertex as usize) - t.point);
+                        let s = n.dot(posed.vertex(t.vertex as usize) - t.point);
                         if s < 0.0 {
                             let mut row = [0.0; NUM_VARS];
                             if sink.wants_derivatives() {
-                                frame.vertex(t.vertex as usize, &mut jac);
+                                posed.vertex_and_anatomical_jacobian(t.vertex as usize, &mut jac);
                                 for (c, d) in jac.iter() {
                                     row[c] = n.dot(d) * t.sqrt_weight;
                                 }

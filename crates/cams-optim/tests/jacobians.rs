@@ -170,6 +170,7 @@ fn stage2_case(hand: &Hand) -> Stage2<'_> {
         reference: vec![[0.1; NUM_VARS], [0.2; NUM_VARS], [-0.1; NUM_VARS]],
         weights: Stage2Weights::default(),
         smooth: 10.0,
+        posed: Vec::new(),
     }
 }
 

@@ -463,6 +463,7 @@ fn exact_lm(settings: LmSettings) -> LmSettings {
 fn demonstration_settings() -> SynthSettings {
     SynthSettings {
         smoothing: vec![1.0, 10.0, 500.0],
+        round_steps: Vec::new(),
         lm: exact_lm(LmSettings::default()),
         round_lm: exact_lm(LmSettings {
             max_iterations: 4,
