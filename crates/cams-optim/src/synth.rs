@@ -50,7 +50,11 @@ pub struct SynthSettings {
     /// reference's six.
     pub smoothing: Vec<f64>,
     /// Levenberg-Marquardt steps of each stage-2 round, by position (a round without an
-    /// entry takes `round_lm.max_iterations`).
+    /// entry takes `round_lm.max_iterations`). 2, 3, 2 keeps every held-out mean over
+    /// latent seeds 0-3 of three steps a round at or above it in Mov and Art, and within
+    /// 0.01 points of Pen % (bucket 0.056 -> 0.066 %, kettle 0.117 -> 0.119 %), at 7 steps
+    /// instead of 9. Two steps in every round leave a hand sunk 1 cm into the laptop's lid
+    /// 2.1 mm deep (three: 0.6 mm; 2, 3, 2: 1.2 mm).
     pub round_steps: Vec<usize>,
     /// Run stage 2 at all (`false`: the plan's fit only, "without contact optimization").
     pub contact_stage: bool,
@@ -93,7 +97,7 @@ impl Default for SynthSettings {
             stage1: Stage1Weights::default(),
             stage2: Stage2Weights::default(),
             smoothing: vec![1.0, 500.0, 10.0],
-            round_steps: vec![3, 3, 3],
+            round_steps: vec![2, 3, 2],
             contact_stage: true,
             lm: LmSettings::default(),
             round_lm: LmSettings {
