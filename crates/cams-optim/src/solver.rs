@@ -192,8 +192,13 @@ pub fn levenberg_marquardt_in<O: Objective>(
             clamp_to_limits(t);
         }
         // The last step allowed only needs the trial's cost (nothing uses its
-        // derivatives after the loop).
-        if stats.iterations == settings.max_iterations {
+        // derivatives after the loop); so does a step that the Gauss-Newton model expects
+        // to end the solve by the tolerance (it is evaluated again, with derivatives, if
+        // it is accepted and does not). Either way the steps taken are the same.
+        let final_step = stats.iterations == settings.max_iterations;
+        let likely_final =
+            !final_step && predicted_decrease(current, step, lambda) <= settings.relative_tolerance * current.cost();
+        if final_step || likely_final {
             candidate.reset_costs_only();
         } else {
             candidate.reset();
@@ -202,10 +207,16 @@ pub fn levenberg_marquardt_in<O: Objective>(
         stats.evaluations += 1;
         let (old, new) = (current.cost(), candidate.cost());
         if new < old {
+            let converged = old - new <= settings.relative_tolerance * old;
+            if likely_final && !converged {
+                candidate.reset();
+                objective.residuals(trial, candidate);
+                stats.evaluations += 1;
+            }
             x.copy_from_slice(trial);
             std::mem::swap(current, candidate);
             lambda = (lambda * 0.3).max(1e-9);
-            if old - new <= settings.relative_tolerance * old {
+            if converged {
                 stats.converged = true;
                 break;
             }
@@ -220,6 +231,23 @@ pub fn levenberg_marquardt_in<O: Objective>(
     }
     stats.costs = current.costs;
     stats
+}
+
+/// The decrease of the cost that the Gauss-Newton model at `sink` predicts for `step`, a
+/// solution of `(H + lambda D) step = -g`: `cost(0) - cost(step) = -2 g.step - step.H.step`,
+/// which is `-g.step + lambda step.D.step` (`D` the damped diagonal, as
+/// [`BandedCholesky::factor_damped`] makes it).
+fn predicted_decrease(sink: &NormalSink, step: &[Vars], lambda: f64) -> f64 {
+    let hess = sink.hess.as_ref().expect("the workspace keeps the matrix");
+    step.iter()
+        .zip(&sink.grad)
+        .zip(&hess.diag)
+        .map(|((s, g), d)| {
+            (0..NUM_VARS)
+                .map(|v| -g[v] * s[v] + lambda * d[v][v].max(1e-6) * s[v] * s[v])
+                .sum::<f64>()
+        })
+        .sum()
 }
 
 /// Minimizes `objective` from `x` by Adam (the reference implementation's first-order
