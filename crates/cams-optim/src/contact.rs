@@ -43,21 +43,26 @@ impl HandRegions {
         let Some(first) = ids.iter().position(|&i| i == tip).or((!ids.is_empty()).then_some(0)) else {
             return Vec::new();
         };
-        // The segment's positions side by side (the loop below runs over them often).
-        let points: Vec<DVec3> = ids.iter().map(|&i| rest[i as usize]).collect();
+        // The segment's coordinates side by side, one array per axis (the loop below runs
+        // over them often, and so it vectorizes).
+        let axis = |a: usize| -> Vec<f64> { ids.iter().map(|&i| rest[i as usize][a]).collect() };
+        let (xs, ys, zs) = (axis(0), axis(1), axis(2));
         let mut order = Vec::with_capacity(ids.len());
         // Squared distance of every vertex to the nearest chosen one; chosen ones hold -1,
         // which every later minimum keeps.
         let mut gap = vec![f64::INFINITY; ids.len()];
         let mut next = first;
         while order.len() < ids.len() {
-            let chosen = points[next];
+            let (cx, cy, cz) = (xs[next], ys[next], zs[next]);
             order.push(ids[next]);
             gap[next] = -1.0;
-            // Update the gaps and find the farthest in one pass (the first on ties).
+            // Update the gaps, then find the farthest (the first on ties).
+            for (((g, x), y), z) in gap.iter_mut().zip(&xs).zip(&ys).zip(&zs) {
+                let (dx, dy, dz) = (x - cx, y - cy, z - cz);
+                *g = g.min(dx * dx + dy * dy + dz * dz);
+            }
             let mut farthest = (0, f64::NEG_INFINITY);
-            for (k, (g, p)) in gap.iter_mut().zip(&points).enumerate() {
-                *g = g.min((*p - chosen).length_squared());
+            for (k, g) in gap.iter().enumerate() {
                 if *g > farthest.1 {
                     farthest = (k, *g);
                 }
