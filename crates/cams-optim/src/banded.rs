@@ -19,12 +19,52 @@ pub type Block = [[f64; NUM_VARS]; NUM_VARS];
 const ZERO_BLOCK: Block = [[0.0; NUM_VARS]; NUM_VARS];
 const ZERO_VARS: Vars = [0.0; NUM_VARS];
 
+/// Entries of a symmetric `d x d` block's lower triangle.
+const PACKED: usize = NUM_VARS * (NUM_VARS + 1) / 2;
+
+/// A symmetric `d x d` block kept as its lower triangle, row by row (entry `(a, b)`, in
+/// either order, at `a (a + 1) / 2 + b` for `b <= a`): half the memory of a full block,
+/// which every evaluation of the Gauss-Newton matrix clears.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SymBlock([f64; PACKED]);
+
+impl SymBlock {
+    /// The zero block.
+    pub const ZERO: SymBlock = SymBlock([0.0; PACKED]);
+
+    /// Row `a` of the lower triangle: entries `(a, 0..=a)`.
+    pub fn row(&self, a: usize) -> &[f64] {
+        &self.0[a * (a + 1) / 2..][..=a]
+    }
+
+    /// Row `a` of the lower triangle, to change.
+    pub fn row_mut(&mut self, a: usize) -> &mut [f64] {
+        &mut self.0[a * (a + 1) / 2..][..=a]
+    }
+}
+
+impl std::ops::Index<(usize, usize)> for SymBlock {
+    type Output = f64;
+
+    fn index(&self, (a, b): (usize, usize)) -> &f64 {
+        let (a, b) = if b <= a { (a, b) } else { (b, a) };
+        &self.0[a * (a + 1) / 2 + b]
+    }
+}
+
+impl std::ops::IndexMut<(usize, usize)> for SymBlock {
+    fn index_mut(&mut self, (a, b): (usize, usize)) -> &mut f64 {
+        let (a, b) = if b <= a { (a, b) } else { (b, a) };
+        &mut self.0[a * (a + 1) / 2 + b]
+    }
+}
+
 /// A symmetric matrix of `n x n` blocks with dense diagonal blocks and diagonal blocks
-/// one and two off the diagonal: `diag[f] = H(f, f)` (lower triangle used),
-/// `sub1[f]` the diagonal of `H(f, f - 1)`, `sub2[f]` the diagonal of `H(f, f - 2)`.
+/// one and two off the diagonal: `diag[f] = H(f, f)`, `sub1[f]` the diagonal of
+/// `H(f, f - 1)`, `sub2[f]` the diagonal of `H(f, f - 2)`.
 #[derive(Clone, Debug)]
 pub struct BlockBanded {
-    pub(crate) diag: Vec<Block>,
+    pub(crate) diag: Vec<SymBlock>,
     pub(crate) sub1: Vec<Vars>,
     pub(crate) sub2: Vec<Vars>,
 }
@@ -40,7 +80,7 @@ impl BlockBanded {
     /// The zero matrix of `n` block rows.
     pub fn zeros(n: usize) -> Self {
         Self {
-            diag: vec![ZERO_BLOCK; n],
+            diag: vec![SymBlock::ZERO; n],
             sub1: vec![ZERO_VARS; n],
             sub2: vec![ZERO_VARS; n],
         }
@@ -58,31 +98,19 @@ impl BlockBanded {
 
     /// Sets every entry to zero.
     pub fn clear(&mut self) {
-        self.diag.fill(ZERO_BLOCK);
+        self.diag.fill(SymBlock::ZERO);
         self.sub1.fill(ZERO_VARS);
         self.sub2.fill(ZERO_VARS);
     }
 
-    /// Mirrors the diagonal blocks' lower triangles into their upper halves (sinks fill
-    /// only the lower half; [`BlockBanded::mul`] reads both).
-    pub fn symmetrize_diagonal(&mut self) {
-        for d in &mut self.diag {
-            for i in 0..NUM_VARS {
-                for j in 0..i {
-                    d[j][i] = d[i][j];
-                }
-            }
-        }
-    }
-
     /// Adds `value` at scalar position `(row_block, a)`, `(col_block, b)` of the lower
-    /// half. Off the diagonal only `a == b` is representable.
+    /// half (and so at its mirror). Off the diagonal only `a == b` is representable.
     ///
     /// # Panics
     /// Outside the band, or off the diagonal with `a != b`.
     pub fn add(&mut self, row_block: usize, a: usize, col_block: usize, b: usize, value: f64) {
         match row_block - col_block {
-            0 => self.diag[row_block][a][b] += value,
+            0 => self.diag[row_block][(a, b)] += value,
             k @ (1 | 2) => {
                 assert_eq!(a, b, "blocks off the diagonal are diagonal");
                 let sub = if k == 1 { &mut self.sub1 } else { &mut self.sub2 };
@@ -97,11 +125,10 @@ impl BlockBanded {
     pub fn pin(&mut self, f: usize, v: usize) {
         let n = self.len();
         let d = &mut self.diag[f];
-        d[v] = ZERO_VARS;
-        for row in d.iter_mut() {
-            row[v] = 0.0;
+        for k in 0..NUM_VARS {
+            d[(v, k)] = 0.0;
         }
-        d[v][v] = 1.0;
+        d[(v, v)] = 1.0;
         self.sub1[f][v] = 0.0;
         self.sub2[f][v] = 0.0;
         if f + 1 < n {
@@ -112,13 +139,14 @@ impl BlockBanded {
         }
     }
 
-    /// The product `H x` of the full symmetric matrix (diagonal blocks symmetrized).
+    /// The product `H x` of the full symmetric matrix.
     pub fn mul(&self, x: &[Vars]) -> Vec<Vars> {
         let n = self.len();
         let mut out = vec![ZERO_VARS; n];
         for f in 0..n {
-            for (o, row) in out[f].iter_mut().zip(&self.diag[f]) {
-                *o += dot(row, &x[f]);
+            let d = &self.diag[f];
+            for (a, o) in out[f].iter_mut().enumerate() {
+                *o += (0..NUM_VARS).map(|b| d[(a, b)] * x[f][b]).sum::<f64>();
             }
             for (k, sub) in [(1, &self.sub1), (2, &self.sub2)] {
                 if f >= k {
@@ -263,18 +291,21 @@ impl BandedCholesky {
             let (sub1_t, prev_sub1_t) = if f % 2 == 0 { (even, &*odd) } else { (odd, &*even) };
             let source = &h.diag[f];
             if N == NUM_VARS {
-                // At the full width the slots are the variables.
-                d = *source;
+                // At the full width the slots are the variables: the lower triangle (all
+                // the kernels read).
+                for i in 0..NUM_VARS {
+                    d[i][..=i].copy_from_slice(source.row(i));
+                }
             } else {
                 // The lower triangle among the coupled slots (which keep their variables'
                 // order), zero in the other dense rows, and every diagonal entry.
                 for i in 0..N {
                     for j in 0..i {
-                        d[i][j] = if i < coupled { source[order[i]][order[j]] } else { 0.0 };
+                        d[i][j] = if i < coupled { source[(order[i], order[j])] } else { 0.0 };
                     }
                 }
                 for i in 0..NUM_VARS {
-                    d[i][i] = source[order[i]][order[i]];
+                    d[i][i] = source[(order[i], order[i])];
                 }
             }
             if lambda != 0.0 {
@@ -555,8 +586,8 @@ fn coupled_variables(h: &BlockBanded) -> [bool; NUM_VARS] {
     let mut coupled = [false; NUM_VARS];
     for d in &h.diag {
         for i in 1..NUM_VARS {
-            for j in 0..i {
-                if d[i][j] != 0.0 {
+            for (j, value) in d.row(i)[..i].iter().enumerate() {
+                if *value != 0.0 {
                     coupled[i] = true;
                     coupled[j] = true;
                 }
@@ -786,7 +817,7 @@ mod tests {
                 let row: Vec<f64> = (0..NUM_VARS).map(|_| next()).collect();
                 for a in 0..NUM_VARS {
                     for b in 0..=a {
-                        h.diag[f][a][b] += row[a] * row[b];
+                        h.diag[f][(a, b)] += row[a] * row[b];
                     }
                 }
             }
@@ -803,10 +834,9 @@ mod tests {
                 }
             }
             for a in 0..NUM_VARS {
-                h.diag[f][a][a] += 1e-3;
+                h.diag[f][(a, a)] += 1e-3;
             }
         }
-        h.symmetrize_diagonal();
         h
     }
 
@@ -850,7 +880,7 @@ mod tests {
             for a in 0..NUM_VARS {
                 for b in 0..NUM_VARS {
                     if a != b && !(coupled.contains(&a) && coupled.contains(&b)) {
-                        d[a][b] = 0.0;
+                        d[(a, b)] = 0.0;
                     }
                 }
             }
@@ -892,7 +922,7 @@ mod tests {
         }
         // An indefinite uncoupled variable is reported at its row.
         let mut h = decoupled(random_band(5, 1, true), &(0..6).collect::<Vec<_>>());
-        h.diag[3][20][20] = -50.0;
+        h.diag[3][(20, 20)] = -50.0;
         assert_eq!(
             h.solve(&vec![[1.0; NUM_VARS]; 5]).unwrap_err(),
             NotPositiveDefinite { block: 3 }
@@ -908,7 +938,7 @@ mod tests {
                 for a in 0..NUM_VARS {
                     for b in 0..NUM_VARS {
                         if a != b {
-                            h.diag[f][a][b] = 0.0;
+                            h.diag[f][(a, b)] = 0.0;
                         }
                     }
                 }
@@ -923,7 +953,7 @@ mod tests {
         let mut h = BlockBanded::zeros(3);
         for f in 0..3 {
             for a in 0..NUM_VARS {
-                h.diag[f][a][a] = if f == 1 && a == 2 { -1.0 } else { 1.0 };
+                h.diag[f][(a, a)] = if f == 1 && a == 2 { -1.0 } else { 1.0 };
             }
         }
         assert_eq!(
@@ -981,8 +1011,8 @@ mod tests {
         let mut copy = h.clone();
         for f in 0..8 {
             for v in 0..NUM_VARS {
-                let d = copy.diag[f][v][v];
-                copy.diag[f][v][v] = d + lambda * d.max(1e-6);
+                let d = copy.diag[f][(v, v)];
+                copy.diag[f][(v, v)] = d + lambda * d.max(1e-6);
             }
             for v in 0..NUM_VARS {
                 if pinned[f][v] {
@@ -1013,8 +1043,8 @@ mod tests {
     fn indefinite_is_reported() {
         let mut h = BlockBanded::zeros(2);
         for a in 0..NUM_VARS {
-            h.diag[0][a][a] = 1.0;
-            h.diag[1][a][a] = if a == 5 { -1.0 } else { 1.0 };
+            h.diag[0][(a, a)] = 1.0;
+            h.diag[1][(a, a)] = if a == 5 { -1.0 } else { 1.0 };
         }
         let b = vec![[1.0; NUM_VARS]; 2];
         assert_eq!(h.solve(&b).unwrap_err(), NotPositiveDefinite { block: 1 });

@@ -28,7 +28,7 @@ mod synth;
 mod terms;
 mod vars;
 
-pub use banded::{BandedCholesky, Block, BlockBanded, NotPositiveDefinite};
+pub use banded::{BandedCholesky, Block, BlockBanded, NotPositiveDefinite, SymBlock};
 /// The BVH qualities of [`PartSurface::with_quality`].
 pub use cams_geom::BuildQuality;
 pub use contact::{ContactPatch, ExtractSettings, HandRegions, PartSurface, extract_plan, extract_plan_with};

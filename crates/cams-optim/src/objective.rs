@@ -164,7 +164,7 @@ impl Sink for NormalSink {
             let block = &mut h.diag[frame];
             for (ia, &a) in columns.iter().enumerate() {
                 let ja = derivatives[ia] * weight;
-                let row = &mut block[usize::from(a)];
+                let row = block.row_mut(usize::from(a));
                 for (&b, jb) in columns[..=ia].iter().zip(derivatives) {
                     row[usize::from(b)] += ja.dot(*jb);
                 }
@@ -186,8 +186,8 @@ impl Sink for NormalSink {
                 if jac[a] == 0.0 {
                     continue;
                 }
-                for b in 0..=a {
-                    block[a][b] += jac[a] * jac[b];
+                for (b, entry) in block.row_mut(a).iter_mut().enumerate() {
+                    *entry += jac[a] * jac[b];
                 }
             }
         }
@@ -212,16 +212,6 @@ impl Sink for NormalSink {
 
     fn wants_derivatives(&self) -> bool {
         self.derivatives
-    }
-}
-
-impl NormalSink {
-    /// Mirrors the diagonal blocks' lower triangles into their upper halves, so the
-    /// matrix can be multiplied as a whole.
-    pub fn symmetrize(&mut self) {
-        if let Some(h) = &mut self.hess {
-            h.symmetrize_diagonal();
-        }
     }
 }
 

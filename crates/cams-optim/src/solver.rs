@@ -244,7 +244,7 @@ fn predicted_decrease(sink: &NormalSink, step: &[Vars], lambda: f64) -> f64 {
         .zip(&hess.diag)
         .map(|((s, g), d)| {
             (0..NUM_VARS)
-                .map(|v| -g[v] * s[v] + lambda * d[v][v].max(1e-6) * s[v] * s[v])
+                .map(|v| -g[v] * s[v] + lambda * d[(v, v)].max(1e-6) * s[v] * s[v])
                 .sum::<f64>()
         })
         .sum()

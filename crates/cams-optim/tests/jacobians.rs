@@ -219,7 +219,6 @@ fn normal_sink_sums_the_rows() {
     let rows = rows(&objective, &x);
     let mut sink = NormalSink::new(x.len(), true);
     objective.residuals(&x, &mut sink);
-    sink.symmetrize();
     let cost: f64 = rows.iter().map(|r| r.r * r.r).sum();
     assert!((sink.cost() - cost).abs() < 1e-12 * cost.max(1.0));
     // H x against sum_rows j (j . x) for a test vector.
