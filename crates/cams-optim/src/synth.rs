@@ -503,7 +503,7 @@ impl<'a> Scene<'a> {
         self.stage2_targets_in(&self.contact_schedule(matched), x, settings, &mut Vec::new())
     }
 
-    /// [`Self::stage2_targets`] with the plan's contacts already sampled; `posed` gets,
+    /// [`Self::stage2_targets`] with the plan's contacts already sampled; `posed_hands` gets,
     /// per frame, the posed hand where it has targets (for [`Stage2::posed`]).
     fn stage2_targets_in(
         &self,
