@@ -96,6 +96,15 @@ impl Obb {
         let d = self.hi - self.lo;
         d.x * d.y + d.y * d.z + d.z * d.x
     }
+
+    /// The axis-aligned box `bx` (world-frame coordinates) in the local frame at `origin`.
+    fn aligned(bx: DBox, origin: DVec3) -> Obb {
+        Obb {
+            lo: bx.lo - origin,
+            hi: bx.hi - origin,
+            ..Obb::EMPTY
+        }
+    }
 }
 
 /// Everything gathered while building, before it is frozen into a [`MeshBvh`].
@@ -149,7 +158,7 @@ pub(crate) fn build(mesh: &TriMesh, quality: BuildQuality) -> MeshBvh {
     let mut shells = Vec::new();
     for (members, kind) in components.iter().zip(&kinds) {
         let shell_index = shells.len() as u32;
-        let (root, bx) = b.shell_tree(&tris, members, shell_index);
+        let (root, bx) = b.shell_tree(&tris, members, shell_index, *kind == ShellKind::Open);
         shells.push(Shell {
             kind: *kind,
             root,
@@ -554,9 +563,15 @@ fn params(quality: BuildQuality) -> BvhBuildParams {
 
 impl Builder {
     /// The 4-wide tree of one shell; its leaves are packs whose slots remember the shell.
-    fn shell_tree(&mut self, tris: &[Tri], members: &[u32], shell: u32) -> (u32, DBox) {
+    /// `open`: the shell's tree also carries its dipoles, which an obvhs tree groups.
+    fn shell_tree(&mut self, tris: &[Tri], members: &[u32], shell: u32, open: bool) -> (u32, DBox) {
         let origin = self.origin;
-        let bvh = if members.len() > LEAF {
+        // A closed shell of at most four leaves (a laptop's key: 12 triangles) gets one node
+        // over them, cut along its centroids' longest extent: an obvhs build and its
+        // conversion cost more than the rest of such a shell's build, and no query's answer
+        // depends on the tree (only an open shell's dipoles do, which group as it does).
+        let small = !open && members.len() <= LANES * LEAF;
+        let bvh = if members.len() > LEAF && !small {
             let f32_tris: Vec<Triangle> = members
                 .iter()
                 .map(|&i| {
@@ -612,11 +627,33 @@ impl Builder {
             }
             (refs::leaf(first, prims.len()), bx)
         };
+        let mut prims: Vec<u32> = (0..members.len() as u32).collect();
         match bvh {
             Some(bvh) => self.convert(&bvh, LEAF as u32, &mut make_leaf, &bound),
+            None if prims.len() <= LEAF => make_leaf(self, &prims),
             None => {
-                let prims: Vec<u32> = (0..members.len() as u32).collect();
-                make_leaf(self, &prims)
+                let centroid = |p: u32| tris[members[p as usize] as usize].v.iter().sum::<DVec3>() / 3.0;
+                let (lo, hi) = prims
+                    .iter()
+                    .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &p| {
+                        (lo.min(centroid(p)), hi.max(centroid(p)))
+                    });
+                let axis = (hi - lo).max_position();
+                prims.sort_by(|&a, &b| centroid(a)[axis].total_cmp(&centroid(b)[axis]).then(a.cmp(&b)));
+                let node = self.nodes.len();
+                self.push_node();
+                for (slot, leaf) in prims.chunks(LEAF).enumerate() {
+                    let (r, bx) = make_leaf(self, leaf);
+                    self.nodes[node].child[slot] = r;
+                    self.node_boxes[node][slot] = bx;
+                    self.node_obbs[node][slot] = if self.quality == BuildQuality::Fast {
+                        Obb::aligned(bx, origin)
+                    } else {
+                        bound(leaf)
+                    };
+                }
+                let bx = self.node_boxes[node].iter().fold(DBox::EMPTY, |a, b| a.union(*b));
+                (node as u32, bx)
             }
         }
     }
@@ -746,12 +783,7 @@ impl Builder {
                     self.node_boxes[node][slot] = bx;
                 }
                 if !oriented {
-                    let bx = self.node_boxes[node][slot];
-                    self.node_obbs[node][slot] = Obb {
-                        lo: bx.lo - self.origin,
-                        hi: bx.hi - self.origin,
-                        ..Obb::EMPTY
-                    };
+                    self.node_obbs[node][slot] = Obb::aligned(self.node_boxes[node][slot], self.origin);
                 }
             }
         }
