@@ -825,8 +825,19 @@ fn fit_plan_in(
 /// rotations (the solve's nonlinearity): from this start, stage 1 takes 3 to 6 steps where
 /// it took 5 to 16 from the initial hand on every frame, to the same costs.
 fn aligned_start(hand: &Hand, initial: &Vars, targets: &[Vec<FingerTarget>]) -> Vec<Vars> {
+    // Per finger, the initial hand's tip and the joints its directions aim at, with their
+    // distances from the tip: the same on every frame.
     let posed = hand.pose(&params_from_vars(hand.anatomical_frames(), initial));
     let tips = hand.model().tip_vertices();
+    let keypoints: [(DVec3, [(DVec3, f64); 4]); 5] = std::array::from_fn(|fi| {
+        let finger = Finger::ALL[fi];
+        let tip = posed.vertex(tips[fi] as usize);
+        let joints = direction_joints(finger).map(|joint| {
+            let p = posed.joints()[joint];
+            (p, (p - tip).length())
+        });
+        (tip, joints)
+    });
     let global = DVec3::from_slice(&initial[..WRIST]);
     let wrist = DVec3::from_slice(&initial[WRIST..FIRST_DOF]);
     let (mut from, mut to, mut weights) = (Vec::new(), Vec::new(), Vec::new());
@@ -839,13 +850,12 @@ fn aligned_start(hand: &Hand, initial: &Vars, targets: &[Vec<FingerTarget>]) -> 
         from.clear();
         to.clear();
         for t in targets {
-            let tip = posed.vertex(tips[t.finger.index()] as usize);
-            from.push(tip);
+            let (tip, joints) = &keypoints[t.finger.index()];
+            from.push(*tip);
             to.push(t.tip);
-            for (joint, direction) in direction_joints(t.finger).into_iter().zip(t.directions) {
-                let p = posed.joints()[joint];
-                from.push(p);
-                to.push(t.tip + direction * (p - tip).length());
+            for ((p, length), direction) in joints.iter().zip(t.directions) {
+                from.push(*p);
+                to.push(t.tip + direction * *length);
             }
         }
         weights.resize(from.len(), 1.0);
