@@ -391,17 +391,16 @@ impl Walk {
                 let within = lb.cmple(Vec4::splat(t2));
                 let mask = within.bitmask();
                 if mask != 0 {
-                    if mask & (mask - 1) != 0 {
-                        // Descend into the nearest child; the others wait on the stack
-                        // (each is re-checked against the bound when popped).
-                        let masked = Vec4::select(within, lb, Vec4::INFINITY);
-                        let nearest = masked.cmpeq(Vec4::splat(masked.min_element())).bitmask() & mask;
-                        let first = nearest.trailing_zeros();
-                        push_lanes(mask & !(1 << first), lb.to_array(), child, stack, &mut sp);
-                        cur = child[first as usize];
-                    } else {
-                        cur = child[mask.trailing_zeros() as usize];
-                    }
+                    // Descend into the first child within the bound; the others wait on
+                    // the stack (each is re-checked against the bound when popped). Not
+                    // the nearest child: finding it lengthens the chain of dependent
+                    // work from one node to the next, which is what a search waits on,
+                    // and with the bound mostly tight from the seed the order gains
+                    // little (single searches 7-12 % faster on the bench's 10k
+                    // triangles, for 1.4 % more nodes visited).
+                    let first = mask.trailing_zeros();
+                    push_lanes(mask & !(1 << first), lb.to_array(), child, stack, &mut sp);
+                    cur = child[first as usize];
                     continue;
                 }
             } else if cur & refs::PACK != 0 {
