@@ -12,7 +12,7 @@ use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
 use obvhs::triangle::Triangle;
 
-use crate::query::SeedGrid;
+use crate::query::{DUAL_ROOM, SeedGrid};
 use crate::{BuildQuality, Dipole, MeshBvh, Node4, OrientedNode, Pack, Shell, ShellKind, Slot, SlotNormals, refs};
 
 /// A triangle counts as degenerate (and is ignored) when twice its area is at most this
@@ -207,7 +207,7 @@ pub(crate) fn build(mesh: &TriMesh, quality: BuildQuality) -> MeshBvh {
         dipoles,
         seeds: (quality == BuildQuality::Best && tris.len() >= SEED_GRID_MIN).then(|| SeedGrid::new(lo, hi)),
         top_stack: 3 * top_depth + 4,
-        stack: 3 * (shell_depth + top_depth) + 4,
+        stack: 3 * (shell_depth + top_depth) + 4 + DUAL_ROOM,
         triangles: tris.len(),
         ignored,
     }

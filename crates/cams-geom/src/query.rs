@@ -10,6 +10,12 @@ use crate::{ClosestPoint, MeshBvh, Node4, OrientedNode, Pack, RayHit, ShellKind,
 /// point from the mesh centre): input rounding costs about 4, the arithmetic on small
 /// differences about 10; the rest is headroom.
 const MARGIN_ULPS: f64 = 32.0;
+/// Stack entries beyond a one-cursor traversal's need (3 per level + 4), which let a
+/// nearest search run a second cursor: two chains of dependent loads and arithmetic in
+/// flight instead of one. The second runs only while at most `DUAL_ROOM - 7` entries are
+/// in use: both then push at most 6 more, and the first can finish alone within 3 per
+/// level above that.
+pub(crate) const DUAL_ROOM: usize = 16;
 /// Traversal stacks up to this size live on the call stack.
 const INLINE_STACK: usize = 256;
 /// Candidates kept for the exact finish (more are evaluated as they come).
@@ -369,61 +375,96 @@ impl Walk {
         self.seen = leaf;
     }
 
-    /// Runs the traversal to the end. The bound and the stack pointer are locals here
-    /// (registers): as the walk's fields, the bound went through memory at every node,
-    /// a 16-byte reload of a 4-byte store, which waits for the store to complete.
+    /// Runs the traversal to the end, two cursors taking turns, one node or leaf each
+    /// per turn: a search waits mostly on the chain from a node's load through its box
+    /// tests to the next node, and two independent chains overlap (about 10 % faster
+    /// single searches on the bench's 10k triangles). The bound and the stack pointer
+    /// are locals here (registers): as the walk's fields, the bound went through memory
+    /// at every node, a 16-byte reload of a 4-byte store, which waits for the store to
+    /// complete.
     #[inline(always)]
     pub fn run(&mut self, bvh: &MeshBvh, stack: &mut [Entry]) {
         let (px, py, pz) = (self.s.px, self.s.py, self.s.pz);
         let mut t2 = self.s.t2;
-        let mut cur = self.cur;
         let mut sp = 0usize;
         let aligned = bvh.oriented.is_empty();
-        loop {
-            if refs::is_node(cur) {
-                let (lb, child) = if aligned {
-                    let n = &bvh.nodes[cur as usize];
-                    (box_dist2(n, px, py, pz), &n.child)
+        let mut a = self.cur;
+        let mut b = refs::EMPTY;
+        let seen = self.seen;
+        macro_rules! pop {
+            () => {{
+                let mut r = refs::EMPTY;
+                while sp > 0 {
+                    sp -= 1;
+                    let it = stack[sp];
+                    if it.bound <= t2 {
+                        r = it.r;
+                        break;
+                    }
+                }
+                r
+            }};
+        }
+        macro_rules! step {
+            ($cur:expr) => {{
+                let cur = $cur;
+                if cur == refs::EMPTY {
+                    refs::EMPTY
+                } else if refs::is_node(cur) {
+                    let (lb, child) = if aligned {
+                        let n = &bvh.nodes[cur as usize];
+                        (box_dist2(n, px, py, pz), &n.child)
+                    } else {
+                        let n = &bvh.oriented[cur as usize];
+                        (oriented_dist2(n, px, py, pz), &n.child)
+                    };
+                    let mask = lb.cmple(Vec4::splat(t2)).bitmask();
+                    if mask != 0 {
+                        // On to the first child within the bound, not the nearest: finding
+                        // that one lengthens the chain, and with the bound mostly tight
+                        // from the seed the order gains little. The others wait on the
+                        // stack (each re-checked against the bound when popped).
+                        let first = mask.trailing_zeros();
+                        push_lanes(mask & !(1 << first), lb.to_array(), child, stack, &mut sp);
+                        child[first as usize]
+                    } else {
+                        refs::EMPTY
+                    }
+                } else if cur & refs::PACK != 0 {
+                    if cur != seen {
+                        self.s.t2 = t2;
+                        self.s.leaf(bvh, cur);
+                        t2 = self.s.t2;
+                    }
+                    refs::EMPTY
                 } else {
-                    let n = &bvh.oriented[cur as usize];
-                    (oriented_dist2(n, px, py, pz), &n.child)
-                };
-                let within = lb.cmple(Vec4::splat(t2));
-                let mask = within.bitmask();
-                if mask != 0 {
-                    // Descend into the first child within the bound; the others wait on
-                    // the stack (each is re-checked against the bound when popped). Not
-                    // the nearest child: finding it lengthens the chain of dependent
-                    // work from one node to the next, which is what a search waits on,
-                    // and with the bound mostly tight from the seed the order gains
-                    // little (single searches 7-12 % faster on the bench's 10k
-                    // triangles, for 1.4 % more nodes visited).
-                    let first = mask.trailing_zeros();
-                    push_lanes(mask & !(1 << first), lb.to_array(), child, stack, &mut sp);
-                    cur = child[first as usize];
-                    continue;
+                    bvh.shells[(cur & refs::INDEX) as usize].root
                 }
-            } else if cur & refs::PACK != 0 {
-                if cur != self.seen {
-                    self.s.t2 = t2;
-                    self.s.leaf(bvh, cur);
-                    t2 = self.s.t2;
-                }
-            } else {
-                cur = bvh.shells[(cur & refs::INDEX) as usize].root;
-                continue;
+            }};
+        }
+        // The second cursor runs only while the stack is low enough that both can push
+        // their way down and the first can still finish alone (see `DUAL_ROOM`).
+        let dual_until = stack.len().saturating_sub(bvh.stack - DUAL_ROOM + 7);
+        loop {
+            if a == refs::EMPTY {
+                a = pop!();
             }
-            loop {
-                if sp == 0 {
-                    self.s.t2 = t2;
-                    return;
-                }
-                sp -= 1;
-                let it = stack[sp];
-                if it.bound <= t2 {
-                    cur = it.r;
-                    break;
-                }
+            if b == refs::EMPTY && sp <= dual_until {
+                b = pop!();
+            }
+            if a == refs::EMPTY && b == refs::EMPTY {
+                self.s.t2 = t2;
+                return;
+            }
+            a = step!(a);
+            b = step!(b);
+            if b != refs::EMPTY && sp > dual_until {
+                stack[sp] = Entry {
+                    bound: f32::NEG_INFINITY,
+                    r: b,
+                };
+                sp += 1;
+                b = refs::EMPTY;
             }
         }
     }
