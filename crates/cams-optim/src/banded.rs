@@ -18,6 +18,42 @@ pub type Block = [[f64; NUM_VARS]; NUM_VARS];
 
 const ZERO_BLOCK: Block = [[0.0; NUM_VARS]; NUM_VARS];
 const ZERO_VARS: Vars = [0.0; NUM_VARS];
+const BLOCK_LEN: usize = NUM_VARS * NUM_VARS;
+
+/// `n` blocks in one zeroed allocation. `vec![ZERO_BLOCK; n]` writes every block (the
+/// standard library does not see arrays of over 16 entries as zero), 5 MB for a
+/// factorization of 120 frames, which dense kernels of a narrow width mostly never
+/// touch; this takes memory the allocator hands out zeroed.
+#[derive(Clone, Debug)]
+struct Blocks(Vec<f64>);
+
+impl Blocks {
+    fn zeros(n: usize) -> Self {
+        Blocks(vec![0.0; n * BLOCK_LEN])
+    }
+
+    fn len(&self) -> usize {
+        self.0.len() / BLOCK_LEN
+    }
+}
+
+impl std::ops::Index<usize> for Blocks {
+    type Output = Block;
+
+    #[inline]
+    fn index(&self, f: usize) -> &Block {
+        let rows = self.0[f * BLOCK_LEN..(f + 1) * BLOCK_LEN].as_chunks::<NUM_VARS>().0;
+        rows.try_into().expect("a block is NUM_VARS rows")
+    }
+}
+
+impl std::ops::IndexMut<usize> for Blocks {
+    #[inline]
+    fn index_mut(&mut self, f: usize) -> &mut Block {
+        let rows = self.0[f * BLOCK_LEN..(f + 1) * BLOCK_LEN].as_chunks_mut::<NUM_VARS>().0;
+        rows.try_into().expect("a block is NUM_VARS rows")
+    }
+}
 
 /// Entries of a symmetric `d x d` block's lower triangle.
 const PACKED: usize = NUM_VARS * (NUM_VARS + 1) / 2;
@@ -186,9 +222,9 @@ impl BlockBanded {
 #[derive(Clone, Debug)]
 pub struct BandedCholesky {
     /// `L(f, f)^{-T}`, upper triangular.
-    inv_t: Vec<Block>,
+    inv_t: Blocks,
     /// `L(f, f - 1)`, dense.
-    sub1: Vec<Block>,
+    sub1: Blocks,
     /// The diagonal of `H(f, f - 2)`.
     scale2: Vec<Vars>,
     /// `order[slot]`: the variable in that slot (the coupled ones first, each group in
@@ -207,8 +243,8 @@ impl BandedCholesky {
     /// Buffers for matrices of `n` block rows.
     pub fn new(n: usize) -> Self {
         Self {
-            inv_t: vec![ZERO_BLOCK; n],
-            sub1: vec![ZERO_BLOCK; n],
+            inv_t: Blocks::zeros(n),
+            sub1: Blocks::zeros(n),
             scale2: vec![ZERO_VARS; n],
             order: std::array::from_fn(|v| v),
             width: NUM_VARS,
