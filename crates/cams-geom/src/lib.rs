@@ -118,7 +118,8 @@ pub struct MeshBvh {
     dipoles: Vec<Dipole>,
     /// Where single searches start (built at [`BuildQuality::Best`] for larger meshes).
     seeds: Option<query::SeedGrid>,
-    /// Stack entries for the traversal over shell boxes, and for a full nearest search.
+    /// Stack entries for the traversal over shell boxes, and for a full nearest search
+    /// (3 per level and 4, plus `DUAL_ROOM` for its second cursor).
     top_stack: usize,
     stack: usize,
     triangles: usize,
