@@ -452,3 +452,25 @@ fn sparse_anatomical_jacobians_equal_the_chain_rule_of_the_dense_ones() {
         }
     }
 }
+
+#[test]
+fn a_reposed_hand_is_a_fresh_pose_to_the_bit() {
+    let hand = Hand::open();
+    let mut rng = Lcg(11);
+    let mut reposed = hand.pose(&random_params(&mut rng, 0.8));
+    for _ in 0..5 {
+        let params = random_params(&mut rng, 0.8);
+        reposed.repose(&params);
+        let fresh = hand.pose(&params);
+        let bits = |v: DVec3| v.to_array().map(f64::to_bits);
+        assert_eq!(reposed.params(), fresh.params());
+        assert_eq!(reposed.joints().map(bits), fresh.joints().map(bits));
+        for i in (0..hand.num_vertices()).step_by(13) {
+            assert_eq!(bits(reposed.vertex(i)), bits(fresh.vertex(i)), "vertex {i}");
+        }
+        let (mut a, mut b) = ([DVec3::ZERO; NUM_PARAMS], [DVec3::ZERO; NUM_PARAMS]);
+        reposed.vertex_jacobian(100, &mut a);
+        fresh.vertex_jacobian(100, &mut b);
+        assert_eq!(a.map(bits), b.map(bits));
+    }
+}

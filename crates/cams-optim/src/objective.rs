@@ -229,6 +229,12 @@ impl<'a> PosedFrame<'a> {
         }
     }
 
+    /// Poses the same hand again at `vars`, in place (as [`PosedHand::repose`]).
+    pub fn repose(&mut self, vars: &Vars) {
+        let frames = self.posed.hand().anatomical_frames();
+        self.posed.repose(&params_from_vars(frames, vars));
+    }
+
     /// Vertex `i`'s world position; its derivative by the frame's variables into `jac`.
     pub fn vertex(&self, i: usize, jac: &mut SparseJacobian) -> DVec3 {
         self.posed.vertex_and_anatomical_jacobian(i, jac)

@@ -71,11 +71,19 @@ impl Objective for Stage1<'_> {
             SparseJacobian::default(),
             SparseJacobian::default(),
         );
+        let mut posed: Option<PosedFrame> = None;
         for (f, targets) in self.targets.iter().enumerate().skip(1) {
             if targets.is_empty() {
                 continue;
             }
-            let frame = PosedFrame::new(self.hand, &x[f]);
+            // One pose reposed frame after frame: kilobytes of joint frames not rebuilt.
+            let frame = match &mut posed {
+                Some(frame) => {
+                    frame.repose(&x[f]);
+                    frame
+                }
+                None => posed.insert(PosedFrame::new(self.hand, &x[f])),
+            };
             for t in targets {
                 let tip = frame.vertex(tips[t.finger.index()] as usize, &mut j_tip);
                 scaled.clone_from(&j_tip);
@@ -190,12 +198,19 @@ pub struct Stage2<'a> {
 
 impl<'a> Stage2<'a> {
     /// The hand at frame `f`'s variables `vars`: the kept pose where it was made at the
-    /// same parameters (to the bit), else `fresh`, posed now.
+    /// same parameters (to the bit), else `fresh` posed now (in place when it holds a
+    /// pose from an earlier frame).
     fn posed_at<'s>(&'s self, f: usize, vars: &Vars, fresh: &'s mut Option<PosedHand<'a>>) -> &'s PosedHand<'a> {
         let params = params_from_vars(self.hand.anatomical_frames(), vars);
         match self.posed.get(f).and_then(Option::as_ref) {
             Some(kept) if kept.params().to_array().map(f64::to_bits) == params.to_array().map(f64::to_bits) => kept,
-            _ => fresh.insert(self.hand.pose(&params)),
+            _ => match fresh {
+                Some(posed) => {
+                    posed.repose(&params);
+                    posed
+                }
+                None => fresh.insert(self.hand.pose(&params)),
+            },
         }
     }
 }
@@ -208,6 +223,7 @@ impl Objective for Stage2<'_> {
     fn residuals<S: Sink>(&self, x: &[Vars], sink: &mut S) {
         let w_anchor = self.weights.wrist_anchor.sqrt();
         let mut jac = SparseJacobian::default();
+        let mut fresh = None;
         for (f, targets) in self.targets.iter().enumerate().skip(1) {
             for axis in 0..3 {
                 let mut jac = [0.0; NUM_VARS];
@@ -218,7 +234,6 @@ impl Objective for Stage2<'_> {
             if targets.is_empty() {
                 continue;
             }
-            let mut fresh = None;
             let posed = self.posed_at(f, &x[f], &mut fresh);
             for t in targets {
                 let n = t.normal;

@@ -75,28 +75,7 @@ impl Hand {
             dof_axes: [DVec3::ZERO; NUM_DOFS],
             features: None,
         };
-        for (k, parent) in PARENTS.iter().enumerate() {
-            let theta = params.joint(k);
-            let (rotation, left_jacobian) = so3::exp_and_left_jacobian(theta);
-            out.local[k] = rotation;
-            let (parent_rot, position) = match *parent {
-                None => (DMat3::IDENTITY, params.wrist),
-                Some(p) => (
-                    out.world_rot[p],
-                    out.joints[p] + out.world_rot[p] * (self.rest_joints[k] - self.rest_joints[p]),
-                ),
-            };
-            out.world_rot[k] = parent_rot * rotation;
-            out.joints[k] = position;
-            out.omega[k] = parent_rot * left_jacobian;
-        }
-        if self.model.data.pose_dirs.is_some() {
-            out.features = Some(pose_features(&out.local));
-        }
-        for (dof, axis_out) in out.dof_axes.iter_mut().enumerate() {
-            let (joint, axis) = self.frames.dof_axis(dof);
-            *axis_out = out.omega[joint] * axis;
-        }
+        out.repose(params);
         out
     }
 }
@@ -136,6 +115,38 @@ pub struct PosedHand<'a> {
 }
 
 impl PosedHand<'_> {
+    /// Poses the same hand again at `params`, in place: what [`Hand::pose`] makes, to the
+    /// bit, without building and moving a new one (kilobytes of joint frames).
+    pub fn repose(&mut self, params: &HandParams) {
+        let hand = self.hand;
+        self.params = *params;
+        for (k, parent) in PARENTS.iter().enumerate() {
+            let theta = params.joint(k);
+            let (rotation, left_jacobian) = so3::exp_and_left_jacobian(theta);
+            self.local[k] = rotation;
+            let (parent_rot, position) = match *parent {
+                None => (DMat3::IDENTITY, params.wrist),
+                Some(p) => (
+                    self.world_rot[p],
+                    self.joints[p] + self.world_rot[p] * (hand.rest_joints[k] - hand.rest_joints[p]),
+                ),
+            };
+            self.world_rot[k] = parent_rot * rotation;
+            self.joints[k] = position;
+            self.omega[k] = parent_rot * left_jacobian;
+        }
+        self.features = hand.model.data.pose_dirs.is_some().then(|| pose_features(&self.local));
+        for (dof, axis_out) in self.dof_axes.iter_mut().enumerate() {
+            let (joint, axis) = hand.frames.dof_axis(dof);
+            *axis_out = self.omega[joint] * axis;
+        }
+    }
+
+    /// The hand this is a pose of.
+    pub fn hand(&self) -> &Hand {
+        self.hand
+    }
+
     /// The parameters this pose was made from.
     pub fn params(&self) -> &HandParams {
         &self.params
