@@ -21,8 +21,8 @@ const ZERO_VARS: Vars = [0.0; NUM_VARS];
 const BLOCK_LEN: usize = NUM_VARS * NUM_VARS;
 
 /// `n` blocks in one zeroed allocation. `vec![ZERO_BLOCK; n]` writes every block (the
-/// standard library does not see arrays of over 16 entries as zero), 5 MB for a
-/// factorization of 120 frames, which dense kernels of a narrow width mostly never
+/// standard library does not see arrays of over 16 entries as zero), 1.3 MB for the two
+/// of a factorization of 120 frames, which dense kernels of a narrow width mostly never
 /// touch; this takes memory the allocator hands out zeroed.
 #[derive(Clone, Debug)]
 struct Blocks(Vec<f64>);
