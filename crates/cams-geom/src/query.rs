@@ -16,8 +16,10 @@ const MARGIN_ULPS: f64 = 32.0;
 /// in use: both then push at most 6 more, and the first can finish alone within 3 per
 /// level above that.
 pub(crate) const DUAL_ROOM: usize = 16;
-/// Traversal stacks up to this size live on the call stack.
-const INLINE_STACK: usize = 256;
+thread_local! {
+    /// The traversal stack of this thread's single queries.
+    static STACK: std::cell::RefCell<Vec<Entry>> = const { std::cell::RefCell::new(Vec::new()) };
+}
 /// Candidates kept for the exact finish (more are evaluated as they come).
 const CANDIDATES: usize = 16;
 /// Far-field test of the hierarchical winding number: `|p - centre| > BETA * radius`.
@@ -391,6 +393,7 @@ impl Walk {
         let mut a = self.cur;
         let mut b = refs::EMPTY;
         let seen = self.seen;
+        let nearest_first = seen == refs::EMPTY;
         macro_rules! pop {
             () => {{
                 let mut r = refs::EMPTY;
@@ -420,11 +423,18 @@ impl Walk {
                     };
                     let mask = lb.cmple(Vec4::splat(t2)).bitmask();
                     if mask != 0 {
-                        // On to the first child within the bound, not the nearest: finding
-                        // that one lengthens the chain, and with the bound mostly tight
-                        // from the seed the order gains little. The others wait on the
-                        // stack (each re-checked against the bound when popped).
-                        let first = mask.trailing_zeros();
+                        // On to the nearest child within the bound where the search has no
+                        // seed (its bound comes from the first leaves reached), to the
+                        // first one where it has: finding the nearest lengthens the chain,
+                        // and with the bound mostly tight from the seed the order gains
+                        // little. The others wait on the stack (each re-checked against
+                        // the bound when popped).
+                        let first = if nearest_first {
+                            let masked = Vec4::select(lb.cmple(Vec4::splat(t2)), lb, Vec4::INFINITY);
+                            (masked.cmpeq(Vec4::splat(masked.min_element())).bitmask() & mask).trailing_zeros()
+                        } else {
+                            mask.trailing_zeros()
+                        };
                         push_lanes(mask & !(1 << first), lb.to_array(), child, stack, &mut sp);
                         child[first as usize]
                     } else {
@@ -477,19 +487,20 @@ impl MeshBvh {
 
     pub(crate) fn with_stack<R>(&self, f: impl FnOnce(&mut [Entry]) -> R) -> R {
         let n = self.stack_len();
-        // The smallest buffer that fits: it is zeroed on every query.
-        if n <= 32 {
-            let mut buf = [Entry::default(); 32];
-            f(&mut buf[..n])
-        } else if n <= 64 {
-            let mut buf = [Entry::default(); 64];
-            f(&mut buf[..n])
-        } else if n <= INLINE_STACK {
-            let mut buf = [Entry::default(); INLINE_STACK];
-            f(&mut buf[..n])
-        } else {
-            f(&mut vec![Entry::default(); n])
-        }
+        // A buffer per thread, kept between queries: one on the call stack is zeroed on
+        // every query (half a kilobyte for the usual trees with the second cursor's
+        // room, more for deep ones), which a traversal never needs: it reads only what it
+        // pushed. No query starts another from inside, so the buffer is free here; were
+        // it not, a fresh one.
+        STACK.with(|cell| match cell.try_borrow_mut() {
+            Ok(mut buf) => {
+                if buf.len() < n {
+                    buf.resize(n, Entry::default());
+                }
+                f(&mut buf[..n])
+            }
+            Err(_) => f(&mut vec![Entry::default(); n]),
+        })
     }
 
     /// Absolute error bound of the f32 estimates for a point at `q` in the local frame.
