@@ -421,7 +421,8 @@ impl Walk {
                         let n = &bvh.oriented[cur as usize];
                         (oriented_dist2(n, px, py, pz), &n.child)
                     };
-                    let mask = lb.cmple(Vec4::splat(t2)).bitmask();
+                    let within = lb.cmple(Vec4::splat(t2));
+                    let mask = within.bitmask();
                     if mask != 0 {
                         // On to the nearest child within the bound where the search has no
                         // seed (its bound comes from the first leaves reached), to the
@@ -430,7 +431,7 @@ impl Walk {
                         // little. The others wait on the stack (each re-checked against
                         // the bound when popped).
                         let first = if nearest_first {
-                            let masked = Vec4::select(lb.cmple(Vec4::splat(t2)), lb, Vec4::INFINITY);
+                            let masked = Vec4::select(within, lb, Vec4::INFINITY);
                             (masked.cmpeq(Vec4::splat(masked.min_element())).bitmask() & mask).trailing_zeros()
                         } else {
                             mask.trailing_zeros()
