@@ -527,7 +527,7 @@ impl<'a> Scene<'a> {
         let mut group_boxes = Vec::new();
         let mut scratch = QueryScratch::default();
         let mut found = Vec::new();
-        let (mut local, mut hits) = (Vec::new(), Vec::new());
+        let (mut local, mut hits, mut guard_ids) = (Vec::new(), Vec::new(), Vec::new());
         let mut skinned = vec![(usize::MAX, DVec3::ZERO); hand.num_vertices()];
         let mut part_targets: Vec<Vec<PlaneTarget>> = vec![Vec::new(); self.surfaces.len()];
         let mut near_cluster = vec![false; self.surfaces.len()];
@@ -622,37 +622,58 @@ impl<'a> Scene<'a> {
                     })
                     .collect();
                 part_targets.iter_mut().for_each(Vec::clear);
-                // `near_part[p]`: whether vertex `i` may be near part `p` by its cluster.
-                let mut guard = |i: u32, near_part: &[bool]| {
-                    let v = vertex(i as usize);
+                // `near_part[p]`: whether the `members` may be near part `p` by their
+                // cluster. Each part's vertices are searched as one batch in member order
+                // (neighbours on the hand), each search starting from the previous one's
+                // answer; the answers are those of single searches.
+                let mut guard = |members: &[u32], near_part: &[bool]| {
                     for (p, surface) in self.surfaces.iter().enumerate() {
+                        if !near_part[p] {
+                            continue;
+                        }
                         // The cluster's box, then the vertex's own world box.
                         let (lo, hi) = boxes[p];
-                        if !(near_part[p] && v.cmpge(lo).all() && v.cmple(hi).all()) {
-                            continue;
-                        }
-                        let local = self.part_from_world[f][p].transform_point3(v);
-                        if !surface.near_bounds(local, settings.guard_m) {
-                            continue;
-                        }
-                        // Near the surface (inside or out) the nearest point is the target;
-                        // farther in, only a vertex inside needs one.
-                        let hit = surface.bvh.closest_point_within(local, settings.guard_m).or_else(|| {
-                            if surface.bvh.contains_point(local) {
-                                surface.bvh.closest_point(local)
-                            } else {
-                                None
+                        guard_ids.clear();
+                        local.clear();
+                        for &i in members {
+                            let v = vertex(i as usize);
+                            if !(v.cmpge(lo).all() && v.cmple(hi).all()) {
+                                continue;
                             }
-                        });
-                        if let Some(c) = hit {
-                            let pose = &self.world_from_part[f][p];
-                            part_targets[p].push(PlaneTarget {
-                                vertex: i,
-                                point: pose.transform_point(c.point),
-                                normal: pose.transform_vector(c.normal),
-                                sqrt_weight: sqrt_penetration,
-                                kind: PlaneKind::Penetration,
+                            let l = self.part_from_world[f][p].transform_point3(v);
+                            if surface.near_bounds(l, settings.guard_m) {
+                                guard_ids.push(i);
+                                local.push(l);
+                            }
+                        }
+                        if guard_ids.is_empty() {
+                            continue;
+                        }
+                        found.clear();
+                        found.resize(local.len(), None);
+                        surface
+                            .bvh
+                            .closest_points_in_order(&local, settings.guard_m, &mut scratch, &mut found);
+                        for ((&i, &l), near) in guard_ids.iter().zip(&local).zip(&found) {
+                            // Near the surface (inside or out) the nearest point is the
+                            // target; farther in, only a vertex inside needs one.
+                            let hit = near.or_else(|| {
+                                if surface.bvh.contains_point(l) {
+                                    surface.bvh.closest_point(l)
+                                } else {
+                                    None
+                                }
                             });
+                            if let Some(c) = hit {
+                                let pose = &self.world_from_part[f][p];
+                                part_targets[p].push(PlaneTarget {
+                                    vertex: i,
+                                    point: pose.transform_point(c.point),
+                                    normal: pose.transform_vector(c.normal),
+                                    sqrt_weight: sqrt_penetration,
+                                    kind: PlaneKind::Penetration,
+                                });
+                            }
                         }
                     }
                 };
@@ -677,9 +698,7 @@ impl<'a> Scene<'a> {
                                         );
                                 }
                                 if near_cluster.iter().any(|&n| n) {
-                                    for &i in groups.cluster_members(c) {
-                                        guard(i, &near_cluster);
-                                    }
+                                    guard(groups.cluster_members(c), &near_cluster);
                                 }
                             }
                         }
@@ -689,7 +708,8 @@ impl<'a> Scene<'a> {
                     }
                     None => {
                         near_cluster.fill(true);
-                        (0..hand.num_vertices() as u32).for_each(|i| guard(i, &near_cluster));
+                        let all: Vec<u32> = (0..hand.num_vertices() as u32).collect();
+                        guard(&all, &near_cluster);
                     }
                 }
                 for part in &part_targets {
