@@ -531,6 +531,11 @@ impl<'a> Scene<'a> {
         let mut skinned = vec![(usize::MAX, DVec3::ZERO); hand.num_vertices()];
         let mut part_targets: Vec<Vec<PlaneTarget>> = vec![Vec::new(); self.surfaces.len()];
         let mut near_cluster = vec![false; self.surfaces.len()];
+        // Without skin groups the guard takes the whole hand as one cluster.
+        let all_vertices: Vec<u32> = match hand.skin_groups() {
+            Some(_) => Vec::new(),
+            None => (0..hand.num_vertices() as u32).collect(),
+        };
         posed_hands.clear();
         posed_hands.resize_with(self.num_frames(), || None);
         (0..self.num_frames())
@@ -708,8 +713,7 @@ impl<'a> Scene<'a> {
                     }
                     None => {
                         near_cluster.fill(true);
-                        let all: Vec<u32> = (0..hand.num_vertices() as u32).collect();
-                        guard(&all, &near_cluster);
+                        guard(&all_vertices, &near_cluster);
                     }
                 }
                 for part in &part_targets {
