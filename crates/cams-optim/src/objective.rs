@@ -82,6 +82,12 @@ pub trait Sink {
     fn wants_derivatives(&self) -> bool {
         true
     }
+    /// Whether the cost emitted so far already decides what the caller asks (a trial
+    /// step's cost has reached the cost it must beat): an objective may then stop
+    /// emitting. Every residual only adds to the cost, so the rest cannot change that.
+    fn settled(&self) -> bool {
+        false
+    }
 }
 
 /// A least-squares problem over the variables of every frame.
@@ -102,6 +108,8 @@ pub struct NormalSink {
     pub hess: Option<BlockBanded>,
     /// Whether the gradient and the matrix are accumulated (false: the costs alone).
     derivatives: bool,
+    /// The evaluation is settled once the cost reaches this.
+    cap: f64,
 }
 
 impl NormalSink {
@@ -112,6 +120,7 @@ impl NormalSink {
             grad: vec![[0.0; NUM_VARS]; frames],
             hess: with_hessian.then(|| BlockBanded::zeros(frames)),
             derivatives: true,
+            cap: f64::INFINITY,
         }
     }
 
@@ -119,6 +128,7 @@ impl NormalSink {
     pub fn reset(&mut self) {
         self.costs = [0.0; Term::COUNT];
         self.derivatives = true;
+        self.cap = f64::INFINITY;
         for g in &mut self.grad {
             *g = [0.0; NUM_VARS];
         }
@@ -132,6 +142,14 @@ impl NormalSink {
     pub fn reset_costs_only(&mut self) {
         self.costs = [0.0; Term::COUNT];
         self.derivatives = false;
+        self.cap = f64::INFINITY;
+    }
+
+    /// Settles the evaluation (see [`Sink::settled`]) once its cost reaches `cap`: an
+    /// objective may then stop early, leaving the costs at or above `cap` and the
+    /// gradient and the matrix incomplete. For a trial that only has to beat `cap`.
+    pub fn settle_at(&mut self, cap: f64) {
+        self.cap = cap;
     }
 
     /// The total cost.
@@ -159,14 +177,25 @@ impl Sink for NormalSink {
             g[c] += weight * d.dot(r);
         }
         if let Some(h) = &mut self.hess {
-            // Only the columns that move the point (a fingertip: 6 global and its finger's 4).
+            // Only the rows of the columns that move the point (a fingertip: 6 global and
+            // its finger's 4), but each row whole up to the diagonal against a zero-padded
+            // copy of the derivatives, which vectorizes. The padding's zero products change
+            // no entry's bits: entries start at +0.0, and x + (+-0.0) is x for x != 0 and
+            // +0.0 for x = +0.0. Each product is the dot's own `(x x' + y y') + z z'`.
             let (columns, derivatives) = (jac.columns(), jac.derivatives());
+            let mut padded = [[0.0; NUM_VARS]; 3];
+            for (&c, d) in columns.iter().zip(derivatives) {
+                let c = usize::from(c);
+                (padded[0][c], padded[1][c], padded[2][c]) = (d.x, d.y, d.z);
+            }
             let block = &mut h.diag[frame];
-            for (ia, &a) in columns.iter().enumerate() {
-                let ja = derivatives[ia] * weight;
-                let row = block.row_mut(usize::from(a));
-                for (&b, jb) in columns[..=ia].iter().zip(derivatives) {
-                    row[usize::from(b)] += ja.dot(*jb);
+            for (&a, d) in columns.iter().zip(derivatives) {
+                let a = usize::from(a);
+                let ja = *d * weight;
+                let row = block.row_mut(a);
+                let [xs, ys, zs] = padded.each_ref().map(|p| &p[..=a]);
+                for (((entry, x), y), z) in row.iter_mut().zip(xs).zip(ys).zip(zs) {
+                    *entry += ja.x * x + ja.y * y + ja.z * z;
                 }
             }
         }
@@ -212,6 +241,10 @@ impl Sink for NormalSink {
 
     fn wants_derivatives(&self) -> bool {
         self.derivatives
+    }
+
+    fn settled(&self) -> bool {
+        self.cost() >= self.cap
     }
 }
 

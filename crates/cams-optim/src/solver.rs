@@ -203,6 +203,9 @@ pub fn levenberg_marquardt_in<O: Objective>(
         } else {
             candidate.reset();
         }
+        // A trial whose cost reaches the current one is rejected whatever the rest of
+        // its residuals add: the evaluation may stop there.
+        candidate.settle_at(current.cost());
         objective.residuals(trial, candidate);
         stats.evaluations += 1;
         let (old, new) = (current.cost(), candidate.cost());
@@ -286,5 +289,123 @@ pub fn adam<O: Objective>(objective: &O, x: &mut [Vars], fix_first: bool, settin
         costs,
         converged: false,
         linear_seconds: 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::cell::Cell;
+
+    use cams_core::hand::SparseJacobian;
+    use glam::DVec3;
+
+    use super::*;
+    use crate::objective::{Sink, difference_terms};
+
+    /// Rosenbrock's valley in the first two variables of every frame, the frames tied by a
+    /// light velocity term; counts the frames it emits.
+    struct Valley {
+        frames: usize,
+        emitted: Cell<usize>,
+    }
+
+    impl Objective for Valley {
+        fn num_frames(&self) -> usize {
+            self.frames
+        }
+
+        fn residuals<S: Sink>(&self, x: &[Vars], sink: &mut S) {
+            for (f, v) in x.iter().enumerate() {
+                if sink.settled() {
+                    return;
+                }
+                self.emitted.set(self.emitted.get() + 1);
+                let mut jac = [0.0; NUM_VARS];
+                (jac[0], jac[1]) = (-20.0 * v[0], 10.0);
+                sink.scalar(Term::Tip, f, 10.0 * (v[1] - v[0] * v[0]), &jac);
+                jac = [0.0; NUM_VARS];
+                jac[0] = -1.0;
+                sink.scalar(Term::Tip, f, 1.0 - v[0], &jac);
+            }
+            let mut weights = [0.0; NUM_VARS];
+            (weights[0], weights[1]) = (0.1, 0.1);
+            difference_terms(Term::Velocity, 1, x, &weights, sink);
+        }
+    }
+
+    /// Passes everything on but never reports the evaluation settled.
+    struct Unsettled<'s, S>(&'s mut S);
+
+    impl<S: Sink> Sink for Unsettled<'_, S> {
+        fn point(&mut self, term: Term, frame: usize, r: DVec3, jac: &SparseJacobian, huber_delta: f64) {
+            self.0.point(term, frame, r, jac, huber_delta);
+        }
+
+        fn scalar(&mut self, term: Term, frame: usize, r: f64, jac: &Vars) {
+            self.0.scalar(term, frame, r, jac);
+        }
+
+        fn temporal(&mut self, term: Term, first: usize, var: usize, coeffs: &[f64], r: f64) {
+            self.0.temporal(term, first, var, coeffs, r);
+        }
+
+        fn wants_derivatives(&self) -> bool {
+            self.0.wants_derivatives()
+        }
+    }
+
+    /// The same objective, every evaluation emitted whole.
+    struct Whole<'o>(&'o Valley);
+
+    impl Objective for Whole<'_> {
+        fn num_frames(&self) -> usize {
+            self.0.num_frames()
+        }
+
+        fn residuals<S: Sink>(&self, x: &[Vars], sink: &mut S) {
+            self.0.residuals(x, &mut Unsettled(sink));
+        }
+    }
+
+    #[test]
+    fn trials_cut_short_take_the_very_same_steps() {
+        let frames = 12;
+        let start: Vec<Vars> = (0..frames)
+            .map(|f| {
+                let mut v = [0.0; NUM_VARS];
+                (v[0], v[1]) = (-1.2 - 0.05 * f as f64, 1.0 + 0.1 * f as f64);
+                v
+            })
+            .collect();
+        let settings = LmSettings {
+            max_iterations: 200,
+            relative_tolerance: 1e-12,
+            initial_damping: 1e-6,
+            ..LmSettings::default()
+        };
+        let valley = Valley {
+            frames,
+            emitted: Cell::new(0),
+        };
+        let mut cut = start.clone();
+        let cut_stats = levenberg_marquardt(&valley, &mut cut, false, &settings);
+        let cut_emitted = valley.emitted.replace(0);
+        let mut whole = start;
+        let whole_stats = levenberg_marquardt(&Whole(&valley), &mut whole, false, &settings);
+        let whole_emitted = valley.emitted.get();
+        let bits = |x: &[Vars]| x.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&cut), bits(&whole), "the same motion to the bit");
+        let verdict = |s: &SolveStats| (s.iterations, s.evaluations, s.converged, s.costs.map(f64::to_bits));
+        assert_eq!(verdict(&cut_stats), verdict(&whole_stats));
+        // Rejected trials happened and were cut short.
+        assert!(
+            cut_emitted < whole_emitted,
+            "{cut_emitted} frames emitted, {whole_emitted} whole"
+        );
+        assert!(
+            cut[0][0] > 0.9,
+            "the solve reached the valley's floor: {:?}",
+            &cut[0][..2]
+        );
     }
 }

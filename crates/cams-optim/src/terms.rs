@@ -73,6 +73,9 @@ impl Objective for Stage1<'_> {
         );
         let mut posed: Option<PosedFrame> = None;
         for (f, targets) in self.targets.iter().enumerate().skip(1) {
+            if sink.settled() {
+                return;
+            }
             if targets.is_empty() {
                 continue;
             }
@@ -225,6 +228,9 @@ impl Objective for Stage2<'_> {
         let mut jac = SparseJacobian::default();
         let mut fresh = None;
         for (f, targets) in self.targets.iter().enumerate().skip(1) {
+            if sink.settled() {
+                return;
+            }
             for axis in 0..3 {
                 let mut jac = [0.0; NUM_VARS];
                 jac[WRIST + axis] = w_anchor;
