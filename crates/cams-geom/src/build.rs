@@ -96,15 +96,6 @@ impl Obb {
         let d = self.hi - self.lo;
         d.x * d.y + d.y * d.z + d.z * d.x
     }
-
-    /// The axis-aligned box `bx` (world-frame coordinates) in the local frame at `origin`.
-    fn aligned(bx: DBox, origin: DVec3) -> Obb {
-        Obb {
-            lo: bx.lo - origin,
-            hi: bx.hi - origin,
-            ..Obb::EMPTY
-        }
-    }
 }
 
 /// Everything gathered while building, before it is frozen into a [`MeshBvh`].
@@ -113,6 +104,8 @@ struct Builder {
     origin: DVec3,
     nodes: Vec<Node4>,
     node_boxes: Vec<[DBox; 4]>,
+    /// Per node, its children's oriented boxes; empty for [`BuildQuality::Fast`], whose
+    /// queries bound nodes by their axis-aligned boxes alone.
     node_obbs: Vec<[Obb; 4]>,
     packs: Vec<Pack>,
     slots: Vec<Slot>,
@@ -145,12 +138,15 @@ pub(crate) fn build(mesh: &TriMesh, quality: BuildQuality) -> MeshBvh {
     // Leaves hold up to four triangles, padded to four slots: twice the triangles is
     // room for the usual fill without regrowing.
     let slots = 2 * tris.len();
+    // A 4-wide tree over such leaves has about a node per seven triangles, plus the
+    // shells' own: room for the usual count without regrowing (hundreds of bytes each).
+    let nodes = tris.len() / 4 + components.len() + 1;
     let mut b = Builder {
         quality,
         origin,
-        nodes: Vec::new(),
-        node_boxes: Vec::new(),
-        node_obbs: Vec::new(),
+        nodes: Vec::with_capacity(nodes),
+        node_boxes: Vec::with_capacity(nodes),
+        node_obbs: Vec::with_capacity(if quality == BuildQuality::Fast { 0 } else { nodes }),
         packs: Vec::with_capacity(slots / LANES),
         slots: Vec::with_capacity(slots),
         normals: Vec::with_capacity(slots),
@@ -646,11 +642,9 @@ impl Builder {
                     let (r, bx) = make_leaf(self, leaf);
                     self.nodes[node].child[slot] = r;
                     self.node_boxes[node][slot] = bx;
-                    self.node_obbs[node][slot] = if self.quality == BuildQuality::Fast {
-                        Obb::aligned(bx, origin)
-                    } else {
-                        bound(leaf)
-                    };
+                    if self.quality != BuildQuality::Fast {
+                        self.node_obbs[node][slot] = bound(leaf);
+                    }
                 }
                 let bx = self.node_boxes[node].iter().fold(DBox::EMPTY, |a, b| a.union(*b));
                 (node as u32, bx)
@@ -782,9 +776,6 @@ impl Builder {
                     let bx = self.node_boxes[c as usize].iter().fold(DBox::EMPTY, |a, b| a.union(*b));
                     self.node_boxes[node][slot] = bx;
                 }
-                if !oriented {
-                    self.node_obbs[node][slot] = Obb::aligned(self.node_boxes[node][slot], self.origin);
-                }
             }
         }
         let bx = self.node_boxes[first_node].iter().fold(DBox::EMPTY, |a, b| a.union(*b));
@@ -798,7 +789,9 @@ impl Builder {
             child: [refs::EMPTY; 4],
         });
         self.node_boxes.push([DBox::EMPTY; 4]);
-        self.node_obbs.push([Obb::EMPTY; 4]);
+        if self.quality != BuildQuality::Fast {
+            self.node_obbs.push([Obb::EMPTY; 4]);
+        }
     }
 
     /// The nodes with their f32 boxes, rounded outward in the local frame.
