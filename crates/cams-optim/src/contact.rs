@@ -5,6 +5,8 @@ use cams_core::hand::{Finger, Hand, HandParams, HandPart, NUM_KEYPOINTS};
 use cams_core::mesh::TriMesh;
 use cams_core::object::{ArticulatedObject, Npcs, ObjectState, Rigid, stage_of_frame};
 use cams_core::plan::{CamsPlan, ContactTarget, FingerEmbedding, FingerState, StagePlan};
+use std::sync::Arc;
+
 use cams_geom::{BuildQuality, MeshBvh, closest_point_on_triangle};
 use glam::DVec3;
 
@@ -195,8 +197,9 @@ fn edge_neighbours(mesh: &TriMesh) -> (Vec<usize>, Vec<u32>) {
 /// A contact target matched to the real surface: the connected patch whose normals lie
 /// within the cone of the predicted normal, nearest to the predicted point.
 pub struct ContactPatch {
-    /// The patch's triangles as a mesh, with its own BVH (part frame).
-    pub bvh: MeshBvh,
+    /// The patch's triangles as a mesh, with its own BVH (part frame); shared by the
+    /// patches of one [`PatchTrees`] with the same triangles.
+    pub bvh: Arc<MeshBvh>,
     /// The patch point nearest the predicted point, part frame.
     pub point: DVec3,
     /// The surface normal there, part frame.
@@ -205,10 +208,28 @@ pub struct ContactPatch {
     pub triangles: usize,
 }
 
+/// The patch trees built so far on one surface, by their triangles: targets of several
+/// fingers and transitions often flood the same patch (a lid's face), whose tree is then
+/// built once.
+#[derive(Default)]
+pub struct PatchTrees(Vec<(Vec<usize>, Arc<MeshBvh>)>);
+
 impl ContactPatch {
     /// Matches a predicted contact (part-frame point and unit normal) to the surface;
     /// `None` when no triangle faces within `max_angle` (radians) of the normal.
     pub fn match_target(surface: &PartSurface, point: DVec3, normal: DVec3, max_angle: f64) -> Option<ContactPatch> {
+        Self::match_target_in(surface, point, normal, max_angle, &mut PatchTrees::default())
+    }
+
+    /// [`match_target`](Self::match_target), reusing (and adding to) the trees of
+    /// `trees`, which must all be of `surface`.
+    pub fn match_target_in(
+        surface: &PartSurface,
+        point: DVec3,
+        normal: DVec3,
+        max_angle: f64,
+        trees: &mut PatchTrees,
+    ) -> Option<ContactPatch> {
         let cos = max_angle.cos();
         let normal = normal.normalize_or_zero();
         let candidates: Vec<usize> = (0..surface.face_normals.len())
@@ -246,7 +267,17 @@ impl ContactPatch {
             }
         }
         patch.sort_unstable();
-        let bvh = MeshBvh::with_quality(&surface.mesh.submesh(&patch), BuildQuality::Balanced);
+        let bvh = match trees.0.iter().find(|(triangles, _)| *triangles == patch) {
+            Some((_, bvh)) => Arc::clone(bvh),
+            None => {
+                let bvh = Arc::new(MeshBvh::with_quality(
+                    &surface.mesh.submesh(&patch),
+                    BuildQuality::Balanced,
+                ));
+                trees.0.push((patch.clone(), Arc::clone(&bvh)));
+                bvh
+            }
+        };
         let nearest = bvh.closest_point(point)?;
         Some(ContactPatch {
             point: nearest.point,

@@ -31,7 +31,9 @@ mod vars;
 pub use banded::{BandedCholesky, Block, BlockBanded, NotPositiveDefinite, SymBlock};
 /// The BVH qualities of [`PartSurface::with_quality`].
 pub use cams_geom::BuildQuality;
-pub use contact::{ContactPatch, ExtractSettings, HandRegions, PartSurface, extract_plan, extract_plan_with};
+pub use contact::{
+    ContactPatch, ExtractSettings, HandRegions, PartSurface, PatchTrees, extract_plan, extract_plan_with,
+};
 pub use objective::{NormalSink, Objective, PosedFrame, Sink, Term, difference_terms, unit_direction};
 pub use solver::{
     AdamSettings, LmSettings, LmWorkspace, SolveStats, adam, levenberg_marquardt, levenberg_marquardt_in,

@@ -11,7 +11,7 @@ use cams_core::so3;
 use cams_geom::QueryScratch;
 use glam::{DAffine3, DQuat, DVec3};
 
-use crate::contact::{ContactPatch, HandRegions, PartSurface};
+use crate::contact::{ContactPatch, HandRegions, PartSurface, PatchTrees};
 use crate::objective::Term;
 use crate::solver::{AdamSettings, LmSettings, LmWorkspace, SolveStats, adam, levenberg_marquardt_in};
 use crate::terms::{
@@ -238,6 +238,7 @@ pub struct MatchedContacts {
 impl MatchedContacts {
     /// Matches every contact target of `plan` to the parts' surfaces.
     pub fn new(plan: &CamsPlan, surfaces: &[PartSurface], max_angle: f64, reporter: &mut dyn Reporter) -> Self {
+        let mut trees: Vec<PatchTrees> = surfaces.iter().map(|_| PatchTrees::default()).collect();
         let patches = plan
             .contacts
             .iter()
@@ -246,15 +247,17 @@ impl MatchedContacts {
                 parts
                     .iter()
                     .zip(surfaces)
+                    .zip(&mut trees)
                     .enumerate()
-                    .map(|(p, (fingers, surface))| {
+                    .map(|(p, ((fingers, surface), trees))| {
                         std::array::from_fn(|fi| {
                             let c = fingers[fi]?;
-                            let patch = ContactPatch::match_target(
+                            let patch = ContactPatch::match_target_in(
                                 surface,
                                 c.point_in_part(&surface.npcs),
                                 c.normal_in_part(&surface.npcs),
                                 max_angle,
+                                trees,
                             );
                             if patch.is_none() {
                                 reporter.warn(&format!(
