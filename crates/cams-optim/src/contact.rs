@@ -34,12 +34,13 @@ impl HandRegions {
         &self.segments[finger.index()][2]
     }
 
-    /// A finger's distal vertices in farthest-point order on `hand`'s rest vertices,
-    /// starting at its tip (or the segment's first vertex where the tip lies outside it):
-    /// each next vertex is the one farthest from those before it (the first such on
-    /// ties), so any prefix spreads evenly over the segment.
-    pub fn distal_by_spread(&self, hand: &Hand, finger: Finger) -> Vec<u32> {
+    /// The first `count` (at most all) of a finger's distal vertices in farthest-point
+    /// order on `hand`'s rest vertices, starting at its tip (or the segment's first vertex
+    /// where the tip lies outside it): each next vertex is the one farthest from those
+    /// before it (the first such on ties), so any prefix spreads evenly over the segment.
+    pub fn distal_by_spread(&self, hand: &Hand, finger: Finger, count: usize) -> Vec<u32> {
         let ids = self.distal(finger);
+        let count = count.min(ids.len());
         let rest = hand.rest_vertices();
         let tip = hand.model().tip_vertices()[finger.index()];
         let Some(first) = ids.iter().position(|&i| i == tip).or((!ids.is_empty()).then_some(0)) else {
@@ -49,12 +50,12 @@ impl HandRegions {
         // over them often, and so it vectorizes).
         let axis = |a: usize| -> Vec<f64> { ids.iter().map(|&i| rest[i as usize][a]).collect() };
         let (xs, ys, zs) = (axis(0), axis(1), axis(2));
-        let mut order = Vec::with_capacity(ids.len());
+        let mut order = Vec::with_capacity(count);
         // Squared distance of every vertex to the nearest chosen one; chosen ones hold -1,
         // which every later minimum keeps.
         let mut gap = vec![f64::INFINITY; ids.len()];
         let mut next = first;
-        while order.len() < ids.len() {
+        while order.len() < count {
             let (cx, cy, cz) = (xs[next], ys[next], zs[next]);
             order.push(ids[next]);
             gap[next] = -1.0;
@@ -487,7 +488,15 @@ mod tests {
         let regions = HandRegions::new(&hand);
         let rest = hand.rest_vertices();
         for finger in Finger::ALL {
-            let order = regions.distal_by_spread(&hand, finger);
+            let order = regions.distal_by_spread(&hand, finger, usize::MAX);
+            // Fewer asked for: the same order's prefix.
+            for count in [0, 1, 34, order.len() - 1] {
+                assert_eq!(
+                    regions.distal_by_spread(&hand, finger, count),
+                    order[..count],
+                    "{finger:?}, {count}"
+                );
+            }
             let mut sorted = order.clone();
             sorted.sort_unstable();
             assert_eq!(

@@ -291,8 +291,8 @@ impl MatchedContacts {
 pub struct Scene<'a> {
     input: SynthInput<'a>,
     surfaces: Arc<[PartSurface]>,
-    /// Per finger, its distal vertices in farthest-point order (contact samples are a prefix).
-    distal_by_spread: [Vec<u32>; 5],
+    /// The hand's finger segments (contact samples are drawn from the distal ones).
+    regions: HandRegions,
     world_from_part: Vec<Vec<Rigid>>,
     /// The inverses, as matrices (the hot loops transform many points).
     part_from_world: Vec<Vec<DAffine3>>,
@@ -394,10 +394,7 @@ impl<'a> Scene<'a> {
             .collect();
         Ok(Self {
             surfaces,
-            distal_by_spread: {
-                let regions = HandRegions::new(input.hand);
-                std::array::from_fn(|fi| regions.distal_by_spread(input.hand, Finger::ALL[fi]))
-            },
+            regions: HandRegions::new(input.hand),
             world_from_part,
             part_from_world,
             world_bounds,
@@ -503,7 +500,22 @@ impl<'a> Scene<'a> {
         x: &[Vars],
         settings: &SynthSettings,
     ) -> Vec<Vec<PlaneTarget>> {
-        self.stage2_targets_in(&self.contact_schedule(matched), x, settings, &mut Vec::new())
+        let samples = self.contact_samples(settings);
+        self.stage2_targets_in(&self.contact_schedule(matched), &samples, x, settings, &mut Vec::new())
+    }
+
+    /// Each finger's contact vertices in index order (neighbours in it, for the batch's
+    /// seeds): the first `settings.contact_samples` of its distal segment's farthest-point
+    /// order, with the share of the segment each stands for.
+    fn contact_samples(&self, settings: &SynthSettings) -> ContactSamples {
+        std::array::from_fn(|fi| {
+            let finger = Finger::ALL[fi];
+            let all = self.regions.distal(finger).len();
+            let n = settings.contact_samples.map_or(all, |n| n.max(1)).min(all);
+            let mut ids = self.regions.distal_by_spread(self.input.hand, finger, n);
+            ids.sort_unstable();
+            (ids, all as f64 / n.max(1) as f64)
+        })
     }
 
     /// [`Self::stage2_targets`] with the plan's contacts already sampled; `posed_hands` gets,
@@ -511,20 +523,12 @@ impl<'a> Scene<'a> {
     fn stage2_targets_in(
         &self,
         schedule: &ContactSchedule<'_>,
+        contact_vertices: &ContactSamples,
         x: &[Vars],
         settings: &SynthSettings,
         posed_hands: &mut Vec<Option<PosedHand<'a>>>,
     ) -> Vec<Vec<PlaneTarget>> {
         let hand = self.input.hand;
-        // Each finger's contact vertices in index order (neighbours in it, for the batch's
-        // seeds), and the share of the segment each stands for.
-        let contact_vertices: [(Vec<u32>, f64); 5] = std::array::from_fn(|fi| {
-            let all = &self.distal_by_spread[fi];
-            let n = settings.contact_samples.map_or(all.len(), |n| n.max(1)).min(all.len());
-            let mut ids = all[..n].to_vec();
-            ids.sort_unstable();
-            (ids, all.len() as f64 / n.max(1) as f64)
-        });
         let sqrt_contact = settings.stage2.contact.sqrt();
         let sqrt_penetration = settings.stage2.penetration.sqrt();
         let mut group_boxes = Vec::new();
@@ -730,6 +734,9 @@ impl<'a> Scene<'a> {
             .collect()
     }
 }
+
+/// Per finger, its contact vertices and the share of its distal segment each stands for.
+type ContactSamples = [(Vec<u32>, f64); 5];
 
 /// Per frame, the (part, finger, patch) of every finger the plan puts in contact.
 type ContactSchedule<'m> = Vec<Vec<(usize, usize, &'m ContactPatch)>>;
@@ -966,6 +973,7 @@ fn contact_stage_in(
         Method::LevenbergMarquardt => &settings.smoothing,
         Method::ReferenceAdam => &REFERENCE_SMOOTHING,
     };
+    let samples = scene.contact_samples(settings);
     // Where the targets were last found: a round that rejected every step leaves the
     // motion as it was, and its targets with it.
     let mut targets_at: Option<Vec<Vars>> = None;
@@ -980,7 +988,7 @@ fn contact_stage_in(
         };
         if !targets_at.as_ref().is_some_and(|at| same_bits(at, &x)) {
             let targets_clock = Instant::now();
-            objective.targets = scene.stage2_targets_in(schedule, &x, settings, &mut objective.posed);
+            objective.targets = scene.stage2_targets_in(schedule, &samples, &x, settings, &mut objective.posed);
             report.target_seconds += targets_clock.elapsed().as_secs_f64();
             targets_at = Some(x.clone());
         }
