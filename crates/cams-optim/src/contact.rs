@@ -1,12 +1,12 @@
 //! Contact analysis: finger regions of the hand, contact patches on a part's surface
 //! (contact matching), and the extraction of a CAMS plan from a hand-object motion.
 
+use std::sync::Arc;
+
 use cams_core::hand::{Finger, Hand, HandParams, HandPart, NUM_KEYPOINTS};
 use cams_core::mesh::TriMesh;
 use cams_core::object::{ArticulatedObject, Npcs, ObjectState, Rigid, stage_of_frame};
 use cams_core::plan::{CamsPlan, ContactTarget, FingerEmbedding, FingerState, StagePlan};
-use std::sync::Arc;
-
 use cams_geom::{BuildQuality, MeshBvh, closest_point_on_triangle};
 use glam::DVec3;
 
