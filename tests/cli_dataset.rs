@@ -284,4 +284,47 @@ fn an_imported_recording_of_a_generated_demonstration_gives_the_same_training_da
     let bad = cams(d, &["dataset", "import", "recording", "--out", "imported", "--force"]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("stage_end_frames"));
+    // meta.toml mistakes name the key and the line; limits in degrees are caught.
+    for (meta, needle) in [
+        (
+            "stage_end_frames = [3, 9]\n",
+            "line 1 column 1: missing field `category`",
+        ),
+        (
+            "category = \"scissors\"\nstage_end_frames = [3, 9]\nfps = 30\n",
+            "line 3 column 1: unknown field `fps`",
+        ),
+        (
+            "category = \"scissors\"\nstage_end_frames = [3, 9]\n[[joint]]\nname = \"pivot\"\nparent = \"lower\"\n\
+             child = \"upper\"\nkind = \"revolute\"\nlimits = [0, 135]\n",
+            "pass a full turn",
+        ),
+    ] {
+        std::fs::write(rec.join("meta.toml"), meta).unwrap();
+        let out = cams(d, &["dataset", "import", "recording", "--out", "imported", "--force"]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains("meta.toml") && err.contains(needle),
+            "`{needle}` not in {err}"
+        );
+    }
+    // The output stays in --out; a file where the folder belongs is the user's mistake.
+    let out = cams(
+        d,
+        &[
+            "dataset",
+            "import",
+            "recording",
+            "--out",
+            "imported",
+            "--name",
+            "../escaped",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--name"));
+    assert!(!d.join("escaped.npz").exists());
+    let out = cams(d, &["dataset", "import", "recording/params.npz", "--out", "imported"]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
 }

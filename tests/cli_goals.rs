@@ -91,6 +91,8 @@ fn bad_goals_exit_2_with_the_file_line_and_key() {
         ("negative.toml", good.replace("duration_secs = 1.0", "duration_secs = -1.0"), "must be positive"),
         ("mesh.toml", good.replace("generate = { seed = 0 }", "[[object.part]]\nname = \"base\"\nmesh = \"missing.obj\"\n[[object.part]]\nname = \"lid\"\nmesh = \"missing.obj\""), "missing.obj"),
         ("category.toml", good.replace("category = \"laptop\"", "category = \"bucket\""), "has no part `lid`"),
+        // A typo in a duration is an error, not hours of synthesis or an exhausted memory.
+        ("long.toml", good.replace("duration_secs = 1.5", "duration_secs = 1e9"), "`stage[1].duration_secs`: the task would run past"),
     ];
     for (name, text, needle) in cases {
         assert_ne!(text, good, "{name}: the replacement must apply");
@@ -105,6 +107,14 @@ fn bad_goals_exit_2_with_the_file_line_and_key() {
     }
     let out = cams(d, &["check", "nothere.toml"]);
     assert_eq!(out.status.code(), Some(2));
+    // Not text, or not a file: still the user's input, at its place.
+    std::fs::write(d.join("latin1.toml"), b"# caf\xe9\ncategory = \"laptop\"\n").unwrap();
+    let out = cams(d, &["check", "latin1.toml"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("latin1.toml: line 1 column 6: is not UTF-8"), "{err}");
+    let out = cams(d, &["check", "."]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
 }
 
 #[test]

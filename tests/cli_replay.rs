@@ -71,3 +71,23 @@ fn replay_refuses_a_part_the_object_lacks() {
     assert!(err.contains("no part `screen`") && err.contains("base, lid"), "{err}");
     assert!(!dir.path().join("x.glb").exists());
 }
+
+#[test]
+fn replay_never_writes_over_its_inputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&cams(d, &["example", "laptop", "--meshes", "--out", "my", "-q"]));
+    let mesh = std::fs::read(d.join("my/lid.obj")).unwrap();
+    for (output, needle) in [
+        ("my/lid.obj", "would replace the mesh"),
+        ("my/goals.toml", "would replace the goals file"),
+        ("my/lid.glb.txt", "must end in .glb"),
+    ] {
+        let out = cams(d, &["replay", "my/goals.toml", "-o", output]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{output}: {err}");
+        assert!(err.contains(needle), "{output}: `{needle}` not in {err}");
+    }
+    assert_eq!(std::fs::read(d.join("my/lid.obj")).unwrap(), mesh);
+    assert!(!d.join("my/lid.glb.txt").exists());
+}

@@ -144,6 +144,26 @@ fn synth_refuses_models_that_do_not_fit_and_bad_arguments() {
     let err = fails_with_input_error(&cams(d, &["synth", &laptop(), "-o", "x.glb", "--samples", "0"]));
     assert!(err.contains("--samples"), "{err}");
     assert!(!d.join("x.glb").exists(), "nothing written on refusal");
+    // Same parts and stages, another category: refused by the weights' training record.
+    let bucket = root().join("assets/models/bucket.bpk");
+    let err = fails_with_input_error(&cams(
+        d,
+        &["synth", &laptop(), "-o", "x.glb", "--model", bucket.to_str().unwrap()],
+    ));
+    assert!(err.contains("trained on the bucket category"), "{err}");
+    // Outputs carry their format's extension, so that no flag can land on a mesh or a
+    // goals file.
+    let err = fails_with_input_error(&cams(d, &["synth", &laptop(), "-o", "x.json"]));
+    assert!(err.contains("-o x.json: the file name must end in .glb"), "{err}");
+    let err = fails_with_input_error(&cams(d, &["synth", &laptop(), "-o", "x.glb", "--params", "x.glb"]));
+    assert!(
+        err.contains("--params x.glb: the file name must end in .npz or .json"),
+        "{err}"
+    );
+    assert!(
+        !d.join("x.glb").exists() && !d.join("x.json").exists(),
+        "nothing written on refusal"
+    );
     // Never over the goals file.
     std::fs::copy(laptop(), d.join("goals.toml")).unwrap();
     let before = std::fs::read(d.join("goals.toml")).unwrap();

@@ -151,7 +151,7 @@ fn bad_input_is_refused_with_exit_code_2() {
             &["laptop.glb", "--screenshot", "x.png", "--frame", "76"][..],
             "--frame 76",
         ),
-        (&["laptop.glb", "--screenshot", "laptop.glb"][..], "would overwrite"),
+        (&["laptop.glb", "--screenshot", "laptop.glb"][..], "would replace"),
         (
             &["laptop.glb", "--screenshot", "x.png", "--size", "12"][..],
             "WIDTHxHEIGHT",

@@ -82,6 +82,9 @@ pub struct HeldoutArgs {
     /// without contact optimization) into this folder.
     #[arg(long)]
     pub save: Option<PathBuf>,
+    /// Replace motions an earlier `--save` wrote there.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// `cams synth`.

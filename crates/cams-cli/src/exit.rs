@@ -19,6 +19,9 @@ pub fn code_for(err: &anyhow::Error) -> ExitCode {
                 .is_some_and(cams_viewer::ViewerError::is_input_error)
             || cause.is::<cams_core::hand::HandModelError>()
             || cause.is::<InputError>()
+            || cause
+                .downcast_ref::<std::io::Error>()
+                .is_some_and(cams_io::is_users_io_error)
     });
     ExitCode::from(if input { BAD_INPUT } else { FAILURE })
 }

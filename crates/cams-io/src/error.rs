@@ -55,9 +55,37 @@ impl Error {
     pub fn is_input_error(&self) -> bool {
         match self {
             Error::Invalid { .. } | Error::Goals { .. } => true,
-            Error::Io { error, .. } => error.kind() == std::io::ErrorKind::NotFound,
+            Error::Io { error, .. } => is_users_io_error(error),
             Error::Encode { .. } => false,
         }
+    }
+
+    /// The text of a file that must be UTF-8 (goals, poses, metadata); other bytes are
+    /// an invalid-input error at their line and column.
+    pub(crate) fn read_text(path: &std::path::Path) -> Result<String, Self> {
+        let bytes = std::fs::read(path).map_err(|e| Self::io(path, e))?;
+        String::from_utf8(bytes).map_err(|e| {
+            let good = std::str::from_utf8(&e.as_bytes()[..e.utf8_error().valid_up_to()]).unwrap_or_default();
+            let (line, column) = line_col(good, good.len());
+            Self::invalid(
+                path,
+                format!("line {line} column {column}"),
+                "is not UTF-8 text (save the file as UTF-8)",
+            )
+        })
+    }
+
+    /// A TOML file that does not parse into its type, at the line and column the parser
+    /// names, with its message alone (its multi-line excerpt would hide the cause).
+    pub(crate) fn toml(path: &std::path::Path, text: &str, error: &toml::de::Error) -> Self {
+        let place = error.span().map_or_else(
+            || "file".to_string(),
+            |span| {
+                let (line, column) = line_col(text, span.start);
+                format!("line {line} column {column}")
+            },
+        );
+        Self::invalid(path, place, error.message())
     }
 
     pub(crate) fn io(path: &std::path::Path, error: std::io::Error) -> Self {
@@ -77,4 +105,27 @@ impl Error {
             message: message.lines().next().unwrap_or_default().trim_end().to_string(),
         }
     }
+}
+
+/// Whether an OS error is about the path a user gave rather than the machine: a path that
+/// names nothing, a folder where a file belongs (or the other way round), a file where a
+/// new folder was to be, or one the user may not read or write. A full disk or a failing
+/// device is the machine's.
+pub fn is_users_io_error(error: &std::io::Error) -> bool {
+    matches!(
+        error.kind(),
+        std::io::ErrorKind::NotFound
+            | std::io::ErrorKind::IsADirectory
+            | std::io::ErrorKind::NotADirectory
+            | std::io::ErrorKind::AlreadyExists
+            | std::io::ErrorKind::PermissionDenied
+    )
+}
+
+/// The 1-based line and column (in characters) of a byte offset into `text`.
+pub(crate) fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+    (line, column)
 }

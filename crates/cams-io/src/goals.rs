@@ -21,6 +21,9 @@ use crate::{Error, read_mesh};
 pub const DEFAULT_FPS: f64 = 30.0;
 /// Highest frame rate accepted.
 const MAX_FPS: f64 = 1000.0;
+/// Most frames a task may have (20 minutes at 30 fps): the synthesizer's memory grows by
+/// about 25 kB a frame, and a typo in a duration should get an error, not exhaust memory.
+const MAX_TASK_FRAMES: usize = 36_000;
 
 /// What kind of mistake a goals file has (for tests and tools; people read the message).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -215,15 +218,8 @@ struct Source<'a> {
 }
 
 impl Source<'_> {
-    fn line_col(&self, offset: usize) -> (usize, usize) {
-        let before = &self.text[..offset.min(self.text.len())];
-        let line = before.matches('\n').count() + 1;
-        let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
-        (line, column)
-    }
-
     fn error(&self, span: Range<usize>, key: &str, kind: GoalsErrorKind, message: impl Into<String>) -> Error {
-        let (line, column) = self.line_col(span.start);
+        let (line, column) = crate::error::line_col(self.text, span.start);
         Error::Goals {
             path: self.path.to_path_buf(),
             line,
@@ -237,7 +233,7 @@ impl Source<'_> {
 
 /// Reads and validates a goals file.
 pub fn read_goals(path: &Path, ctx: &GoalsContext<'_>) -> Result<SynthRequest, Error> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = Error::read_text(path)?;
     parse_goals(&text, path, ctx)
 }
 
@@ -443,6 +439,20 @@ impl Validator<'_> {
                 &format!("stage[{stage}].duration_secs"),
                 GoalsErrorKind::BadDuration,
                 format!("{} s is less than one frame at {fps} fps", durations[stage]),
+            ));
+        }
+        if let Ok(ends) = stage_end_frames(&durations, fps)
+            && let Some(stage) = ends.iter().position(|&end| end + 1 > MAX_TASK_FRAMES)
+        {
+            let span = stages_spec.get_ref()[stage].get_ref().duration_secs.span();
+            return Err(self.err(
+                span,
+                &format!("stage[{stage}].duration_secs"),
+                GoalsErrorKind::BadDuration,
+                format!(
+                    "the task would run past {MAX_TASK_FRAMES} frames by this stage's end at {fps} fps, \
+                     the most cams synthesizes; shorten the stages or lower `fps`"
+                ),
             ));
         }
         let goals = GoalSequence { initial, stages };

@@ -34,7 +34,7 @@ mod recorded;
 mod sequence;
 
 pub use atomic::write_atomic;
-pub use error::Error;
+pub use error::{Error, is_users_io_error};
 pub use example::{ExampleGoals, example_goals_toml};
 pub use glb::{GlbWriter, MeshData, Rgba};
 pub use goals::{

@@ -46,14 +46,22 @@ pub fn read_mesh(path: &Path) -> Result<TriMesh, Error> {
 }
 
 fn read_obj(path: &Path) -> Result<TriMesh, Error> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    // tobj drops faces of fewer than three vertices and names no face for an index out
+    // of range: both are found here first, at their line. (Binary files are left to tobj.)
+    if let Ok(text) = std::str::from_utf8(&bytes) {
+        check_obj_faces(path, text)?;
+    }
     let options = tobj::LoadOptions {
         single_index: true,
         triangulate: false,
         ignore_points: true,
         ignore_lines: true,
     };
-    let (models, _materials) =
-        tobj::load_obj(path, &options).map_err(|e| Error::invalid(path, "OBJ", format!("cannot be read: {e}")))?;
+    let (models, _materials) = tobj::load_obj_buf(&mut bytes.as_slice(), &options, |_| {
+        Err(tobj::LoadError::OpenFileFailed)
+    })
+    .map_err(|e| Error::invalid(path, "OBJ", format!("cannot be read: {e}")))?;
     let mut mesh = TriMesh::default();
     let mut face_base = 0usize;
     for model in &models {
@@ -76,6 +84,53 @@ fn read_obj(path: &Path) -> Result<TriMesh, Error> {
         face_base += m.indices.len() / 3;
     }
     Ok(mesh)
+}
+
+/// The OBJ's face lines against its vertex lines: every face has three or more
+/// vertices, and each vertex index (1-based, or negative: back from the latest vertex)
+/// names a vertex of the file. Faces are counted from 0, as elsewhere in errors.
+fn check_obj_faces(path: &Path, text: &str) -> Result<(), Error> {
+    let is = |line: &str, tag: &str| line.strip_prefix(tag).is_some_and(|r| r.starts_with([' ', '\t']));
+    let total = text.lines().filter(|l| is(l.trim_start(), "v")).count() as i64;
+    let (mut seen, mut face) = (0i64, 0usize);
+    for (number, line) in text.lines().enumerate() {
+        let line = line.trim_start();
+        if is(line, "v") {
+            seen += 1;
+        }
+        if !is(line, "f") {
+            continue;
+        }
+        let place = || format!("line {} (face {face})", number + 1);
+        let corners: Vec<&str> = line[1..].split('#').next().unwrap_or("").split_whitespace().collect();
+        if corners.len() < 3 {
+            return Err(Error::invalid(
+                path,
+                place(),
+                format!("has {} vertices; a face needs at least 3", corners.len()),
+            ));
+        }
+        for corner in corners {
+            // Malformed numbers are tobj's to report.
+            let Ok(index) = corner.split('/').next().unwrap_or("").parse::<i64>() else {
+                continue;
+            };
+            let valid = if index > 0 {
+                index <= total
+            } else {
+                index < 0 && -index <= seen
+            };
+            if !valid {
+                return Err(Error::invalid(
+                    path,
+                    place(),
+                    format!("vertex index {index} names no vertex (the file has {total})"),
+                ));
+            }
+        }
+        face += 1;
+    }
+    Ok(())
 }
 
 fn read_gltf(path: &Path) -> Result<TriMesh, Error> {
@@ -229,6 +284,39 @@ mod tests {
         let garbage = dir.path().join("junk.glb");
         std::fs::write(&garbage, b"glTF\x02\x00\x00\x00junk").unwrap();
         assert!(read_mesh(&garbage).unwrap_err().to_string().contains("junk.glb"));
+    }
+
+    #[test]
+    fn obj_faces_are_checked_at_their_line() {
+        let dir = tempfile::tempdir().unwrap();
+        let write = |name: &str, text: &str| {
+            let path = dir.path().join(name);
+            std::fs::write(&path, text).unwrap();
+            read_mesh(&path)
+        };
+        let v = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n";
+        let e = write("index.obj", &format!("{v}f 1 3 2\nf 1 2 9\n")).unwrap_err();
+        assert!(e.is_input_error(), "{e}");
+        let e = e.to_string();
+        assert!(
+            e.contains("index.obj: line 6 (face 1): vertex index 9 names no vertex (the file has 4)"),
+            "{e}"
+        );
+        // tobj would drop a face of two vertices without a word.
+        let e = write("short.obj", &format!("{v}f 1 3 2\n# a comment\nf 1 2 # 3\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 7 (face 1): has 2 vertices"), "{e}");
+        let e = write("zero.obj", &format!("{v}f 0 1 2\n")).unwrap_err().to_string();
+        assert!(e.contains("vertex index 0 names no vertex"), "{e}");
+        // Negative indices count back from the latest vertex, only over vertices seen.
+        let e = write("back.obj", &format!("v 0 0 0\nf -1 -2 -3\n{v}"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 2 (face 0): vertex index -2"), "{e}");
+        let tetra = "f -4 -2 -3\nf -4 -3 -1\nf -4 -1 -2\nf 2/1 3/2 4/3\n";
+        let mesh = write("relative.obj", &format!("{v}vt 0 0\nvt 1 0\nvt 0 1\n{tetra}")).unwrap();
+        assert_eq!(mesh.triangles.len(), 4);
     }
 
     #[test]

@@ -8,7 +8,7 @@ use crate::Error;
 /// axis-angle numbers in radians, joint 0 = global orientation; the wrist position in
 /// metres). Errors name the line and column.
 pub fn read_pose_file(path: &Path) -> Result<HandParams, Error> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let text = Error::read_text(path)?;
     let params: HandParams = serde_json::from_str(&text).map_err(|e| {
         let message = e.to_string();
         // serde_json appends " at line L column C"; move the place to the front.

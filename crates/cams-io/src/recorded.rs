@@ -81,8 +81,8 @@ struct JointMeta {
 /// [`Error::Invalid`] naming the file.
 pub fn read_recorded(dir: &Path) -> Result<Recorded, Error> {
     let meta_path = dir.join("meta.toml");
-    let text = std::fs::read_to_string(&meta_path).map_err(|e| Error::io(&meta_path, e))?;
-    let meta: Meta = toml::from_str(&text).map_err(|e| Error::invalid(&meta_path, "meta.toml", e.to_string()))?;
+    let text = Error::read_text(&meta_path)?;
+    let meta: Meta = toml::from_str(&text).map_err(|e| Error::toml(&meta_path, &text, &e))?;
     let category = Category::from_name(&meta.category).ok_or_else(|| {
         Error::invalid(
             &meta_path,

@@ -136,6 +136,13 @@ pub(crate) fn joint_kind_parts(kind: &JointKind) -> (&'static str, DVec3, DVec3)
 pub(crate) fn joint_kind_from(kind: &str, axis: DVec3, pivot: DVec3, limits: [f64; 2]) -> Result<JointKind, String> {
     Ok(match kind {
         "fixed" => JointKind::Fixed,
+        // Radians: a limit beyond a full turn is almost surely degrees.
+        "revolute" if limits.iter().any(|l| l.abs() > std::f64::consts::TAU) => {
+            return Err(format!(
+                "revolute limits {limits:?} are radians, and these pass a full turn (degrees? {:?} would be radians)",
+                limits.map(f64::to_radians)
+            ));
+        }
         "revolute" => JointKind::Revolute { axis, pivot, limits },
         "prismatic" => JointKind::Prismatic { axis, limits },
         other => return Err(format!("unknown joint kind `{other}`")),

@@ -3,6 +3,7 @@
 use std::io::Write;
 use std::process::ExitCode;
 
+use anyhow::Context;
 use cams_core::hand::HandKind;
 use cams_eval::EvalConfig;
 
@@ -20,7 +21,9 @@ pub fn run(global: &GlobalArgs, args: &EvalArgs) -> anyhow::Result<ExitCode> {
         };
         return Err(InputError(format!("{}: the sequence {needs}", args.sequence.display())).into());
     }
-    let hand = model.shaped(&sequence.hand.betas)?;
+    let hand = model
+        .shaped(&sequence.hand.betas)
+        .with_context(|| format!("{}: the hand's shape", args.sequence.display()))?;
     let report = cams_eval::evaluate(&sequence, &hand, &EvalConfig::default());
     let mut out = std::io::stdout().lock();
     if global.json {

@@ -1,6 +1,7 @@
 //! `cams hand`: write a posed hand as a glTF mesh.
 
 use std::io::Write;
+use std::path::Path;
 use std::process::ExitCode;
 
 use anyhow::Context;
@@ -10,11 +11,21 @@ use cams_io::{GlbWriter, HAND_COLOR, MeshData};
 
 use glam::DVec3;
 
-use super::shared::load_hand_model;
+use super::shared::{Output, check_outputs, load_hand_model};
 use crate::cli::{GlobalArgs, HandArgs};
 use crate::exit::InputError;
 
 pub fn run(global: &GlobalArgs, args: &HandArgs) -> anyhow::Result<ExitCode> {
+    let mut inputs: Vec<(&Path, &str)> = Vec::new();
+    inputs.extend(args.mano.as_deref().map(|m| (m, "the MANO model")));
+    inputs.extend(args.pose.as_deref().map(|p| (p, "the pose file")));
+    let mut outputs = vec![Output::glb(&args.output)];
+    outputs.extend(args.save_npz.as_deref().map(|path| Output {
+        flag: "--save-npz",
+        path,
+        extensions: &["npz"],
+    }));
+    check_outputs(&outputs, &inputs)?;
     let model = load_hand_model(args.mano.as_deref())?;
     let hand: Hand = model.shaped(&args.betas).context("--betas")?;
     let params = match (&args.pose, &args.preset) {

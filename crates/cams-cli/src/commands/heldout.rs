@@ -85,6 +85,28 @@ pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> 
         records[0].trajectory.stage_end_frames.len(),
     )?;
     if let Some(dir) = &args.save {
+        // Not among the dataset's own files (`cams dataset --glb` writes `<demo>.glb`
+        // too); over an earlier save's only with --force.
+        if same_folder(dir, &args.data) {
+            return Err(InputError(format!(
+                "--save {}: that is the --data folder; save into another one",
+                dir.display()
+            ))
+            .into());
+        }
+        if !args.force
+            && let Some(existing) = files
+                .iter()
+                .flat_map(|f| SUFFIXES.map(|suffix| saved_path(dir, f, suffix)))
+                .find(|p| p.exists())
+        {
+            return Err(InputError(format!(
+                "--save {}: {} exists; pass --force to replace it or choose another --save",
+                dir.display(),
+                existing.display()
+            ))
+            .into());
+        }
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let hand = Hand::open();
@@ -129,8 +151,7 @@ pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> 
             let score = |motion: &[cams_core::hand::HandParams], suffix: &str| -> anyhow::Result<Scores> {
                 let seq = sequence_of(&task, category, motion, Some(&synthesis.contacts), &plan)?;
                 if let Some(dir) = &args.save {
-                    let name = file.file_stem().unwrap_or_default().to_string_lossy();
-                    cams_io::write_sequence_glb(&dir.join(format!("{name}{suffix}.glb")), &seq, &hand)?;
+                    cams_io::write_sequence_glb(&saved_path(dir, file, suffix), &seq, &hand)?;
                 }
                 Ok(Scores::of(&evaluator.evaluate(&seq, &hand, &config)))
             };
@@ -139,8 +160,8 @@ pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> 
                 style: record.meta.style.clone(),
                 grasp: grasp_of(&plan, &record.object),
                 demonstration: Scores::of(&evaluator.evaluate(&demo, &hand, &config)),
-                without_contact_optimization: score(&synthesis.stage1_hand_params, "-stage1")?,
-                cams: score(&synthesis.hand_params, "")?,
+                without_contact_optimization: score(&synthesis.stage1_hand_params, SUFFIXES[1])?,
+                cams: score(&synthesis.hand_params, SUFFIXES[0])?,
                 plan_seconds,
                 synthesis_seconds,
             };
@@ -208,4 +229,18 @@ pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> 
         )?;
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Whether two paths are one existing folder.
+fn same_folder(a: &std::path::Path, b: &std::path::Path) -> bool {
+    matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
+}
+
+/// The name suffixes of `--save`'s files: the synthesis, and its stage 1 alone.
+const SUFFIXES: [&str; 2] = ["", "-stage1"];
+
+/// Where `--save` puts a demonstration's motion: `<demo><suffix>.glb` in `dir`.
+fn saved_path(dir: &std::path::Path, demo: &std::path::Path, suffix: &str) -> std::path::PathBuf {
+    let name = demo.file_stem().unwrap_or_default().to_string_lossy();
+    dir.join(format!("{name}{suffix}.glb"))
 }

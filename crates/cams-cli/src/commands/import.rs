@@ -32,6 +32,10 @@ pub fn run(global: &GlobalArgs, args: &ImportArgs) -> anyhow::Result<ExitCode> {
             .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
             .ok_or_else(|| InputError(format!("{}: cannot name the output; pass --name", args.input.display())))?,
     };
+    // A plain file name: the demonstration lands in --out, not beside or above it.
+    if name.is_empty() || name.starts_with('.') || std::path::Path::new(&name).file_name() != Some(name.as_ref()) {
+        return Err(InputError(format!("--name `{name}`: must be a file name, without folders")).into());
+    }
     let path = args.out.join(format!("{name}.npz"));
     if path.exists() && !args.force {
         return Err(InputError(format!("{} exists; pass --force to replace it", path.display())).into());

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use super::models::ModelFiles;
-use super::shared::{in_order, load_request, progress_bar, worker_pool};
+use super::shared::{Output, check_outputs, in_order, load_request, mesh_inputs, progress_bar, worker_pool};
 use crate::cli::{GlobalArgs, SynthArgs};
 use crate::exit::InputError;
 
@@ -40,7 +40,7 @@ pub(super) fn load_planner(
          `cams train --category {c} --data data/{c} --out models/{c}`, then pass `--model models/{c}.bpk`",
         c = category.name()
     );
-    let (planner, origin) = match model {
+    let (planner, origin, trained_on) = match model {
         Some(path) => {
             let files = ModelFiles::of(path);
             let config = cams_planner::PlannerConfig::load(&files.config).map_err(|e| {
@@ -50,12 +50,13 @@ pub(super) fn load_planner(
                 ))
             })?;
             let planner = Planner::load(config, &files.weights).map_err(|e| InputError(e.to_string()))?;
-            (planner, files.weights.display().to_string())
+            (planner, files.weights.display().to_string(), trained_on(&files))
         }
         None => (
             cams_planner::shipped::planner(category)
                 .with_context(|| format!("loading the shipped {} planner", category.name()))?,
             format!("the shipped {} planner", category.name()),
+            None,
         ),
     };
     let c = planner.config();
@@ -67,7 +68,25 @@ pub(super) fn load_planner(
         ))
         .into());
     }
+    // Weights of another category with the same parts and stages load (the networks are
+    // alike) but plan for the wrong object.
+    if let Some(trained_on) = trained_on
+        && trained_on != category.name()
+    {
+        return Err(InputError(format!(
+            "{origin} was trained on the {trained_on} category, but this task is a {}; {how_to_train}",
+            category.name()
+        ))
+        .into());
+    }
     Ok((planner, origin))
+}
+
+/// The category in a model's training record (`<stem>.train.json`), where there is one.
+fn trained_on(files: &ModelFiles) -> Option<String> {
+    let text = std::fs::read_to_string(&files.record).ok()?;
+    let record: serde_json::Value = serde_json::from_str(&text).ok()?;
+    record["category"].as_str().map(str::to_string)
 }
 
 /// A task to synthesize: the object, its motion and the hand at frame 0.
@@ -197,15 +216,23 @@ pub fn run(global: &GlobalArgs, args: &SynthArgs) -> anyhow::Result<ExitCode> {
             )
         })
         .collect();
-    // Never write over the input.
-    let goals = args.goals.canonicalize().ok();
-    for path in outputs.iter().flat_map(|(o, p)| std::iter::once(o).chain(p)) {
-        if goals.is_some() && path.canonicalize().ok() == goals {
-            return Err(InputError(format!("{}: an output would replace the goals file", path.display())).into());
-        }
-    }
-
     let (hand, request) = load_request(&args.goals, args.mano.as_deref())?;
+    let meshes = mesh_inputs(&args.goals, &request);
+    let model = args.model.as_deref().map(ModelFiles::of);
+    let mut inputs: Vec<(&Path, &str)> = vec![(&args.goals, "the goals file")];
+    inputs.extend(meshes.iter().map(|m| (m.as_path(), "the mesh")));
+    inputs.extend(args.mano.as_deref().map(|m| (m, "the MANO model")));
+    if let Some(files) = &model {
+        inputs.extend([
+            (files.weights.as_path(), "the model"),
+            (files.config.as_path(), "the model's configuration"),
+        ]);
+    }
+    let planned: Vec<Output<'_>> = outputs
+        .iter()
+        .flat_map(|(o, p)| std::iter::once(Output::glb(o)).chain(p.as_deref().map(Output::params)))
+        .collect();
+    check_outputs(&planned, &inputs)?;
     let category = request.category;
     let object = &request.object;
     let trajectory = &request.trajectory;

@@ -6,7 +6,7 @@ use std::process::ExitCode;
 
 use cams_viewer::{Headless, Overlay, Overlays, SceneInputs, ScreenshotOptions, WindowOptions};
 
-use super::shared::load_hand_model;
+use super::shared::{Output, check_outputs, load_hand_model};
 use crate::cli::{GlobalArgs, ViewArgs};
 use crate::exit::InputError;
 
@@ -40,7 +40,14 @@ pub fn run(global: &GlobalArgs, args: &ViewArgs) -> anyhow::Result<ExitCode> {
         }
         return Ok(ExitCode::SUCCESS);
     };
-    refuse_overwriting_an_input(output, &args.files)?;
+    let mut sources: Vec<(&Path, &str)> = args.files.iter().map(|f| (f.as_path(), "the sequence")).collect();
+    sources.extend(args.mano.as_deref().map(|m| (m, "the MANO model")));
+    let planned = [Output {
+        flag: "--screenshot",
+        path: output,
+        extensions: &["png"],
+    }];
+    check_outputs(&planned, &sources)?;
     let mut inputs = Vec::with_capacity(args.files.len());
     for path in &args.files {
         let sequence = cams_io::read_sequence_glb(path)?;
@@ -93,19 +100,4 @@ fn overlays(names: Option<&[String]>) -> Overlays {
         overlays.set(overlay, true);
     }
     overlays
-}
-
-/// A screenshot never replaces one of the sequences it shows.
-fn refuse_overwriting_an_input(output: &Path, inputs: &[std::path::PathBuf]) -> Result<(), InputError> {
-    let Ok(target) = output.canonicalize() else {
-        return Ok(()); // Not there yet, so it is not an input.
-    };
-    match inputs.iter().find(|i| i.canonicalize().is_ok_and(|i| i == target)) {
-        Some(input) => Err(InputError(format!(
-            "--screenshot {} would overwrite the input {}",
-            output.display(),
-            input.display()
-        ))),
-        None => Ok(()),
-    }
 }
