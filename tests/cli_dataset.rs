@@ -79,6 +79,32 @@ fn datasets_are_the_same_bytes_whatever_the_jobs_and_shards_and_resume() {
     );
     assert_eq!(demos(&d.join("one")), one);
 
+    // A smaller --count over a larger run's folder: its extra demonstrations would be
+    // trained on beside the manifest's, so they are refused, and removed with --force.
+    let smaller = [
+        "dataset",
+        "--category",
+        "laptop",
+        "--count",
+        "2",
+        "--seed",
+        "5",
+        "--out",
+        "one",
+        "-q",
+    ];
+    let out = cams(d, &smaller);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("demo_000002.npz") && err.contains("beyond --count 2"),
+        "{err}"
+    );
+    ok(&cams(d, &[&smaller[..], &["--force"]].concat()));
+    assert_eq!(demos(&d.join("one")).len(), 2);
+    generate(d, "one", &[]);
+    assert_eq!(demos(&d.join("one")), one);
+
     // What a demonstration holds: the manifest's seeds and scores, a plan whose contacts
     // lie on the lid, 1024 points per part inside the NPCS box.
     let record = read_demo(&path).unwrap();

@@ -93,6 +93,8 @@ fn bad_goals_exit_2_with_the_file_line_and_key() {
         ("category.toml", good.replace("category = \"laptop\"", "category = \"bucket\""), "has no part `lid`"),
         // A typo in a duration is an error, not hours of synthesis or an exhausted memory.
         ("long.toml", good.replace("duration_secs = 1.5", "duration_secs = 1e9"), "`stage[1].duration_secs`: the task would run past"),
+        ("wrist4.toml", good.replace("wrist = [0.0, 0.1104, 0.3094]", "wrist = [0.0, 0.1104, 0.3094, 4]"), "expected 3 numbers"),
+        ("far.toml", good.replace("wrist = [0.0, 0.1104, 0.3094]", "wrist = [0.0, 0.1104, 3e5]"), "`hand.wrist`: [0.0, 0.1104, 300000.0] is more than 100 m"),
     ];
     for (name, text, needle) in cases {
         assert_ne!(text, good, "{name}: the replacement must apply");

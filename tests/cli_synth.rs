@@ -141,8 +141,15 @@ fn synth_refuses_models_that_do_not_fit_and_bad_arguments() {
     );
     let err = fails_with_input_error(&cams(d, &["synth", &laptop(), "-o", "x.glb", "--model", "nowhere.bpk"]));
     assert!(err.contains("nowhere.json"), "{err}");
-    let err = fails_with_input_error(&cams(d, &["synth", &laptop(), "-o", "x.glb", "--samples", "0"]));
-    assert!(err.contains("--samples"), "{err}");
+    for (flag, value) in [
+        ("--samples", "0"),
+        ("--samples", "1001"),
+        ("--samples", "18446744073709551615"),
+        ("--jobs", "5000"),
+    ] {
+        let err = fails_with_input_error(&cams(d, &["synth", &laptop(), "-o", "x.glb", flag, value]));
+        assert!(err.contains(flag), "{err}");
+    }
     assert!(!d.join("x.glb").exists(), "nothing written on refusal");
     // Same parts and stages, another category: refused by the weights' training record.
     let bucket = root().join("assets/models/bucket.bpk");

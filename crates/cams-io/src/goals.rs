@@ -58,6 +58,8 @@ pub enum GoalsErrorKind {
     BadJoint,
     /// The built-in generator refused the instance (e.g. its size).
     Generate,
+    /// A number no hand could have: a joint turned more than twice, a wrist far away.
+    OutOfRange,
 }
 
 /// Makes the built-in object instances; the CLI passes `cams-shapes`' generator, so that
@@ -148,13 +150,13 @@ pub struct JointSpec {
     /// `revolute`, `prismatic` or `fixed`.
     pub kind: Spanned<String>,
     /// Axis in the parent's frame.
-    pub axis: Option<Spanned<[f64; 3]>>,
+    pub axis: Option<Spanned<Numbers<3>>>,
     /// A point on a revolute axis, parent frame, metres.
-    pub pivot: Option<Spanned<[f64; 3]>>,
+    pub pivot: Option<Spanned<Numbers<3>>>,
     /// Revolute limits, degrees.
-    pub limits_deg: Option<Spanned<[f64; 2]>>,
+    pub limits_deg: Option<Spanned<Numbers<2>>>,
     /// Prismatic limits, metres.
-    pub limits_m: Option<Spanned<[f64; 2]>>,
+    pub limits_m: Option<Spanned<Numbers<2>>>,
 }
 
 /// A part's goal: a full pose, or a joint value.
@@ -162,7 +164,7 @@ pub struct JointSpec {
 #[serde(deny_unknown_fields)]
 pub struct PartGoalSpec {
     /// World position, metres.
-    pub position: Option<Spanned<[f64; 3]>>,
+    pub position: Option<Spanned<Numbers<3>>>,
     /// World rotation.
     pub rotation: Option<Spanned<RotationSpec>>,
     /// Revolute joint value, degrees.
@@ -194,9 +196,23 @@ pub struct HandSpec {
     /// MANO's 48 axis-angle numbers (radians).
     pub pose: Option<Spanned<Vec<f64>>>,
     /// Wrist position, world, metres.
-    pub wrist: Option<Spanned<[f64; 3]>>,
+    pub wrist: Option<Spanned<Numbers<3>>>,
     /// Global orientation with a preset.
     pub rotation: Option<Spanned<RotationSpec>>,
+}
+
+/// Exactly `N` numbers, as a TOML array: serde's fixed arrays take the first `N` of a
+/// longer list and drop the rest without a word.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Numbers<const N: usize>(pub [f64; N]);
+
+impl<'de, const N: usize> Deserialize<'de> for Numbers<N> {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let values = Vec::<f64>::deserialize(deserializer)?;
+        <[f64; N]>::try_from(values.as_slice())
+            .map(Numbers)
+            .map_err(|_| serde::de::Error::invalid_length(values.len(), &format!("{N} numbers").as_str()))
+    }
 }
 
 /// `[[stage]]`.
@@ -342,8 +358,8 @@ impl Validator<'_> {
         }
     }
 
-    fn finite_array<const N: usize>(&self, v: &Spanned<[f64; N]>, key: &str) -> Res<[f64; N]> {
-        let a = *v.get_ref();
+    fn finite_array<const N: usize>(&self, v: &Spanned<Numbers<N>>, key: &str) -> Res<[f64; N]> {
+        let a = v.get_ref().0;
         if a.iter().all(|x| x.is_finite()) {
             Ok(a)
         } else {
@@ -649,7 +665,7 @@ impl Validator<'_> {
             }
             Ok(v.normalize())
         };
-        let limits = |field: &Option<Spanned<[f64; 2]>>, name: &str, scale: f64| -> Res<[f64; 2]> {
+        let limits = |field: &Option<Spanned<Numbers<2>>>, name: &str, scale: f64| -> Res<[f64; 2]> {
             let l = field.as_ref().ok_or_else(|| {
                 self.err(
                     spec.span(),
@@ -905,6 +921,11 @@ impl Validator<'_> {
             .as_ref()
             .map(|w| self.finite_array(w, "hand.wrist").map(DVec3::from_array))
             .transpose()?;
+        if let (Some(w), Some(spanned)) = (wrist, &h.wrist)
+            && let Some((_, message)) = crate::pose::out_of_range(&[], w.to_array())
+        {
+            return Err(self.err(spanned.span(), "hand.wrist", GoalsErrorKind::OutOfRange, message));
+        }
         match (&h.pose, &h.preset) {
             (Some(pose), None) => {
                 if h.rotation.is_some() {
@@ -945,6 +966,9 @@ impl Validator<'_> {
                 })?;
                 let mut params = HandParams::flat(wrist);
                 params.pose.copy_from_slice(values);
+                if let Some((_, message)) = crate::pose::out_of_range(&params.pose, wrist.to_array()) {
+                    return Err(self.err(pose.span(), "hand.pose", GoalsErrorKind::OutOfRange, message));
+                }
                 Ok(params)
             }
             (None, Some(name)) => {

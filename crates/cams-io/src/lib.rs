@@ -38,11 +38,11 @@ pub use error::{Error, is_users_io_error};
 pub use example::{ExampleGoals, example_goals_toml};
 pub use glb::{GlbWriter, MeshData, Rgba};
 pub use goals::{
-    DEFAULT_FPS, GenerateSpec, GoalsContext, GoalsErrorKind, GoalsFile, HandSpec, JointSpec, ObjectGenerator,
+    DEFAULT_FPS, GenerateSpec, GoalsContext, GoalsErrorKind, GoalsFile, HandSpec, JointSpec, Numbers, ObjectGenerator,
     ObjectSpec, PartGoalSpec, PartSpec, RotationSpec, StageSpec, parse_goals, read_goals,
 };
 pub use mano_npz::{read_mano_npz, write_mano_npz};
-pub use mesh_file::{read_mesh, write_obj};
+pub use mesh_file::{mesh_files, read_mesh, write_obj};
 pub use pose::read_pose_file;
 pub use recorded::{Recorded, read_recorded};
 pub use sequence::{HAND_COLOR, parse_sequence_glb, read_sequence_glb, sequence_glb, write_params, write_sequence_glb};

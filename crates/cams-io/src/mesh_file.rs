@@ -1,7 +1,7 @@
 //! Triangle meshes from OBJ (tobj) and glTF / GLB (gltf) files, and OBJ output.
 
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use cams_core::mesh::TriMesh;
 use glam::{DMat4, DVec3};
@@ -43,6 +43,24 @@ pub fn read_mesh(path: &Path) -> Result<TriMesh, Error> {
         return Err(Error::invalid(path, "mesh", defect.to_string()));
     }
     Ok(mesh)
+}
+
+/// The files [`read_mesh`] reads for `path`: the file itself and, for a `.gltf`, the
+/// buffer files its URIs name (so that a command can check that no output replaces any).
+pub fn mesh_files(path: &Path) -> Vec<PathBuf> {
+    let mut files = vec![path.to_path_buf()];
+    let is_gltf = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("gltf"));
+    if is_gltf
+        && let Ok(bytes) = std::fs::read(path)
+        && let Ok(gltf) = gltf::Gltf::from_slice(&bytes)
+    {
+        let dir = path.parent().unwrap_or(Path::new("."));
+        files.extend(gltf.buffers().filter_map(|buffer| match buffer.source() {
+            gltf::buffer::Source::Uri(uri) if !uri.starts_with("data:") => Some(dir.join(uri)),
+            _ => None,
+        }));
+    }
+    files
 }
 
 fn read_obj(path: &Path) -> Result<TriMesh, Error> {

@@ -18,7 +18,41 @@ pub fn read_pose_file(path: &Path) -> Result<HandParams, Error> {
     if !params.is_finite() {
         return Err(Error::invalid(path, "pose", "numbers must be finite"));
     }
-    Ok(params)
+    out_of_range(&params.pose, params.wrist.to_array())
+        .map_or(Ok(params), |(key, message)| Err(Error::invalid(path, key, message)))
+}
+
+/// Largest rotation per joint a pose may hold, radians: two turns (any rotation needs at
+/// most a half; beyond, the numbers are likely degrees, or garbage that posing would
+/// turn into NaN).
+const MAX_JOINT_ANGLE: f64 = 4.0 * std::f64::consts::PI;
+/// Farthest a wrist may be from the world origin, metres (the object sits at it).
+const MAX_WRIST_M: f64 = 100.0;
+
+/// The first of a hand's numbers that no hand could have (`pose`: per joint three
+/// axis-angle numbers, radians; `wrist`: metres), as (key, message).
+pub(crate) fn out_of_range(pose: &[f64], wrist: [f64; 3]) -> Option<(&'static str, String)> {
+    if let Some((joint, angle)) = pose
+        .chunks_exact(3)
+        .map(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt())
+        .enumerate()
+        .find(|(_, angle)| angle.is_nan() || *angle > MAX_JOINT_ANGLE)
+    {
+        return Some((
+            "pose",
+            format!(
+                "joint {joint} turns {angle:.3e} rad, more than two turns ({MAX_JOINT_ANGLE:.2}): \
+                 axis-angle numbers are radians"
+            ),
+        ));
+    }
+    if wrist.iter().any(|c| c.is_nan() || c.abs() > MAX_WRIST_M) {
+        return Some((
+            "wrist",
+            format!("{wrist:?} is more than {MAX_WRIST_M} m from the object (metres)"),
+        ));
+    }
+    None
 }
 
 #[cfg(test)]
@@ -42,6 +76,19 @@ mod tests {
         let p = read_pose_file(&path).unwrap();
         assert_eq!(p.pose[47], 47.0 * 0.01, "numbers read back exactly");
         assert_eq!(p.wrist.z, 0.3);
+    }
+
+    #[test]
+    fn hands_no_hand_could_have_are_refused() {
+        let mut pose = vec!["0".to_string(); 48];
+        pose[4] = "90".into();
+        let (_d, path) = write(&format!("{{\"pose\": [{}], \"wrist\": [0, 0, 0]}}", pose.join(",")));
+        let err = read_pose_file(&path).unwrap_err().to_string();
+        assert!(err.contains("pose.json: pose: joint 1 turns 9.000e1 rad"), "{err}");
+        let zeros = vec!["0"; 48].join(",");
+        let (_d, path) = write(&format!("{{\"pose\": [{zeros}], \"wrist\": [0, 1e300, 0]}}"));
+        let err = read_pose_file(&path).unwrap_err().to_string();
+        assert!(err.contains("pose.json: wrist:"), "{err}");
     }
 
     #[test]

@@ -20,7 +20,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::import;
-use super::shared::{in_order, progress_bar, worker_pool};
+use super::shared::{check_points, in_order, progress_bar, worker_pool};
 use crate::cli::{DatasetArgs, DatasetCommand, GenerateArgs, GlobalArgs};
 use crate::exit::InputError;
 
@@ -381,16 +381,14 @@ fn generate(global: &GlobalArgs, args: &GenerateArgs) -> anyhow::Result<ExitCode
     if args.tries == 0 {
         return Err(InputError("--tries must be at least 1".into()).into());
     }
-    if args.points == 0 {
-        return Err(InputError("--points must be at least 1".into()).into());
-    }
+    check_points(args.points)?;
     if args.seed >= MAX_SEED {
         return Err(InputError(format!("--seed {} must be below 2^31 ({MAX_SEED})", args.seed)).into());
     }
     if (count as u64).saturating_mul(args.tries as u64) > u64::from(u32::MAX) {
         return Err(InputError("--count x --tries must stay below 2^32 attempts".into()).into());
     }
-    let (pool, jobs) = worker_pool(args.jobs)?;
+    let (pool, jobs) = worker_pool(args.jobs, count)?;
     let shard = args.shard.as_deref().map(parse_shard).transpose()?;
     let manifest_name = match shard {
         Some((k, n)) => format!("manifest-shard-{k}-of-{n}.json"),
@@ -399,6 +397,7 @@ fn generate(global: &GlobalArgs, args: &GenerateArgs) -> anyhow::Result<ExitCode
     let eval = args.split == "eval";
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     check_other_manifests(out, category, args, eval)?;
+    check_demos_beyond(out, count, args.force)?;
 
     let hand = Hand::open();
     let plan = Plan {
@@ -497,6 +496,41 @@ fn generate(global: &GlobalArgs, args: &GenerateArgs) -> anyhow::Result<ExitCode
     cams_io::write_atomic(&manifest_path, text.as_bytes())?;
     report(global, &manifest, &manifest_path)?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// Refuses a folder holding demonstrations numbered from `count` on (an earlier, larger
+/// run, perhaps interrupted), which training would read beside the manifest's; with
+/// `--force` they are removed.
+fn check_demos_beyond(out: &Path, count: usize, force: bool) -> anyhow::Result<()> {
+    let mut beyond: Vec<PathBuf> = Vec::new();
+    for entry in std::fs::read_dir(out).with_context(|| format!("reading {}", out.display()))? {
+        let path = entry?.path();
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        let index = name
+            .strip_prefix("demo_")
+            .and_then(|rest| rest.strip_suffix(".npz").or_else(|| rest.strip_suffix(".glb")))
+            .and_then(|digits| digits.parse::<usize>().ok());
+        if index.is_some_and(|i| i >= count) {
+            beyond.push(path);
+        }
+    }
+    beyond.sort();
+    let Some(first) = beyond.first() else {
+        return Ok(());
+    };
+    if !force {
+        return Err(InputError(format!(
+            "--out: {} and {} more are beyond --count {count} (from an earlier, larger run); \
+             pass --force to remove them, or a --count that covers them",
+            first.display(),
+            beyond.len() - 1
+        ))
+        .into());
+    }
+    for path in &beyond {
+        std::fs::remove_file(path).with_context(|| format!("removing {}", path.display()))?;
+    }
+    Ok(())
 }
 
 /// Refuses a folder holding another dataset's manifest unless `--force`.

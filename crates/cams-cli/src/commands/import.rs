@@ -13,6 +13,7 @@ use cams_optim::{BuildQuality, PartSurface};
 use cams_shapes::demo::{Acceptance, Demonstration, Task, score};
 
 use super::dataset::{build_record, rejection_kinds};
+use super::shared::check_points;
 use crate::cli::{GlobalArgs, ImportArgs};
 use crate::exit::InputError;
 
@@ -20,9 +21,7 @@ use crate::exit::InputError;
 const RECORDED_STYLE: &str = "recorded";
 
 pub fn run(global: &GlobalArgs, args: &ImportArgs) -> anyhow::Result<ExitCode> {
-    if args.points == 0 {
-        return Err(InputError("--points must be at least 1".into()).into());
-    }
+    check_points(args.points)?;
     let name = match &args.name {
         Some(n) => n.clone(),
         None => args

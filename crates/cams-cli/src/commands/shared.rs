@@ -1,5 +1,6 @@
 //! Pieces several commands use: loading the hand model, the built-in generator.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
@@ -59,18 +60,38 @@ pub fn progress_bar(global: &crate::cli::GlobalArgs, len: usize, template: &str)
     bar
 }
 
-/// The worker threads of `--jobs` (default: every core), with their count.
-pub fn worker_pool(jobs: Option<usize>) -> anyhow::Result<(rayon::ThreadPool, usize)> {
+/// Most worker threads `--jobs` may ask for.
+const MAX_JOBS: usize = 1024;
+
+/// The worker threads of `--jobs` (default: every core) for `items` pieces of work, with
+/// their count: never more threads than pieces, which would only cost their start.
+pub fn worker_pool(jobs: Option<usize>, items: usize) -> anyhow::Result<(rayon::ThreadPool, usize)> {
     let jobs = match jobs {
         Some(0) => return Err(InputError("--jobs must be at least 1".into()).into()),
+        Some(j) if j > MAX_JOBS => return Err(InputError(format!("--jobs {j}: at most {MAX_JOBS}")).into()),
         Some(j) => j,
         None => std::thread::available_parallelism().map_or(1, usize::from),
     };
+    let jobs = jobs.min(items.max(1));
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
         .context("starting the worker threads")?;
     Ok((pool, jobs))
+}
+
+/// Most shape points per part (`--points`): the shipped planners use 256.
+pub const MAX_SHAPE_POINTS: usize = 16_384;
+
+/// `--points` within 1 to [`MAX_SHAPE_POINTS`].
+pub fn check_points(points: usize) -> Result<(), InputError> {
+    if (1..=MAX_SHAPE_POINTS).contains(&points) {
+        Ok(())
+    } else {
+        Err(InputError(format!(
+            "--points {points}: must be 1 to {MAX_SHAPE_POINTS}"
+        )))
+    }
 }
 
 /// The results of a parallel map in order, or the error of the first item that failed.
@@ -111,11 +132,15 @@ impl<'a> Output<'a> {
 /// Refuses, before anything is written, outputs that would lose a file: one that is a
 /// file the command reads (`inputs`: each path with what it is, "the goals file"), one
 /// without its format's extension (so that a slip of a flag cannot put a .glb over a mesh
-/// or a goals file), and two outputs that are one file (the second would replace the
-/// first). Existing files of the output's own format are replaced, as `-o` does.
+/// or a goals file), a folder, and two outputs that are one file (the second would
+/// replace the first). Existing files of the output's own format are replaced, as `-o`
+/// does.
 pub fn check_outputs(outputs: &[Output<'_>], inputs: &[(&Path, &str)]) -> Result<(), InputError> {
-    for (k, out) in outputs.iter().enumerate() {
-        if let Some((path, what)) = inputs.iter().find(|(input, _)| same_file(out.path, input)) {
+    let read: HashMap<FileId, (&Path, &str)> = inputs.iter().map(|&(p, what)| (FileId::of(p), (p, what))).collect();
+    let mut written: HashMap<FileId, &Output<'_>> = HashMap::with_capacity(outputs.len());
+    for out in outputs {
+        let id = FileId::of(out.path);
+        if let Some((path, what)) = read.get(&id) {
             return Err(InputError(format!(
                 "{} {}: would replace {what} {}",
                 out.flag,
@@ -138,7 +163,10 @@ pub fn check_outputs(outputs: &[Output<'_>], inputs: &[(&Path, &str)]) -> Result
                 wanted.join(" or ")
             )));
         }
-        if let Some(earlier) = outputs[..k].iter().find(|o| same_file(o.path, out.path)) {
+        if out.path.is_dir() {
+            return Err(InputError(format!("{} {}: is a folder", out.flag, out.path.display())));
+        }
+        if let Some(earlier) = written.insert(id, out) {
             return Err(InputError(format!(
                 "{} {} and {} {} are the same file",
                 earlier.flag,
@@ -151,44 +179,44 @@ pub fn check_outputs(outputs: &[Output<'_>], inputs: &[(&Path, &str)]) -> Result
     Ok(())
 }
 
-/// Whether two paths name one file: the same path once symbolic links and `..` are
-/// resolved (for a file not there yet, its folder's), or, for two existing files, one
-/// file under two hard links.
-fn same_file(a: &Path, b: &Path) -> bool {
+/// What makes two paths one file: for an existing file its device and inode (one file
+/// under two hard links), else the path with links and `..` resolved (for a file not
+/// there yet, its folder's joined with its name).
+#[derive(Clone, Debug, PartialEq, Eq, Hash)]
+enum FileId {
     #[cfg(unix)]
-    {
-        use std::os::unix::fs::MetadataExt;
-        if let (Ok(x), Ok(y)) = (std::fs::metadata(a), std::fs::metadata(b)) {
-            return x.dev() == y.dev() && x.ino() == y.ino();
+    Inode(u64, u64),
+    Path(PathBuf),
+}
+
+impl FileId {
+    fn of(path: &Path) -> Self {
+        #[cfg(unix)]
+        if let Ok(meta) = std::fs::metadata(path) {
+            use std::os::unix::fs::MetadataExt;
+            return FileId::Inode(meta.dev(), meta.ino());
+        }
+        if let Ok(p) = path.canonicalize() {
+            return FileId::Path(p);
+        }
+        let parent = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+        match (parent.canonicalize(), path.file_name()) {
+            (Ok(folder), Some(name)) => FileId::Path(folder.join(name)),
+            _ => FileId::Path(path.to_path_buf()),
         }
     }
-    match (resolved(a), resolved(b)) {
-        (Some(x), Some(y)) => x == y,
-        _ => a == b,
-    }
 }
 
-/// The path with links and `..` resolved: the file's own where it exists, else its
-/// folder's joined with its name.
-fn resolved(path: &Path) -> Option<PathBuf> {
-    if let Ok(p) = path.canonicalize() {
-        return Some(p);
-    }
-    let name = path.file_name()?;
-    let parent = match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p,
-        _ => Path::new("."),
-    };
-    Some(parent.canonicalize().ok()?.join(name))
-}
-
-/// The mesh files a request was read from (absolute, or relative to the working folder),
-/// for [`check_outputs`].
+/// The mesh files a request was read from, glTF buffers included (absolute, or relative
+/// to the working folder), for [`check_outputs`].
 pub fn mesh_inputs(goals: &Path, request: &SynthRequest) -> Vec<PathBuf> {
     match &request.object_source {
         ObjectSource::Meshes(files) => {
             let base = goals.parent().unwrap_or(Path::new(""));
-            files.iter().map(|f| base.join(f)).collect()
+            files.iter().flat_map(|f| cams_io::mesh_files(&base.join(f))).collect()
         }
         ObjectSource::Generated { .. } => Vec::new(),
     }
@@ -231,6 +259,9 @@ mod tests {
             .unwrap_err()
             .0;
         assert!(e.contains("are the same file"), "{e}");
+        std::fs::create_dir(d.join("q.glb")).unwrap();
+        let e = check_outputs(&[Output::glb(&d.join("q.glb"))], &inputs).unwrap_err().0;
+        assert!(e.contains("is a folder"), "{e}");
         assert_eq!(std::fs::read_to_string(&goals).unwrap(), "# mine");
     }
 }

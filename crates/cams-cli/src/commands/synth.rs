@@ -22,6 +22,9 @@ use super::shared::{Output, check_outputs, in_order, load_request, mesh_inputs, 
 use crate::cli::{GlobalArgs, SynthArgs};
 use crate::exit::InputError;
 
+/// Most samples one `cams synth` writes (each a .glb of a few megabytes).
+const MAX_SAMPLES: usize = 1000;
+
 /// The latent seed of sample `k` of `--seed`: distinct per sample, fixed by the two.
 pub(super) fn latent_seed(seed: u64, k: usize) -> u64 {
     seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ (k as u64).wrapping_mul(0xD1B5_4A32_D192_ED03)
@@ -204,10 +207,10 @@ struct Sample {
 
 pub fn run(global: &GlobalArgs, args: &SynthArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
-    if args.samples == 0 {
-        return Err(InputError("--samples must be at least 1".into()).into());
+    if !(1..=MAX_SAMPLES).contains(&args.samples) {
+        return Err(InputError(format!("--samples {}: must be 1 to {MAX_SAMPLES}", args.samples)).into());
     }
-    let (pool, _) = worker_pool(args.jobs)?;
+    let (pool, _) = worker_pool(args.jobs, args.samples)?;
     let outputs: Vec<(PathBuf, Option<PathBuf>)> = (0..args.samples)
         .map(|k| {
             (

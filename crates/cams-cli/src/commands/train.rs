@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use super::models::ModelFiles;
-use super::shared::{in_order, progress_bar};
+use super::shared::{check_points, in_order, progress_bar};
 use crate::cli::{GlobalArgs, TrainArgs};
 use crate::exit::InputError;
 
@@ -122,10 +122,10 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
     let category = Category::from_name(&args.category)
         .ok_or_else(|| InputError(format!("--category: unknown category `{}`", args.category)))?;
+    check_points(args.points)?;
     for (name, value) in [
         ("--epochs", args.epochs),
         ("--batch-size", args.batch_size),
-        ("--points", args.points),
         ("--draws", args.draws),
     ] {
         if value == 0 {
