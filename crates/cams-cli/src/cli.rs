@@ -295,8 +295,9 @@ pub struct GenerateArgs {
     /// Also write each accepted demonstration as an animated .glb (with its plan).
     #[arg(long)]
     pub glb: bool,
-    /// Replace a folder's demonstrations of another dataset (different category, seed or
-    /// split) instead of refusing.
+    /// Replace a folder's demonstrations of another dataset (different category, seed,
+    /// split, tries or points) instead of refusing, and remove demonstrations numbered
+    /// beyond --count.
     #[arg(long)]
     pub force: bool,
 }
@@ -380,7 +381,8 @@ pub struct HandArgs {
     #[arg(long, value_parser = ["flat", "relaxed", "fist", "pinch"])]
     pub preset: Option<String>,
     /// A MANO model as .npz with MANO's keys (v_template, shapedirs, posedirs,
-    /// J_regressor, weights, f, kintree_table). Default: cams' open hand.
+    /// J_regressor, weights, f, kintree_table; optionally hands_mean, hands_components,
+    /// tip_vertices). Default: cams' open hand.
     #[arg(long)]
     pub mano: Option<PathBuf>,
     /// MANO shape coefficients, comma-separated (needs --mano).

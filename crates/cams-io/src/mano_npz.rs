@@ -280,7 +280,7 @@ pub fn read_mano_npz(path: &Path) -> Result<ManoArrays, Error> {
             return Err(Error::invalid(
                 path,
                 format!("array `{key}`"),
-                format!("is not a MANO key (expected {})", USED_KEYS[..7].join(", ")),
+                format!("is not a MANO key (expected {})", USED_KEYS.join(", ")),
             ));
         }
     }

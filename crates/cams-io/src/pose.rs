@@ -49,7 +49,7 @@ pub(crate) fn out_of_range(pose: &[f64], wrist: [f64; 3]) -> Option<(&'static st
     if wrist.iter().any(|c| c.is_nan() || c.abs() > MAX_WRIST_M) {
         return Some((
             "wrist",
-            format!("{wrist:?} is more than {MAX_WRIST_M} m from the object (metres)"),
+            format!("{wrist:?} is more than {MAX_WRIST_M} m from the world origin, where the object is (metres)"),
         ));
     }
     None

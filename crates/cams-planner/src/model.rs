@@ -16,7 +16,7 @@ use crate::data::{CONTROL_LEN, POINT_CHANNELS, STATE_LEN, TRAINING_TIMES_PER_STA
 pub struct PlannerConfig {
     /// Object parts (kettle 1; laptop, scissors, pliers, bucket 2).
     pub num_parts: usize,
-    /// Manipulation stages (pliers 3).
+    /// Manipulation stages (pliers and kettle 3; the others 2).
     pub num_stages: usize,
     /// The PointNet's per-point widths; the last is the part feature (max-pooled).
     #[config(default = "vec![32, 64, 32]")]

@@ -274,14 +274,18 @@ impl SceneInputs {
     /// or the MANO model; the sequence's betas shape it).
     pub fn new(sequence: ManipulationSequence, model: &HandModel) -> Result<Self, ViewerError> {
         if sequence.hand.kind != model.kind() {
+            let name = |kind: cams_core::hand::HandKind| match kind {
+                cams_core::hand::HandKind::Open => "the open hand",
+                cams_core::hand::HandKind::Mano => "a MANO model",
+            };
             return Err(ViewerError::Input(format!(
-                "the sequence was made with the {:?} hand model, but the {:?} model was given{}",
-                sequence.hand.kind,
-                model.kind(),
+                "the sequence was made with {}, but {} was given{}",
+                name(sequence.hand.kind),
+                name(model.kind()),
                 if model.kind() == cams_core::hand::HandKind::Open {
                     " (pass the MANO model with --mano)"
                 } else {
-                    ""
+                    " (drop --mano)"
                 }
             )));
         }
