@@ -240,6 +240,58 @@ fn train_heldout_and_synth_close_the_loop_on_a_small_dataset() {
         ],
     ));
     assert!(err.contains("demo_000000.npz") && err.contains("laptop"), "{err}");
+    // Validation on the training data, and a loss that leaves the numbers, are refused;
+    // no weights are written.
+    let base = [
+        "train",
+        "--category",
+        "laptop",
+        "--data",
+        "train",
+        "--epochs",
+        "2",
+        "--out",
+    ];
+    let err = fails_with_input_error(&cams(
+        d,
+        &[&base[..], &["models/same", "--validation", "./train"]].concat(),
+    ));
+    assert!(err.contains("--validation ./train is the --data folder"), "{err}");
+    let err = fails_with_input_error(&cams(
+        d,
+        &[&base[..], &["models/nan", "--learning-rate", "1e30"]].concat(),
+    ));
+    assert!(err.contains("training diverged"), "{err}");
+    assert!(!d.join("models/nan.bpk").exists() && !d.join("models/same.bpk").exists());
+    // A checkpoint loads as a model (its folder shares one configuration); a re-run keeps
+    // a run's checkpoints unless --force, which starts them afresh.
+    let checkpointed = [&base[..], &["models/ck", "--checkpoint-every", "1", "-q"]].concat();
+    ok(&cams(d, &checkpointed));
+    ok(&cams(
+        d,
+        &[
+            "synth",
+            &laptop(),
+            "-o",
+            "ck.glb",
+            "--model",
+            "models/ck.checkpoints/epoch-0001.bpk",
+            "-q",
+        ],
+    ));
+    for name in ["ck.bpk", "ck.json", "ck.train.json", "ck.loss.png"] {
+        std::fs::remove_file(d.join("models").join(name)).unwrap();
+    }
+    std::fs::write(d.join("models/ck.checkpoints/epoch-0009.bpk"), "an older run's").unwrap();
+    let err = fails_with_input_error(&cams(d, &checkpointed));
+    assert!(err.contains("ck.checkpoints exists"), "{err}");
+    ok(&cams(d, &[&checkpointed[..], &["--force"]].concat()));
+    let mut kept: Vec<String> = std::fs::read_dir(d.join("models/ck.checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    kept.sort();
+    assert_eq!(kept, ["epoch-0001.bpk", "epoch-0002.bpk", "planner.json"]);
 
     // The trained weights drive synthesis and the held-out comparison.
     let out = json(&ok(&cams(

@@ -249,4 +249,19 @@ fn the_window_opens_plays_and_closes_under_xvfb() {
         messages.len() == 1 && messages[0].as_str().unwrap().contains("junk.glb"),
         "{report}"
     );
+    // With nothing that opens, the window has shown nothing asked for: exit 2.
+    let out = Command::new(env!("CARGO_BIN_EXE_cams"))
+        .args(["view", "junk.glb", "--quit-after-frames", "2"])
+        .current_dir(dir.path())
+        .env("DISPLAY", &x.1)
+        .env("XDG_RUNTIME_DIR", &runtime)
+        .env_remove("WAYLAND_DISPLAY")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("warning:") && err.contains("no file opened: ") && err.contains("junk.glb"),
+        "{err}"
+    );
 }

@@ -154,14 +154,7 @@ impl ManipulationSequence {
         if self.stage_names.len() != self.stage_end_frames.len() {
             return bad("stage names and stage ends differ in number".into());
         }
-        if self.stage_end_frames.windows(2).any(|w| w[0] >= w[1])
-            || self.stage_end_frames.last().is_some_and(|e| *e >= n)
-        {
-            return bad(format!(
-                "stage ends {:?} must increase and stay below {n}",
-                self.stage_end_frames
-            ));
-        }
+        crate::object::check_stage_ends(&self.stage_end_frames, n).map_err(SequenceError)?;
         if let Some(plan) = &self.plan {
             plan.check(self.stage_end_frames.len(), self.object.parts.len())
                 .map_err(|e| SequenceError(format!("plan: {e}")))?;

@@ -145,9 +145,10 @@ impl DemoRecord {
             return Err("an object state's joint values do not match the joints".into());
         }
         let ends = &self.trajectory.stage_end_frames;
-        if ends.windows(2).any(|w| w[1] <= w[0]) || ends.last().is_none_or(|e| *e >= t) {
-            return Err(format!("stage ends {:?} must increase and stay below {t}", ends));
+        if ends.is_empty() {
+            return Err("no stage ends".into());
         }
+        cams_core::object::check_stage_ends(ends, t)?;
         self.plan.check(ends.len(), p).map_err(|e| format!("plan: {e}"))?;
         if self.part_points.len() != p {
             return Err(format!("{} point clouds for {p} parts", self.part_points.len()));

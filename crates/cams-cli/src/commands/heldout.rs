@@ -17,7 +17,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
 
-use super::shared::{in_order, progress_bar};
+use super::shared::{in_order, progress_bar, same_folder};
 use super::synth::{Task, grasp_of, latent_seed, load_planner, realize_in, scene_of, sequence_of};
 use super::train::read_folder;
 use crate::cli::{GlobalArgs, HeldoutArgs};
@@ -229,11 +229,6 @@ pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> 
         )?;
     }
     Ok(ExitCode::SUCCESS)
-}
-
-/// Whether two paths are one existing folder.
-fn same_folder(a: &std::path::Path, b: &std::path::Path) -> bool {
-    matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
 }
 
 /// The name suffixes of `--save`'s files: the synthesis, and its stage 1 alone.

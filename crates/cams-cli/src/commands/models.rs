@@ -2,6 +2,9 @@
 
 use std::path::{Path, PathBuf};
 
+/// The configuration file in a checkpoint folder, shared by its `epoch-NNNN.bpk` files.
+const CHECKPOINT_CONFIG: &str = "planner.json";
+
 /// The files of one trained model, named from a common stem.
 pub struct ModelFiles {
     /// Burnpack weights, `<stem>.bpk`.
@@ -36,6 +39,20 @@ impl ModelFiles {
             loss_curve: with(".loss.png"),
             checkpoints: with(".checkpoints"),
         }
+    }
+
+    /// The files to load a model from: those of [`Self::of`], except that a checkpoint
+    /// (`<stem>.checkpoints/epoch-NNNN.bpk`, without a `.json` of its own) takes its
+    /// folder's shared configuration.
+    pub fn to_load(path: &Path) -> Self {
+        let mut files = Self::of(path);
+        if let Some(dir) = files.weights.parent()
+            && !files.config.exists()
+            && dir.join(CHECKPOINT_CONFIG).exists()
+        {
+            files.config = dir.join(CHECKPOINT_CONFIG);
+        }
+        files
     }
 
     /// The files `cams train` writes (checkpoints aside).

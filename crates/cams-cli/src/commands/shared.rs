@@ -210,6 +210,11 @@ impl FileId {
     }
 }
 
+/// Whether two paths are one existing folder.
+pub fn same_folder(a: &Path, b: &Path) -> bool {
+    matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
+}
+
 /// The mesh files a request was read from, glTF buffers included (absolute, or relative
 /// to the working folder), for [`check_outputs`].
 pub fn mesh_inputs(goals: &Path, request: &SynthRequest) -> Vec<PathBuf> {

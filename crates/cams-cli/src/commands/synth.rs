@@ -45,7 +45,7 @@ pub(super) fn load_planner(
     );
     let (planner, origin, trained_on) = match model {
         Some(path) => {
-            let files = ModelFiles::of(path);
+            let files = ModelFiles::to_load(path);
             let config = cams_planner::PlannerConfig::load(&files.config).map_err(|e| {
                 InputError(format!(
                     "{}: cannot read the model's configuration (`cams train` writes it beside the weights): {e}",
@@ -221,7 +221,7 @@ pub fn run(global: &GlobalArgs, args: &SynthArgs) -> anyhow::Result<ExitCode> {
         .collect();
     let (hand, request) = load_request(&args.goals, args.mano.as_deref())?;
     let meshes = mesh_inputs(&args.goals, &request);
-    let model = args.model.as_deref().map(ModelFiles::of);
+    let model = args.model.as_deref().map(ModelFiles::to_load);
     let mut inputs: Vec<(&Path, &str)> = vec![(&args.goals, "the goals file")];
     inputs.extend(meshes.iter().map(|m| (m.as_path(), "the mesh")));
     inputs.extend(args.mano.as_deref().map(|m| (m, "the MANO model")));

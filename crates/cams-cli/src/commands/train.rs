@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use super::models::ModelFiles;
-use super::shared::{check_points, in_order, progress_bar};
+use super::shared::{check_points, in_order, progress_bar, same_folder};
 use crate::cli::{GlobalArgs, TrainArgs};
 use crate::exit::InputError;
 
@@ -138,6 +138,34 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         }
     }
     let files = ModelFiles::of(&args.out);
+    // One folder twice, or validation on the training data, would score the model on
+    // what it learned from.
+    for (k, dir) in args.data.iter().enumerate() {
+        if let Some(other) = args.data[..k].iter().find(|d| same_folder(d, dir)) {
+            return Err(InputError(format!(
+                "--data {} and {} are one folder",
+                other.display(),
+                dir.display()
+            ))
+            .into());
+        }
+        if let Some(v) = args.validation.as_deref().filter(|v| same_folder(v, dir)) {
+            return Err(InputError(format!(
+                "--validation {} is the --data folder {}: validate on demonstrations not trained on",
+                v.display(),
+                dir.display()
+            ))
+            .into());
+        }
+    }
+    let checkpoints = args.checkpoint_every > 0 && files.checkpoints.exists();
+    if checkpoints && !args.force {
+        return Err(InputError(format!(
+            "{} exists; pass --force to replace it or choose another --out",
+            files.checkpoints.display()
+        ))
+        .into());
+    }
     if !args.force {
         for path in files.all() {
             if path.exists() {
@@ -162,28 +190,38 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         .transpose()?;
     // Demonstrations in a stable order; without a validation folder every tenth is held
     // out (each generated demonstration has its own instance, so these are unseen shapes).
-    let mut train_demos: Vec<(usize, &DemoRecord)> = Vec::new();
-    let mut valid_demos: Vec<(usize, &DemoRecord)> = Vec::new();
-    for demo in folders.iter().flat_map(|f| &f.demos) {
+    let mut train_demos: Vec<(usize, &Path, &DemoRecord)> = Vec::new();
+    let mut valid_demos: Vec<(usize, &Path, &DemoRecord)> = Vec::new();
+    for (path, demo) in folders.iter().flat_map(|f| f.files.iter().zip(&f.demos)) {
         let i = train_demos.len() + valid_demos.len();
         if held_out.is_none() && i % HOLD_OUT_EVERY == HOLD_OUT_EVERY - 1 {
-            valid_demos.push((i, demo));
+            valid_demos.push((i, path, demo));
         } else {
-            train_demos.push((i, demo));
+            train_demos.push((i, path, demo));
         }
     }
     if let Some(f) = &held_out {
         let base = train_demos.len();
-        valid_demos.extend(f.demos.iter().enumerate().map(|(i, d)| (base + i, d)));
+        valid_demos.extend(
+            f.files
+                .iter()
+                .zip(&f.demos)
+                .enumerate()
+                .map(|(i, (p, d))| (base + i, p.as_path(), d)),
+        );
     }
     if train_demos.is_empty() {
         return Err(InputError("--data: every demonstration went to validation; give more".into()).into());
     }
-    let build = |demos: &[(usize, &DemoRecord)], draws: usize| -> anyhow::Result<Vec<TrainingSample>> {
+    let build = |demos: &[(usize, &Path, &DemoRecord)], draws: usize| -> anyhow::Result<Vec<TrainingSample>> {
         let nested = in_order(
             demos
                 .par_iter()
-                .map(|(i, d)| samples_of(d, args.points, draws, args.seed ^ *i as u64))
+                .map(|(i, path, d)| {
+                    // A demonstration whose numbers cannot make a sample is the file's fault.
+                    samples_of(d, args.points, draws, args.seed ^ *i as u64)
+                        .map_err(|e| InputError(format!("{}: {e:#}", path.display())).into())
+                })
                 .collect(),
         )?;
         Ok(nested.into_iter().flatten().collect())
@@ -192,7 +230,7 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     let validation = build(&valid_demos, 1)?;
 
     let info = category.info();
-    let num_parts = train_demos[0].1.object.parts.len();
+    let num_parts = train_demos[0].2.object.parts.len();
     let model = PlannerConfig::new(num_parts, info.stages.len()).with_points_per_part(args.points);
     let config = TrainConfig::new(model.clone())
         .with_loss(LossWeights::new().with_kl(args.kl_weight))
@@ -203,6 +241,11 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         .with_checkpoint_every(args.checkpoint_every)
         .with_checkpoint_dir((args.checkpoint_every > 0).then(|| files.checkpoints.clone()));
 
+    if checkpoints {
+        // An earlier run's checkpoints would otherwise sit beside this run's.
+        std::fs::remove_dir_all(&files.checkpoints)
+            .with_context(|| format!("removing {}", files.checkpoints.display()))?;
+    }
     let progress = progress_bar(
         global,
         args.epochs,
@@ -217,6 +260,18 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     })?;
     progress.finish_and_clear();
 
+    // A loss that left the numbers (a learning rate too high) leaves weights that plan
+    // nothing: none are written.
+    if let Some(bad) = history.epochs.iter().find(|e| !e.train.total.is_finite()) {
+        return Err(InputError(format!(
+            "training diverged: the loss is {} at epoch {} of {}; the weights were not written (lower --learning-rate, now {})",
+            bad.train.total,
+            bad.epoch + 1,
+            args.epochs,
+            args.learning_rate
+        ))
+        .into());
+    }
     let last = history.epochs.last().expect("at least one epoch");
     let train_secs: f64 = history.epochs.iter().map(|e| e.train_secs).sum();
     let record = json!({

@@ -37,6 +37,15 @@ pub fn run(global: &GlobalArgs, args: &ViewArgs) -> anyhow::Result<ExitCode> {
                 "drew {} frames, played {:.2} s, {} file(s) open",
                 report.frames_drawn, report.played_secs, report.files_open
             )?;
+            // Files that did not open were messages in the window; they are said here too.
+            for message in &report.messages {
+                eprintln!("warning: {message}");
+            }
+        }
+        // Given files and none opened: the window showed nothing the user asked for.
+        if !args.files.is_empty() && report.files_open == 0 {
+            let first = report.messages.first().map_or("no file opened", String::as_str);
+            return Err(InputError(format!("no file opened: {first}")).into());
         }
         return Ok(ExitCode::SUCCESS);
     };
@@ -48,13 +57,11 @@ pub fn run(global: &GlobalArgs, args: &ViewArgs) -> anyhow::Result<ExitCode> {
         extensions: &["png"],
     }];
     check_outputs(&planned, &sources)?;
-    let mut inputs = Vec::with_capacity(args.files.len());
-    for path in &args.files {
-        let sequence = cams_io::read_sequence_glb(path)?;
-        let scene_inputs =
-            SceneInputs::new(sequence, &model).map_err(|e| InputError(format!("{}: {e}", path.display())))?;
-        inputs.push(scene_inputs);
-    }
+    let inputs = args
+        .files
+        .iter()
+        .map(|path| scene_inputs(path, &model))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let frames = inputs.iter().map(|i| i.sequence().num_frames()).max().unwrap_or(1);
     let frame = args.frame.unwrap_or(0);
     if frame >= frames {
@@ -100,4 +107,10 @@ fn overlays(names: Option<&[String]>) -> Overlays {
         overlays.set(overlay, true);
     }
     overlays
+}
+
+/// A sequence file read and checked against the hand model.
+fn scene_inputs(path: &Path, model: &cams_core::hand::HandModel) -> anyhow::Result<SceneInputs> {
+    let sequence = cams_io::read_sequence_glb(path)?;
+    Ok(SceneInputs::new(sequence, model).map_err(|e| InputError(format!("{}: {e}", path.display())))?)
 }

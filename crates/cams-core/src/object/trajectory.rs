@@ -159,8 +159,24 @@ pub fn stage_end_frames(durations_secs: &[f64], fps: f64) -> Result<Vec<usize>, 
     Ok(ends)
 }
 
+/// Checks stage end frames read from a file against a motion of `frames` frames: each
+/// stage spans at least one frame (the first ends after frame 0, each later one after the
+/// one before), and the last ends within the motion.
+pub fn check_stage_ends(ends: &[usize], frames: usize) -> Result<(), String> {
+    if ends.first() == Some(&0) || ends.windows(2).any(|w| w[0] >= w[1]) || ends.last().is_some_and(|e| *e >= frames) {
+        return Err(format!(
+            "stage ends {ends:?} must start above 0, increase and stay below {frames}"
+        ));
+    }
+    Ok(())
+}
+
 /// The stage a frame belongs to and its normalized time in it, in (0, 1] (frame 0: stage
 /// 0 at time 0), given each stage's end frame. A boundary frame ends its stage (time 1).
+///
+/// # Panics
+/// If `stage_end_frames` is empty. The ends must increase from above 0, as
+/// [`stage_end_frames`] makes them; otherwise a time is not finite.
 pub fn stage_of_frame(stage_end_frames: &[usize], frame: usize) -> (usize, f64) {
     let stage = stage_end_frames
         .iter()
@@ -240,6 +256,14 @@ impl ObjectTrajectory {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stage_ends_from_files_are_checked() {
+        assert!(check_stage_ends(&[44, 119], 120).is_ok());
+        for bad in [&[0, 75][..], &[44, 44], &[50, 40], &[44, 120]] {
+            assert!(check_stage_ends(bad, 120).is_err(), "{bad:?}");
+        }
+    }
 
     #[test]
     fn easing_is_monotone_with_exact_ends() {
