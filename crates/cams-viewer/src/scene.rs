@@ -774,7 +774,7 @@ mod tests {
         let hand = Hand::open();
         let mut params = HandParams::flat(DVec3::ZERO);
         params.wrist += at - hand.pose(&params).vertex(VERTEX);
-        let stages = vec![("approach".to_string(), 0), ("open".to_string(), 2)];
+        let stages = vec![("approach".to_string(), 1), ("open".to_string(), 2)];
         ManipulationSequence::new(
             30.0,
             Some(Category::Laptop),
