@@ -35,6 +35,19 @@ fn an_example_with_meshes_checks_and_nothing_is_overwritten() {
     assert!(dir.path().join("tmp/lid.obj").exists());
     let summary = ok(&cams(dir.path(), &["check", "tmp/goals.toml"]));
     assert!(summary.contains("meshes base.obj, lid.obj"), "{summary}");
+    // Joint limits past a full turn would make sequences no reader takes back.
+    let goals = std::fs::read_to_string(dir.path().join("tmp/goals.toml")).unwrap();
+    let start = goals.find("limits_deg = [").unwrap();
+    let end = start + goals[start..].find(']').unwrap() + 1;
+    let turned = format!("{}limits_deg = [0.0, 720.0]{}", &goals[..start], &goals[end..]);
+    std::fs::write(dir.path().join("tmp/turned.toml"), turned).unwrap();
+    let out = cams(dir.path(), &["check", "tmp/turned.toml"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("limits_deg") && err.contains("passes a full turn"),
+        "{err}"
+    );
     // A second run refuses to replace the user's files.
     std::fs::write(dir.path().join("tmp/goals.toml"), "# mine").unwrap();
     let out = cams(dir.path(), &["example", "laptop", "--out", "tmp"]);
@@ -93,6 +106,7 @@ fn bad_goals_exit_2_with_the_file_line_and_key() {
         ("category.toml", good.replace("category = \"laptop\"", "category = \"bucket\""), "has no part `lid`"),
         // A typo in a duration is an error, not hours of synthesis or an exhausted memory.
         ("long.toml", good.replace("duration_secs = 1.5", "duration_secs = 1e9"), "`stage[1].duration_secs`: the task would run past"),
+        ("longer.toml", good.replace("duration_secs = 1.5", "duration_secs = 1e300"), "`stage[1].duration_secs`: the task would run past"),
         ("wrist4.toml", good.replace("wrist = [0.0, 0.1104, 0.3094]", "wrist = [0.0, 0.1104, 0.3094, 4]"), "expected 3 numbers"),
         ("far.toml", good.replace("wrist = [0.0, 0.1104, 0.3094]", "wrist = [0.0, 0.1104, 3e5]"), "`hand.wrist`: [0.0, 0.1104, 300000.0] is more than 100 m"),
     ];

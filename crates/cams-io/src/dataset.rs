@@ -145,9 +145,6 @@ impl DemoRecord {
             return Err("an object state's joint values do not match the joints".into());
         }
         let ends = &self.trajectory.stage_end_frames;
-        if ends.is_empty() {
-            return Err("no stage ends".into());
-        }
         cams_core::object::check_stage_ends(ends, t)?;
         self.plan.check(ends.len(), p).map_err(|e| format!("plan: {e}"))?;
         if self.part_points.len() != p {

@@ -458,7 +458,7 @@ impl Validator<'_> {
             ));
         }
         if let Ok(ends) = stage_end_frames(&durations, fps)
-            && let Some(stage) = ends.iter().position(|&end| end + 1 > MAX_TASK_FRAMES)
+            && let Some(stage) = ends.iter().position(|&end| end >= MAX_TASK_FRAMES)
         {
             let span = stages_spec.get_ref()[stage].get_ref().duration_secs.span();
             return Err(self.err(
@@ -681,6 +681,15 @@ impl Validator<'_> {
                     &format!("{key}.{name}"),
                     GoalsErrorKind::BadJoint,
                     format!("low {lo} is above high {hi}"),
+                ));
+            }
+            // As sequence files take them: a hinge turns at most a full turn either way.
+            if name == "limits_deg" && (lo.abs() > 360.0 || hi.abs() > 360.0) {
+                return Err(self.err(
+                    l.span(),
+                    &format!("{key}.{name}"),
+                    GoalsErrorKind::BadJoint,
+                    format!("[{lo}, {hi}] passes a full turn (360)"),
                 ));
             }
             Ok([lo * scale, hi * scale])
@@ -922,7 +931,7 @@ impl Validator<'_> {
             .map(|w| self.finite_array(w, "hand.wrist").map(DVec3::from_array))
             .transpose()?;
         if let (Some(w), Some(spanned)) = (wrist, &h.wrist)
-            && let Some((_, message)) = crate::pose::out_of_range(&[], w.to_array())
+            && let Some(message) = crate::pose::wrist_out_of_range(w.to_array())
         {
             return Err(self.err(spanned.span(), "hand.wrist", GoalsErrorKind::OutOfRange, message));
         }
@@ -966,7 +975,7 @@ impl Validator<'_> {
                 })?;
                 let mut params = HandParams::flat(wrist);
                 params.pose.copy_from_slice(values);
-                if let Some((_, message)) = crate::pose::out_of_range(&params.pose, wrist.to_array()) {
+                if let Some(message) = crate::pose::pose_out_of_range(&params.pose) {
                     return Err(self.err(pose.span(), "hand.pose", GoalsErrorKind::OutOfRange, message));
                 }
                 Ok(params)

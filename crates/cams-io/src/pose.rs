@@ -18,8 +18,13 @@ pub fn read_pose_file(path: &Path) -> Result<HandParams, Error> {
     if !params.is_finite() {
         return Err(Error::invalid(path, "pose", "numbers must be finite"));
     }
-    out_of_range(&params.pose, params.wrist.to_array())
-        .map_or(Ok(params), |(key, message)| Err(Error::invalid(path, key, message)))
+    if let Some(message) = pose_out_of_range(&params.pose) {
+        return Err(Error::invalid(path, "pose", message));
+    }
+    if let Some(message) = wrist_out_of_range(params.wrist.to_array()) {
+        return Err(Error::invalid(path, "wrist", message));
+    }
+    Ok(params)
 }
 
 /// Largest rotation per joint a pose may hold, radians: two turns (any rotation needs at
@@ -29,30 +34,24 @@ const MAX_JOINT_ANGLE: f64 = 4.0 * std::f64::consts::PI;
 /// Farthest a wrist may be from the world origin, metres (the object sits at it).
 const MAX_WRIST_M: f64 = 100.0;
 
-/// The first of a hand's numbers that no hand could have (`pose`: per joint three
-/// axis-angle numbers, radians; `wrist`: metres), as (key, message).
-pub(crate) fn out_of_range(pose: &[f64], wrist: [f64; 3]) -> Option<(&'static str, String)> {
-    if let Some((joint, angle)) = pose
+/// Why no hand could have this pose (per joint three axis-angle numbers, radians), if so.
+pub(crate) fn pose_out_of_range(pose: &[f64]) -> Option<String> {
+    let (joint, angle) = pose
         .chunks_exact(3)
         .map(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt())
         .enumerate()
-        .find(|(_, angle)| angle.is_nan() || *angle > MAX_JOINT_ANGLE)
-    {
-        return Some((
-            "pose",
-            format!(
-                "joint {joint} turns {angle:.3e} rad, more than two turns ({MAX_JOINT_ANGLE:.2}): \
-                 axis-angle numbers are radians"
-            ),
-        ));
-    }
-    if wrist.iter().any(|c| c.is_nan() || c.abs() > MAX_WRIST_M) {
-        return Some((
-            "wrist",
-            format!("{wrist:?} is more than {MAX_WRIST_M} m from the world origin, where the object is (metres)"),
-        ));
-    }
-    None
+        .find(|(_, angle)| angle.is_nan() || *angle > MAX_JOINT_ANGLE)?;
+    Some(format!(
+        "joint {joint} turns {angle:.3e} rad, more than two turns ({MAX_JOINT_ANGLE:.2}): axis-angle numbers are radians"
+    ))
+}
+
+/// Why no hand could have this wrist position (metres, world), if so.
+pub(crate) fn wrist_out_of_range(wrist: [f64; 3]) -> Option<String> {
+    wrist
+        .iter()
+        .any(|c| c.is_nan() || c.abs() > MAX_WRIST_M)
+        .then(|| format!("{wrist:?} is more than {MAX_WRIST_M} m from the world origin, where the object is (metres)"))
 }
 
 #[cfg(test)]

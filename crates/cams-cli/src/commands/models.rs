@@ -4,6 +4,8 @@ use std::path::{Path, PathBuf};
 
 /// The configuration file in a checkpoint folder, shared by its `epoch-NNNN.bpk` files.
 const CHECKPOINT_CONFIG: &str = "planner.json";
+/// A run's checkpoint folder is `<stem>.checkpoints`.
+const CHECKPOINTS_SUFFIX: &str = ".checkpoints";
 
 /// The files of one trained model, named from a common stem.
 pub struct ModelFiles {
@@ -37,20 +39,23 @@ impl ModelFiles {
             config: with(".json"),
             record: with(".train.json"),
             loss_curve: with(".loss.png"),
-            checkpoints: with(".checkpoints"),
+            checkpoints: with(CHECKPOINTS_SUFFIX),
         }
     }
 
     /// The files to load a model from: those of [`Self::of`], except that a checkpoint
-    /// (`<stem>.checkpoints/epoch-NNNN.bpk`, without a `.json` of its own) takes its
-    /// folder's shared configuration.
+    /// (`<stem>.checkpoints/epoch-NNNN.bpk`) takes its folder's shared configuration and
+    /// its run's training record (`<stem>.train.json`).
     pub fn to_load(path: &Path) -> Self {
         let mut files = Self::of(path);
-        if let Some(dir) = files.weights.parent()
-            && !files.config.exists()
-            && dir.join(CHECKPOINT_CONFIG).exists()
-        {
+        let run = files.weights.parent().and_then(|dir| {
+            let name = dir.file_name()?.to_str()?;
+            let stem = name.strip_suffix(CHECKPOINTS_SUFFIX)?;
+            Some((dir.to_path_buf(), dir.with_file_name(stem)))
+        });
+        if let Some((dir, stem)) = run {
             files.config = dir.join(CHECKPOINT_CONFIG);
+            files.record = Self::of(&stem).record;
         }
         files
     }
@@ -58,5 +63,23 @@ impl ModelFiles {
     /// The files `cams train` writes (checkpoints aside).
     pub fn all(&self) -> [&Path; 4] {
         [&self.weights, &self.config, &self.record, &self.loss_curve]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn checkpoints_load_with_their_run_and_models_with_their_own_files() {
+        let model = ModelFiles::to_load(Path::new("models/laptop.bpk"));
+        assert_eq!(model.config, Path::new("models/laptop.json"));
+        // A model named `planner` beside it changes nothing.
+        let planner = ModelFiles::to_load(Path::new("models/planner"));
+        assert_eq!(planner.config, Path::new("models/planner.json"));
+        let checkpoint = ModelFiles::to_load(Path::new("models/laptop.checkpoints/epoch-0010.bpk"));
+        assert_eq!(checkpoint.weights, Path::new("models/laptop.checkpoints/epoch-0010.bpk"));
+        assert_eq!(checkpoint.config, Path::new("models/laptop.checkpoints/planner.json"));
+        assert_eq!(checkpoint.record, Path::new("models/laptop.train.json"));
     }
 }

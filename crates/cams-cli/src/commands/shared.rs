@@ -129,12 +129,13 @@ impl<'a> Output<'a> {
     }
 }
 
-/// Refuses, before anything is written, outputs that would lose a file: one that is a
-/// file the command reads (`inputs`: each path with what it is, "the goals file"), one
-/// without its format's extension (so that a slip of a flag cannot put a .glb over a mesh
-/// or a goals file), a folder, and two outputs that are one file (the second would
-/// replace the first). Existing files of the output's own format are replaced, as `-o`
-/// does.
+/// Refuses, before anything is written, outputs that would lose a file or are a slip: one
+/// that names a file the command reads (`inputs`: each path with what it is, "the goals
+/// file"), under any spelling or link (written atomically, it would replace that name's
+/// file, or the link itself); one without its format's extension (so that a slip of a
+/// flag cannot put a .glb over a mesh or a goals file); a folder; and two outputs that
+/// are one file (the second would replace the first). Existing files of the output's own
+/// format are replaced, as `-o` does.
 pub fn check_outputs(outputs: &[Output<'_>], inputs: &[(&Path, &str)]) -> Result<(), InputError> {
     let read: HashMap<FileId, (&Path, &str)> = inputs.iter().map(|&(p, what)| (FileId::of(p), (p, what))).collect();
     let mut written: HashMap<FileId, &Output<'_>> = HashMap::with_capacity(outputs.len());

@@ -263,6 +263,10 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     // A loss that left the numbers (a learning rate too high) leaves weights that plan
     // nothing: none are written.
     if let Some(bad) = history.epochs.iter().find(|e| !e.train.total.is_finite()) {
+        if args.checkpoint_every > 0 && files.checkpoints.exists() {
+            std::fs::remove_dir_all(&files.checkpoints)
+                .with_context(|| format!("removing {}", files.checkpoints.display()))?;
+        }
         return Err(InputError(format!(
             "training diverged: the loss is {} at epoch {} of {}; the weights were not written (lower --learning-rate, now {})",
             bad.train.total,

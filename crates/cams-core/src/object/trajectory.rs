@@ -159,10 +159,13 @@ pub fn stage_end_frames(durations_secs: &[f64], fps: f64) -> Result<Vec<usize>, 
     Ok(ends)
 }
 
-/// Checks stage end frames read from a file against a motion of `frames` frames: each
-/// stage spans at least one frame (the first ends after frame 0, each later one after the
-/// one before), and the last ends within the motion.
+/// Checks stage end frames read from a file against a motion of `frames` frames: there is
+/// a stage, each spans at least one frame (the first ends after frame 0, each later one
+/// after the one before), and the last ends within the motion.
 pub fn check_stage_ends(ends: &[usize], frames: usize) -> Result<(), String> {
+    if ends.is_empty() {
+        return Err("no stages".into());
+    }
     if ends.first() == Some(&0) || ends.windows(2).any(|w| w[0] >= w[1]) || ends.last().is_some_and(|e| *e >= frames) {
         return Err(format!(
             "stage ends {ends:?} must start above 0, increase and stay below {frames}"
@@ -260,7 +263,7 @@ mod tests {
     #[test]
     fn stage_ends_from_files_are_checked() {
         assert!(check_stage_ends(&[44, 119], 120).is_ok());
-        for bad in [&[0, 75][..], &[44, 44], &[50, 40], &[44, 120]] {
+        for bad in [&[][..], &[0, 75], &[44, 44], &[50, 40], &[44, 120]] {
             assert!(check_stage_ends(bad, 120).is_err(), "{bad:?}");
         }
     }
