@@ -123,6 +123,21 @@ fn bad_goals_exit_2_with_the_file_line_and_key() {
     }
     let out = cams(d, &["check", "nothere.toml"]);
     assert_eq!(out.status.code(), Some(2));
+    // Exactly the cap: 20 minutes at 30 fps, last frame 36,000.
+    let twenty = good
+        .replace("duration_secs = 1.0", "duration_secs = 600.0")
+        .replace("duration_secs = 1.5", "duration_secs = 600.0");
+    write(d, "twenty.toml", &twenty);
+    ok(&cams(d, &["check", "twenty.toml", "-q"]));
+    // The wrist is measured from the object, wherever the object starts.
+    let away = good
+        .replace(
+            "generate = { seed = 0 }",
+            "generate = { seed = 0 }\n[object.start.base]\nposition = [150.0, 0.0, 0.0]",
+        )
+        .replace("wrist = [0.0, 0.1104, 0.3094]", "wrist = [150.0, 0.1104, 0.3094]");
+    write(d, "away.toml", &away);
+    ok(&cams(d, &["check", "away.toml", "-q"]));
     // Not text, or not a file: still the user's input, at its place.
     std::fs::write(d.join("latin1.toml"), b"# caf\xe9\ncategory = \"laptop\"\n").unwrap();
     let out = cams(d, &["check", "latin1.toml"]);

@@ -21,9 +21,10 @@ use crate::{Error, read_mesh};
 pub const DEFAULT_FPS: f64 = 30.0;
 /// Highest frame rate accepted.
 const MAX_FPS: f64 = 1000.0;
-/// Most frames a task may have (20 minutes at 30 fps): the synthesizer's memory grows by
-/// about 25 kB a frame, and a typo in a duration should get an error, not exhaust memory.
-const MAX_TASK_FRAMES: usize = 36_000;
+/// The last frame a task may reach (20 minutes at 30 fps): the synthesizer's memory
+/// grows by about 25 kB a frame, and a typo in a duration should get an error, not
+/// exhaust memory.
+const MAX_LAST_FRAME: usize = 36_000;
 
 /// What kind of mistake a goals file has (for tests and tools; people read the message).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -458,7 +459,7 @@ impl Validator<'_> {
             ));
         }
         if let Ok(ends) = stage_end_frames(&durations, fps)
-            && let Some(stage) = ends.iter().position(|&end| end >= MAX_TASK_FRAMES)
+            && let Some(stage) = ends.iter().position(|&end| end > MAX_LAST_FRAME)
         {
             let span = stages_spec.get_ref()[stage].get_ref().duration_secs.span();
             return Err(self.err(
@@ -466,8 +467,8 @@ impl Validator<'_> {
                 &format!("stage[{stage}].duration_secs"),
                 GoalsErrorKind::BadDuration,
                 format!(
-                    "the task would run past {MAX_TASK_FRAMES} frames by this stage's end at {fps} fps, \
-                     the most cams synthesizes; shorten the stages or lower `fps`"
+                    "the task would run past frame {MAX_LAST_FRAME} by this stage's end at {fps} fps, \
+                     the last cams synthesizes; shorten the stages or lower `fps`"
                 ),
             ));
         }
@@ -931,7 +932,7 @@ impl Validator<'_> {
             .map(|w| self.finite_array(w, "hand.wrist").map(DVec3::from_array))
             .transpose()?;
         if let (Some(w), Some(spanned)) = (wrist, &h.wrist)
-            && let Some(message) = crate::pose::wrist_out_of_range(w.to_array())
+            && let Some(message) = crate::pose::wrist_out_of_range(w, initial.world_from_root.translation, "the object")
         {
             return Err(self.err(spanned.span(), "hand.wrist", GoalsErrorKind::OutOfRange, message));
         }

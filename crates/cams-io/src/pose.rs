@@ -21,7 +21,7 @@ pub fn read_pose_file(path: &Path) -> Result<HandParams, Error> {
     if let Some(message) = pose_out_of_range(&params.pose) {
         return Err(Error::invalid(path, "pose", message));
     }
-    if let Some(message) = wrist_out_of_range(params.wrist.to_array()) {
+    if let Some(message) = wrist_out_of_range(params.wrist, glam::DVec3::ZERO, "the world origin") {
         return Err(Error::invalid(path, "wrist", message));
     }
     Ok(params)
@@ -31,7 +31,8 @@ pub fn read_pose_file(path: &Path) -> Result<HandParams, Error> {
 /// most a half; beyond, the numbers are likely degrees, or garbage that posing would
 /// turn into NaN).
 const MAX_JOINT_ANGLE: f64 = 4.0 * std::f64::consts::PI;
-/// Farthest a wrist may be from the world origin, metres (the object sits at it).
+/// Farthest a wrist may be from where it is measured from, metres (a pose file's world
+/// origin, a goals file's object).
 const MAX_WRIST_M: f64 = 100.0;
 
 /// Why no hand could have this pose (per joint three axis-angle numbers, radians), if so.
@@ -46,12 +47,16 @@ pub(crate) fn pose_out_of_range(pose: &[f64]) -> Option<String> {
     ))
 }
 
-/// Why no hand could have this wrist position (metres, world), if so.
-pub(crate) fn wrist_out_of_range(wrist: [f64; 3]) -> Option<String> {
-    wrist
-        .iter()
-        .any(|c| c.is_nan() || c.abs() > MAX_WRIST_M)
-        .then(|| format!("{wrist:?} is more than {MAX_WRIST_M} m from the world origin, where the object is (metres)"))
+/// Why no hand could have this wrist position (metres, world), if so: more than
+/// [`MAX_WRIST_M`] from `from` (named `what`) on some axis.
+pub(crate) fn wrist_out_of_range(wrist: glam::DVec3, from: glam::DVec3, what: &str) -> Option<String> {
+    let offset = wrist - from;
+    (offset.is_nan() || offset.abs().max_element() > MAX_WRIST_M).then(|| {
+        format!(
+            "{:?} is more than {MAX_WRIST_M} m from {what} (metres)",
+            wrist.to_array()
+        )
+    })
 }
 
 #[cfg(test)]

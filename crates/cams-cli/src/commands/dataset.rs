@@ -519,11 +519,17 @@ fn check_demos_beyond(out: &Path, count: usize, force: bool) -> anyhow::Result<(
         return Ok(());
     };
     if !force {
+        let more = match beyond.len() - 1 {
+            0 => String::new(),
+            n => format!(" and {n} more"),
+        };
         return Err(InputError(format!(
-            "--out: {} and {} more are beyond --count {count} (from an earlier, larger run); \
-             pass --force to remove them, or a --count that covers them",
+            "--out: {}{more} {} beyond --count {count} (from an earlier, larger run); \
+             pass --force to remove {}, or a --count that covers {}",
             first.display(),
-            beyond.len() - 1
+            if more.is_empty() { "is" } else { "are" },
+            if more.is_empty() { "it" } else { "them" },
+            if more.is_empty() { "it" } else { "them" },
         ))
         .into());
     }

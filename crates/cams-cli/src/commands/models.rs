@@ -78,7 +78,10 @@ mod tests {
         let planner = ModelFiles::to_load(Path::new("models/planner"));
         assert_eq!(planner.config, Path::new("models/planner.json"));
         let checkpoint = ModelFiles::to_load(Path::new("models/laptop.checkpoints/epoch-0010.bpk"));
-        assert_eq!(checkpoint.weights, Path::new("models/laptop.checkpoints/epoch-0010.bpk"));
+        assert_eq!(
+            checkpoint.weights,
+            Path::new("models/laptop.checkpoints/epoch-0010.bpk")
+        );
         assert_eq!(checkpoint.config, Path::new("models/laptop.checkpoints/planner.json"));
         assert_eq!(checkpoint.record, Path::new("models/laptop.train.json"));
     }

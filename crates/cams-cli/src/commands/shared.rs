@@ -133,8 +133,8 @@ impl<'a> Output<'a> {
 /// that names a file the command reads (`inputs`: each path with what it is, "the goals
 /// file"), under any spelling or link (written atomically, it would replace that name's
 /// file, or the link itself); one without its format's extension (so that a slip of a
-/// flag cannot put a .glb over a mesh or a goals file); a folder; and two outputs that
-/// are one file (the second would replace the first). Existing files of the output's own
+/// flag cannot put a .glb over a mesh or a goals file); a folder, or one in a folder that
+/// is not there; and two outputs that are one file (the second would replace the first). Existing files of the output's own
 /// format are replaced, as `-o` does.
 pub fn check_outputs(outputs: &[Output<'_>], inputs: &[(&Path, &str)]) -> Result<(), InputError> {
     let read: HashMap<FileId, (&Path, &str)> = inputs.iter().map(|&(p, what)| (FileId::of(p), (p, what))).collect();
@@ -166,6 +166,17 @@ pub fn check_outputs(outputs: &[Output<'_>], inputs: &[(&Path, &str)]) -> Result
         }
         if out.path.is_dir() {
             return Err(InputError(format!("{} {}: is a folder", out.flag, out.path.display())));
+        }
+        // Found now, not after the work that the file was to hold.
+        if let Some(folder) = out.path.parent().filter(|p| !p.as_os_str().is_empty())
+            && !folder.is_dir()
+        {
+            return Err(InputError(format!(
+                "{} {}: there is no folder {}",
+                out.flag,
+                out.path.display(),
+                folder.display()
+            )));
         }
         if let Some(earlier) = written.insert(id, out) {
             return Err(InputError(format!(
@@ -268,6 +279,10 @@ mod tests {
         std::fs::create_dir(d.join("q.glb")).unwrap();
         let e = check_outputs(&[Output::glb(&d.join("q.glb"))], &inputs).unwrap_err().0;
         assert!(e.contains("is a folder"), "{e}");
+        let e = check_outputs(&[Output::glb(&d.join("new/r.glb"))], &inputs)
+            .unwrap_err()
+            .0;
+        assert!(e.contains("there is no folder"), "{e}");
         assert_eq!(std::fs::read_to_string(&goals).unwrap(), "# mine");
     }
 }

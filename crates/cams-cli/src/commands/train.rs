@@ -158,7 +158,8 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
             .into());
         }
     }
-    let checkpoints = args.checkpoint_every > 0 && files.checkpoints.exists();
+    // An earlier run's checkpoints beside this run's weights would pass for this run's.
+    let checkpoints = files.checkpoints.exists();
     if checkpoints && !args.force {
         return Err(InputError(format!(
             "{} exists; pass --force to replace it or choose another --out",
