@@ -275,6 +275,9 @@ impl CamsPlan {
     }
 
     /// The contacts at the start and at the end of `stage` (the start of stage 0 has none).
+    ///
+    /// # Panics
+    /// If `stage` or `part` is not one of the plan's.
     pub fn stage_contacts(
         &self,
         stage: usize,
@@ -290,6 +293,10 @@ impl CamsPlan {
 
     /// Every part's finger states in `stage` at normalized time `t` (clamped to `[0, 1]`),
     /// linearly interpolated between the stored samples.
+    ///
+    /// # Panics
+    /// If `stage` is not one of the plan's, or it has no samples ([`Self::check`] refuses
+    /// such plans).
     pub fn sample(&self, stage: usize, t: f64) -> Vec<[FingerState; 5]> {
         let plan = &self.stages[stage];
         let t = t.clamp(0.0, 1.0);
@@ -309,7 +316,10 @@ impl CamsPlan {
             .collect()
     }
 
-    /// Which fingers touch any part at each transition.
+    /// Which fingers touch any part at a transition.
+    ///
+    /// # Panics
+    /// If `transition` is not one of the plan's.
     pub fn contact_fingers(&self, transition: usize) -> [bool; 5] {
         std::array::from_fn(|f| self.contacts[transition].iter().any(|p| p[f].is_some()))
     }

@@ -105,6 +105,9 @@ impl ManipulationSequence {
     }
 
     /// Every part's world pose on a frame.
+    ///
+    /// # Panics
+    /// If `frame` is not a frame of the sequence.
     pub fn part_poses(&self, frame: usize) -> Vec<Rigid> {
         self.object.part_poses(&self.object_states[frame])
     }

@@ -38,11 +38,17 @@ impl HandParams {
     }
 
     /// Joint `k`'s axis-angle vector.
+    ///
+    /// # Panics
+    /// If `k` is not a joint (16 or more).
     pub fn joint(&self, k: usize) -> DVec3 {
         DVec3::new(self.pose[3 * k], self.pose[3 * k + 1], self.pose[3 * k + 2])
     }
 
     /// Sets joint `k`'s axis-angle vector.
+    ///
+    /// # Panics
+    /// If `k` is not a joint (16 or more).
     pub fn set_joint(&mut self, k: usize, axis_angle: DVec3) {
         self.pose[3 * k..3 * k + 3].copy_from_slice(&axis_angle.to_array());
     }

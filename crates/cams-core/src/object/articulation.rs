@@ -224,12 +224,17 @@ impl ArticulatedObject {
             joint_values: self
                 .joints
                 .iter()
-                .map(|j| 0.0f64.clamp(j.limits()[0], j.limits()[1]))
+                // Not `clamp`, which panics on limits out of order (the fields are public).
+                .map(|j| 0.0f64.max(j.limits()[0]).min(j.limits()[1]))
                 .collect(),
         }
     }
 
     /// Every part's world pose (`world_from_part`) in a state.
+    ///
+    /// # Panics
+    /// If the state has fewer joint values than the object has joints, or a joint names a
+    /// part the object does not have ([`Self::validate`] refuses such objects).
     pub fn part_poses(&self, state: &ObjectState) -> Vec<Rigid> {
         let mut poses = vec![state.world_from_root; self.parts.len()];
         // Parents come before children, so one pass in order suffices.

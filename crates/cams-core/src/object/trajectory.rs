@@ -251,6 +251,9 @@ impl ObjectTrajectory {
     }
 
     /// Every part's world pose on a frame.
+    ///
+    /// # Panics
+    /// If `frame` is not a frame of the trajectory.
     pub fn part_poses(&self, object: &ArticulatedObject, frame: usize) -> Vec<Rigid> {
         object.part_poses(&self.states[frame])
     }
