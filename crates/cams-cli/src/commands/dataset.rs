@@ -519,17 +519,14 @@ fn check_demos_beyond(out: &Path, count: usize, force: bool) -> anyhow::Result<(
         return Ok(());
     };
     if !force {
-        let more = match beyond.len() - 1 {
-            0 => String::new(),
-            n => format!(" and {n} more"),
+        let (more, is, it) = match beyond.len() - 1 {
+            0 => (String::new(), "is", "it"),
+            n => (format!(" and {n} more"), "are", "them"),
         };
         return Err(InputError(format!(
-            "--out: {}{more} {} beyond --count {count} (from an earlier, larger run); \
-             pass --force to remove {}, or a --count that covers {}",
-            first.display(),
-            if more.is_empty() { "is" } else { "are" },
-            if more.is_empty() { "it" } else { "them" },
-            if more.is_empty() { "it" } else { "them" },
+            "--out: {}{more} {is} beyond --count {count} (from an earlier, larger run); \
+             pass --force to remove {it}, or a --count that covers {it}",
+            first.display()
         ))
         .into());
     }

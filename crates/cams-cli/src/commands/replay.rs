@@ -1,21 +1,18 @@
 //! `cams replay`: the object's trajectory with the hand riding on a part.
 
 use std::io::Write;
-use std::path::Path;
 use std::process::ExitCode;
 
 use cams_core::sequence::{ManipulationSequence, ride_with};
 
-use super::shared::{Output, check_outputs, load_request, mesh_inputs};
+use super::shared::{Output, check_outputs, load_request, mesh_inputs, task_inputs};
 use crate::cli::{GlobalArgs, ReplayArgs};
 use crate::exit::InputError;
 
 pub fn run(global: &GlobalArgs, args: &ReplayArgs) -> anyhow::Result<ExitCode> {
     let (hand, request) = load_request(&args.goals, args.mano.as_deref())?;
     let meshes = mesh_inputs(&args.goals, &request);
-    let mut inputs: Vec<(&Path, &str)> = vec![(&args.goals, "the goals file")];
-    inputs.extend(meshes.iter().map(|m| (m.as_path(), "the mesh")));
-    inputs.extend(args.mano.as_deref().map(|m| (m, "the MANO model")));
+    let inputs = task_inputs(&args.goals, &meshes, args.mano.as_deref());
     let mut outputs = vec![Output::glb(&args.output)];
     outputs.extend(args.params.as_deref().map(Output::params));
     check_outputs(&outputs, &inputs)?;

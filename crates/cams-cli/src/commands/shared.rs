@@ -227,6 +227,19 @@ pub fn same_folder(a: &Path, b: &Path) -> bool {
     matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y)
 }
 
+/// The files a task reads, for [`check_outputs`]: its goals file, the meshes
+/// [`mesh_inputs`] lists and the MANO model, if any.
+pub fn task_inputs<'a>(
+    goals: &'a Path,
+    meshes: &'a [PathBuf],
+    mano: Option<&'a Path>,
+) -> Vec<(&'a Path, &'static str)> {
+    let mut inputs = vec![(goals, "the goals file")];
+    inputs.extend(meshes.iter().map(|m| (m.as_path(), "the mesh")));
+    inputs.extend(mano.map(|m| (m, "the MANO model")));
+    inputs
+}
+
 /// The mesh files a request was read from, glTF buffers included (absolute, or relative
 /// to the working folder), for [`check_outputs`].
 pub fn mesh_inputs(goals: &Path, request: &SynthRequest) -> Vec<PathBuf> {

@@ -18,7 +18,9 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use super::models::ModelFiles;
-use super::shared::{Output, check_outputs, in_order, load_request, mesh_inputs, progress_bar, worker_pool};
+use super::shared::{
+    Output, check_outputs, in_order, load_request, mesh_inputs, progress_bar, task_inputs, worker_pool,
+};
 use crate::cli::{GlobalArgs, SynthArgs};
 use crate::exit::InputError;
 
@@ -222,9 +224,7 @@ pub fn run(global: &GlobalArgs, args: &SynthArgs) -> anyhow::Result<ExitCode> {
     let (hand, request) = load_request(&args.goals, args.mano.as_deref())?;
     let meshes = mesh_inputs(&args.goals, &request);
     let model = args.model.as_deref().map(ModelFiles::to_load);
-    let mut inputs: Vec<(&Path, &str)> = vec![(&args.goals, "the goals file")];
-    inputs.extend(meshes.iter().map(|m| (m.as_path(), "the mesh")));
-    inputs.extend(args.mano.as_deref().map(|m| (m, "the MANO model")));
+    let mut inputs = task_inputs(&args.goals, &meshes, args.mano.as_deref());
     if let Some(files) = &model {
         inputs.extend([
             (files.weights.as_path(), "the model"),
