@@ -241,14 +241,18 @@ const SEED_CELLS: usize = 32;
 pub(crate) struct SeedGrid {
     lo: DVec3,
     cell: DVec3,
+    /// `1 / cell`: a cell index costs multiplications, not divisions.
+    per_cell: DVec3,
     leaves: Vec<std::sync::OnceLock<u32>>,
 }
 
 impl SeedGrid {
     pub(crate) fn new(lo: DVec3, hi: DVec3) -> Self {
+        let cell = ((hi - lo) / SEED_CELLS as f64).max(DVec3::splat(1e-12));
         Self {
             lo,
-            cell: ((hi - lo) / SEED_CELLS as f64).max(DVec3::splat(1e-12)),
+            cell,
+            per_cell: cell.recip(),
             leaves: (0..SEED_CELLS.pow(3)).map(|_| std::sync::OnceLock::new()).collect(),
         }
     }
@@ -595,10 +599,10 @@ impl MeshBvh {
             return None;
         }
         // Clamped to the grid (points outside use its border cells) and non-negative, so
-        // the casts are the floors.
+        // the casts are the floors (to i32, which costs fewer instructions than to usize).
         let max = (SEED_CELLS - 1) as f64;
-        let c = ((p - grid.lo) / grid.cell).clamp(DVec3::ZERO, DVec3::splat(max));
-        let (i, j, k) = (c.x as usize, c.y as usize, c.z as usize);
+        let c = ((p - grid.lo) * grid.per_cell).clamp(DVec3::ZERO, DVec3::splat(max));
+        let (i, j, k) = (c.x as i32 as usize, c.y as i32 as usize, c.z as i32 as usize);
         let index = (i * SEED_CELLS + j) * SEED_CELLS + k;
         let seed = *grid.leaves[index].get_or_init(|| {
             let cell = DVec3::new(i as f64, j as f64, k as f64);
