@@ -21,6 +21,14 @@ fn json(out: &str) -> serde_json::Value {
     serde_json::from_str(out.trim()).unwrap_or_else(|e| panic!("{e}: {out}"))
 }
 
+/// A `.glb` file's JSON chunk.
+fn glb_json(path: &Path) -> serde_json::Value {
+    let bytes = std::fs::read(path).unwrap();
+    let len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    assert_eq!(&bytes[16..20], b"JSON");
+    serde_json::from_slice(&bytes[20..20 + len]).unwrap()
+}
+
 fn fails_with_input_error(out: &std::process::Output) -> String {
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
@@ -60,6 +68,20 @@ fn synth_writes_scored_deterministic_samples_that_eval_agrees_with() {
         for key in ["penetration_percent", "contact_movement", "articulation"] {
             assert_eq!(eval[key], s[key], "{key}");
         }
+        // And the file carries it, for viewers and other tools.
+        let stored = &glb_json(&d.join(format!("a-{k}.glb")))["scenes"][0]["extras"]["cams"];
+        for key in [
+            "penetration_percent",
+            "max_penetration_m",
+            "contact_movement",
+            "articulation",
+        ] {
+            assert_eq!(stored["summary_metrics"][key], eval[key], "{key}");
+        }
+        assert_eq!(
+            stored["frame_metrics"]["penetration_percent"],
+            eval["penetration_percent_per_frame"]
+        );
     }
     assert_ne!(samples[0]["latent_seed"], samples[1]["latent_seed"]);
     assert_ne!(
@@ -322,10 +344,29 @@ fn train_heldout_and_synth_close_the_loop_on_a_small_dataset() {
         ],
     )));
     assert_eq!(table["demonstrations"], 3);
+    assert_eq!(table["split"], "eval");
     assert_eq!(table["rows"].as_array().unwrap().len(), 3);
     assert!(d.join("seen/demo_000000.glb").exists() && d.join("seen/demo_000000-stage1.glb").exists());
     // The demonstrations passed acceptance when they were made; scored again they still do.
     let demo = &table["mean"]["demonstration"];
     assert!(demo["penetration_percent"].as_f64().unwrap() <= 0.5, "{demo}");
     assert!(demo["contact_movement"].as_f64().unwrap() >= 0.95, "{demo}");
+
+    // A train split is scored, but not called held out.
+    let on_train = cams(
+        d,
+        &[
+            "heldout",
+            "--data",
+            "train",
+            "--model",
+            "models/laptop.bpk",
+            "--limit",
+            "1",
+        ],
+    );
+    let text = ok(&on_train);
+    assert!(text.contains("train-split (not held-out)"), "{text}");
+    let err = String::from_utf8_lossy(&on_train.stderr);
+    assert!(err.contains("is a train split"), "{err}");
 }

@@ -116,6 +116,24 @@ impl Report {
         }
         s
     }
+
+    /// Stores the report in the sequence it scores, replacing what it held: the summary
+    /// (`penetration_percent`, `max_penetration_m`, `contact_movement`, `articulation`)
+    /// and the per-frame `penetration_percent` (the viewer draws depths and contacts from
+    /// the geometry itself). A written sequence then carries its scores.
+    pub fn store_in(&self, seq: &mut ManipulationSequence) {
+        seq.summary_metrics = [
+            ("penetration_percent", self.penetration_percent),
+            ("max_penetration_m", self.max_penetration_m),
+            ("contact_movement", self.contact_movement),
+            ("articulation", self.articulation),
+        ]
+        .into_iter()
+        .map(|(name, value)| (name.to_string(), value))
+        .collect();
+        let pen = self.per_frame.iter().map(|f| f.penetration_percent).collect();
+        seq.frame_metrics = [("penetration_percent".to_string(), pen)].into_iter().collect();
+    }
 }
 
 /// A part's geometry and mass properties (the reference's: unit mass per mesh vertex).
@@ -462,6 +480,9 @@ fn art_frame(
 }
 
 /// The metrics of an object motion with hand vertices given per frame (world, metres).
+///
+/// # Panics
+/// As [`Evaluator::evaluate_vertices`].
 pub fn evaluate_vertices(
     object: &ArticulatedObject,
     states: &[ObjectState],
@@ -473,6 +494,9 @@ pub fn evaluate_vertices(
 }
 
 /// The metrics of a sequence, posing `hand` (the model it was made with) on every frame.
+///
+/// # Panics
+/// As [`Evaluator::evaluate`].
 pub fn evaluate(seq: &ManipulationSequence, hand: &Hand, config: &EvalConfig) -> Report {
     Evaluator::new(&seq.object).evaluate(seq, hand, config)
 }
@@ -521,6 +545,10 @@ impl<'a> Evaluator<'a> {
 
     /// The metrics of a sequence of this object, posing `hand` (the model it was made
     /// with) on every frame.
+    ///
+    /// # Panics
+    /// As [`Self::evaluate_vertices`], for a sequence that fails
+    /// [`ManipulationSequence::check`].
     pub fn evaluate(&self, seq: &ManipulationSequence, hand: &Hand, config: &EvalConfig) -> Report {
         let vertices: Vec<Vec<DVec3>> = seq.hand_params.iter().map(|p| hand.pose(p).vertices()).collect();
         self.evaluate_vertices(&seq.object_states, seq.fps, &vertices, config)
@@ -528,6 +556,10 @@ impl<'a> Evaluator<'a> {
 
     /// The metrics of a motion of this object with hand vertices given per frame
     /// (world, metres).
+    ///
+    /// # Panics
+    /// If `states` and `hand_vertices` differ in length, `fps` is not positive and
+    /// finite, or a state has fewer joint values than the object has joints.
     pub fn evaluate_vertices(
         &self,
         states: &[ObjectState],
@@ -535,6 +567,8 @@ impl<'a> Evaluator<'a> {
         hand_vertices: &[Vec<DVec3>],
         config: &EvalConfig,
     ) -> Report {
+        assert_eq!(states.len(), hand_vertices.len(), "one set of hand vertices per state");
+        assert!(fps.is_finite() && fps > 0.0, "fps must be positive, found {fps}");
         let (object, parts) = (self.object, self.parts.as_slice());
         let poses: Vec<Vec<Rigid>> = states.iter().map(|s| object.part_poses(s)).collect();
         let n = states.len().min(hand_vertices.len());

@@ -78,11 +78,26 @@ pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> 
         return Err(InputError("--limit must be at least 1".into()).into());
     }
     let category = records[0].meta.category;
+    // A train split scores a planner on what it learnt from: legal (a sanity check), but
+    // not held out, which the table's title would otherwise claim.
+    let split = folder
+        .manifest
+        .get("split")
+        .and_then(|s| s.as_str())
+        .map(str::to_string);
+    if split.as_deref() == Some("train") && !global.quiet {
+        eprintln!(
+            "warning: {} is a train split (its manifest.json): planners are trained on such \
+             demonstrations, so these scores are not held out; use `cams dataset --split eval`",
+            args.data.display()
+        );
+    }
     let (planner, origin) = load_planner(
         args.model.as_deref(),
         category,
         records[0].object.parts.len(),
         records[0].trajectory.stage_end_frames.len(),
+        global.quiet,
     )?;
     if let Some(dir) = &args.save {
         // Not among the dataset's own files (`cams dataset --glb` writes `<demo>.glb`
@@ -149,11 +164,13 @@ pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> 
             let part_bvhs: Vec<_> = scene.surfaces().iter().map(|s| &s.bvh).collect();
             let evaluator = cams_eval::Evaluator::with_bvhs(&record.object, &part_bvhs);
             let score = |motion: &[cams_core::hand::HandParams], suffix: &str| -> anyhow::Result<Scores> {
-                let seq = sequence_of(&task, category, motion, Some(&synthesis.contacts), &plan)?;
+                let mut seq = sequence_of(&task, category, motion, Some(&synthesis.contacts), &plan)?;
+                let report = evaluator.evaluate(&seq, &hand, &config);
                 if let Some(dir) = &args.save {
+                    report.store_in(&mut seq);
                     cams_io::write_sequence_glb(&saved_path(dir, file, suffix), &seq, &hand)?;
                 }
-                Ok(Scores::of(&evaluator.evaluate(&seq, &hand, &config)))
+                Ok(Scores::of(&report))
             };
             let row = Row {
                 file: file.file_name().unwrap_or_default().to_string_lossy().into_owned(),
@@ -183,6 +200,7 @@ pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> 
         let value = json!({
             "category": category.name(),
             "data": args.data,
+            "split": split,
             "planner": origin,
             "ground_truth_plans": args.ground_truth_plans,
             "seed": args.seed,
@@ -204,12 +222,12 @@ pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> 
         } else {
             format!("planner: {origin}")
         };
-        writeln!(
-            out,
-            "{} held-out {} demonstrations, {plans}",
-            rows.len(),
-            category.name()
-        )?;
+        let kind = if split.as_deref() == Some("train") {
+            "train-split (not held-out)"
+        } else {
+            "held-out"
+        };
+        writeln!(out, "{} {kind} {} demonstrations, {plans}", rows.len(), category.name())?;
         writeln!(out, "{:<34} {:>8} {:>6} {:>6}", "", "Pen %", "Mov", "Art")?;
         for (name, s) in [
             ("demonstrations (ground truth)", demonstrations),

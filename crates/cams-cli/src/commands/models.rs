@@ -22,13 +22,14 @@ pub struct ModelFiles {
 }
 
 impl ModelFiles {
-    /// The files of `path` (`laptop` or `laptop.bpk` both give `laptop.bpk`, `laptop.json`, ..).
+    /// The files of `path`: `laptop`, or any one of its files (`laptop.bpk`,
+    /// `laptop.json`, `laptop.train.json`), gives `laptop.bpk`, `laptop.json`, ..
     pub fn of(path: &Path) -> Self {
-        let stem = if path.extension().is_some_and(|x| x == "bpk") {
-            path.with_extension("")
-        } else {
-            path.to_path_buf()
-        };
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        let stem = [".train.json", ".bpk", ".json"]
+            .iter()
+            .find_map(|suffix| name.strip_suffix(suffix).filter(|s| !s.is_empty()))
+            .map_or_else(|| path.to_path_buf(), |s| path.with_file_name(s));
         let with = |suffix: &str| {
             let mut name = stem.clone().into_os_string();
             name.push(suffix);
@@ -84,5 +85,12 @@ mod tests {
         );
         assert_eq!(checkpoint.config, Path::new("models/laptop.checkpoints/planner.json"));
         assert_eq!(checkpoint.record, Path::new("models/laptop.train.json"));
+        // Any of a model's files names the model.
+        for name in ["models/laptop", "models/laptop.json", "models/laptop.train.json"] {
+            assert_eq!(
+                ModelFiles::to_load(Path::new(name)).weights,
+                Path::new("models/laptop.bpk")
+            );
+        }
     }
 }

@@ -33,12 +33,15 @@ pub(super) fn latent_seed(seed: u64, k: usize) -> u64 {
 }
 
 /// The planner for a task of `category` with `num_parts` parts and `num_stages` stages:
-/// from `model` when given, else the shipped weights; with where it came from.
+/// from `model` when given, else the shipped weights; with where it came from. A model
+/// without its training record is loaded with a warning (unless `quiet`): its category
+/// cannot be checked.
 pub(super) fn load_planner(
     model: Option<&Path>,
     category: Category,
     num_parts: usize,
     num_stages: usize,
+    quiet: bool,
 ) -> anyhow::Result<(Planner, String)> {
     let how_to_train = format!(
         "train one with `cams dataset --category {c} --count 200 --out data/{c}` and \
@@ -55,7 +58,14 @@ pub(super) fn load_planner(
                 ))
             })?;
             let planner = Planner::load(config, &files.weights).map_err(|e| InputError(e.to_string()))?;
-            (planner, files.weights.display().to_string(), trained_on(&files))
+            let trained_on = trained_on(&files);
+            if trained_on.is_none() && !quiet {
+                eprintln!(
+                    "warning: {}: no training record beside the weights, so their category is not checked",
+                    files.record.display()
+                );
+            }
+            (planner, files.weights.display().to_string(), trained_on)
         }
         None => (
             cams_planner::shipped::planner(category)
@@ -244,6 +254,7 @@ pub fn run(global: &GlobalArgs, args: &SynthArgs) -> anyhow::Result<ExitCode> {
         category,
         object.parts.len(),
         trajectory.stage_end_frames.len(),
+        global.quiet,
     )?;
 
     let sample_clock = Instant::now();
@@ -283,8 +294,9 @@ pub fn run(global: &GlobalArgs, args: &SynthArgs) -> anyhow::Result<ExitCode> {
             .zip(&outputs)
             .map(|((latent_seed, plan), (output, params))| {
                 let realized = realize_in(&base.for_plan(plan)?, !args.no_contact_opt)?;
-                let seq = sequence_of(&task, category, &realized.hand_params, Some(&realized.contacts), plan)?;
+                let mut seq = sequence_of(&task, category, &realized.hand_params, Some(&realized.contacts), plan)?;
                 let report = evaluator.evaluate(&seq, &hand, &cams_eval::EvalConfig::default());
+                report.store_in(&mut seq);
                 cams_io::write_sequence_glb(output, &seq, &hand)?;
                 if let Some(path) = params {
                     cams_io::write_params(path, &seq)?;

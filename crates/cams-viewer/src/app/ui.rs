@@ -336,6 +336,7 @@ fn metric_label(name: &str) -> String {
         "penetration_percent" => "Pen (%)".into(),
         "contact_movement" => "Mov".into(),
         "articulation" => "Art".into(),
+        "max_penetration_m" => "deepest penetration (m)".into(),
         other => other.into(),
     }
 }
