@@ -17,6 +17,9 @@
 //!
 //! Units: metres, seconds and radians throughout.
 
+// Every signature speaks glam; re-exported so that users need not match its version.
+pub use glam;
+
 pub mod hand;
 pub mod mesh;
 pub mod object;

@@ -50,6 +50,12 @@ impl std::fmt::Display for MeshDefect {
 /// Triangles with less area than this (m^2, about a 0.03 mm square) count as degenerate.
 const MIN_TRIANGLE_AREA: f64 = 1e-12;
 
+/// Whether a triangle has (almost) no area: what makes one degenerate, besides a repeated
+/// vertex.
+pub fn has_no_area([a, b, c]: [DVec3; 3]) -> bool {
+    0.5 * (b - a).cross(c - a).length() < MIN_TRIANGLE_AREA
+}
+
 impl TriMesh {
     /// From vertices and triangles.
     pub fn new(vertices: Vec<DVec3>, triangles: Vec<[u32; 3]>) -> Self {
@@ -68,12 +74,20 @@ impl TriMesh {
             if t.iter().any(|i| *i as usize >= self.vertices.len()) {
                 return Some(MeshDefect::IndexOutOfRange { face });
             }
-            let [a, b, c] = t.map(|i| self.vertices[i as usize]);
-            if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] || 0.5 * (b - a).cross(c - a).length() < MIN_TRIANGLE_AREA {
+            if self.is_degenerate(face) {
                 return Some(MeshDefect::Degenerate { face });
             }
         }
         None
+    }
+
+    /// Whether triangle `face` repeats a vertex or has (almost) no area.
+    ///
+    /// # Panics
+    /// If `face` is not a triangle of the mesh or refers past the vertices.
+    pub fn is_degenerate(&self, face: usize) -> bool {
+        let t = self.triangles[face];
+        t[0] == t[1] || t[1] == t[2] || t[0] == t[2] || has_no_area(t.map(|i| self.vertices[i as usize]))
     }
 
     /// Edge topology of the triangles.

@@ -259,7 +259,7 @@ pub fn parse_goals(text: &str, path: &Path, ctx: &GoalsContext<'_>) -> Result<Sy
     let src = Source { path, text };
     if let Err(e) = text.parse::<toml::Table>() {
         let span = e.span().unwrap_or(0..0);
-        return Err(src.error(span, "", GoalsErrorKind::Syntax, first_line(e.message())));
+        return Err(src.error(span, "", GoalsErrorKind::Syntax, crate::error::toml_message(text, &e)));
     }
     let file: GoalsFile = toml::from_str(text).map_err(|e| serde_error(&src, &e))?;
     Validator { src: &src, ctx }.request(file)
@@ -449,28 +449,40 @@ impl Validator<'_> {
             });
         }
         let durations: Vec<f64> = stages.iter().map(|s| s.duration_secs).collect();
-        if let Err(TrajectoryError::StageTooShort { stage, .. }) = stage_end_frames(&durations, fps) {
+        let duration_error = |stage: usize, message: String| {
             let span = stages_spec.get_ref()[stage].get_ref().duration_secs.span();
-            return Err(self.err(
+            self.err(
                 span,
                 &format!("stage[{stage}].duration_secs"),
                 GoalsErrorKind::BadDuration,
-                format!("{} s is less than one frame at {fps} fps", durations[stage]),
-            ));
-        }
-        if let Ok(ends) = stage_end_frames(&durations, fps)
-            && let Some(stage) = ends.iter().position(|&end| end > MAX_LAST_FRAME)
-        {
-            let span = stages_spec.get_ref()[stage].get_ref().duration_secs.span();
-            return Err(self.err(
-                span,
-                &format!("stage[{stage}].duration_secs"),
-                GoalsErrorKind::BadDuration,
+                message,
+            )
+        };
+        let too_long = |stage: usize| {
+            duration_error(
+                stage,
                 format!(
                     "the task would run past frame {MAX_LAST_FRAME} by this stage's end at {fps} fps, \
                      the last cams synthesizes; shorten the stages or lower `fps`"
                 ),
-            ));
+            )
+        };
+        match stage_end_frames(&durations, fps) {
+            Err(TrajectoryError::StageTooShort { stage, .. }) => {
+                return Err(duration_error(
+                    stage,
+                    format!("{} s is less than one frame at {fps} fps", durations[stage]),
+                ));
+            }
+            // Past the library's own cap, so past this one too.
+            Err(TrajectoryError::TooLong { stage, .. }) => return Err(too_long(stage)),
+            Ok(ends) => {
+                if let Some(stage) = ends.iter().position(|&end| end > MAX_LAST_FRAME) {
+                    return Err(too_long(stage));
+                }
+            }
+            // The rest (fps, no stages) is refused before, where it is typed.
+            Err(_) => {}
         }
         let goals = GoalSequence { initial, stages };
         let trajectory = ObjectTrajectory::new(&goals, fps)

@@ -621,6 +621,11 @@ fn param_arrays(seq: &ManipulationSequence) -> ParamArrays {
 /// Writes the sequence's MANO parameters as `.npz` (numpy's `np.load`) or `.json`,
 /// chosen by the extension, atomically.
 pub fn write_params(path: &Path, seq: &ManipulationSequence) -> Result<(), Error> {
+    // The arrays index every frame's fields, which the public fields can leave unequal.
+    seq.check().map_err(|e| Error::Encode {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
     let a = param_arrays(seq);
     let ext = path
         .extension()

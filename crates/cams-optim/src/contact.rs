@@ -99,6 +99,10 @@ impl PartSurface {
     /// Prepares a part mesh (given in its canonical frame) for one synthesis, which asks it
     /// a few thousand questions: its BVH is built at [`BuildQuality::Fast`], the build
     /// being most of the cost.
+    ///
+    /// # Panics
+    /// If a triangle refers past the vertices (which
+    /// [`ArticulatedObject::validate`](cams_core::object::ArticulatedObject::validate) refuses).
     pub fn new(mesh: &TriMesh) -> Self {
         Self::with_quality(mesh, BuildQuality::Fast)
     }
@@ -106,6 +110,9 @@ impl PartSurface {
     /// [`new`](Self::new) with the BVH at `quality`: [`BuildQuality::Balanced`] for
     /// surfaces shared with a plan extraction or a scoring (hundreds of thousands of
     /// queries).
+    ///
+    /// # Panics
+    /// As [`new`](Self::new).
     pub fn with_quality(mesh: &TriMesh, quality: BuildQuality) -> Self {
         let face_normals = mesh
             .triangles
@@ -349,6 +356,10 @@ struct FrameView {
 /// Extracts the CAMS plan of a hand-object motion: contact targets at each stage's end
 /// frame, and per stage frame the finger embeddings relative to the stage's two contacts
 /// and the contact / near flags (paper 4.1, the reference's contact analysis).
+///
+/// # Panics
+/// If `stage_end_frames` is empty or its last end is not a frame of both `hand_params`
+/// and `states` (`cams_core::object::check_stage_ends` checks ends read from a file).
 pub fn extract_plan(
     hand: &Hand,
     hand_params: &[HandParams],

@@ -5,7 +5,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use cams_core::hand::{Finger, Hand, HandParams, PosedHand};
-use cams_core::object::{ArticulatedObject, ObjectState, Rigid, stage_of_frame};
+use cams_core::object::{ArticulatedObject, ObjectError, ObjectState, Rigid, check_stage_ends, stage_of_frame};
 use cams_core::plan::{CamsPlan, PlanError};
 use cams_core::so3;
 use cams_geom::QueryScratch;
@@ -123,11 +123,11 @@ pub struct SynthInput<'a> {
     pub hand: &'a Hand,
     /// The object.
     pub object: &'a ArticulatedObject,
-    /// The object's state on every frame.
+    /// The object's state on every frame: one more than the last stage's end frame.
     pub states: &'a [ObjectState],
-    /// The frame at which each stage ends.
+    /// The frame at which each stage ends (increasing, the first above 0).
     pub stage_end_frames: &'a [usize],
-    /// The hand on frame 0 (kept fixed).
+    /// The hand on frame 0 (kept fixed), finite.
     pub initial_hand: &'a HandParams,
     /// The plan to realize.
     pub plan: &'a CamsPlan,
@@ -227,6 +227,15 @@ pub enum SynthError {
         /// The last stage's end frame.
         last: usize,
     },
+    /// The stage ends are not increasing from above 0.
+    #[error("stages: {0}")]
+    Stages(String),
+    /// The object, or one of its states, is unusable.
+    #[error("the object: {0}")]
+    Object(#[from] ObjectError),
+    /// The initial hand has a non-finite number.
+    #[error("the initial hand is not finite")]
+    InitialHand,
 }
 
 /// The matched contacts of a plan: per transition, part and finger.
@@ -340,6 +349,8 @@ const CONTACT_SEARCH_M: f64 = 0.015;
 impl<'a> Scene<'a> {
     /// Checks the input and prepares the parts.
     pub fn new(input: SynthInput<'a>) -> Result<Self, SynthError> {
+        // Before the surfaces, which index the meshes' vertices.
+        input.object.validate()?;
         let surfaces = input.object.parts.iter().map(|p| PartSurface::new(&p.mesh)).collect();
         Self::with_surfaces(input, surfaces)
     }
@@ -351,6 +362,7 @@ impl<'a> Scene<'a> {
     /// If there is not one surface per part.
     pub fn with_surfaces(input: SynthInput<'a>, surfaces: Arc<[PartSurface]>) -> Result<Self, SynthError> {
         assert_eq!(surfaces.len(), input.object.parts.len(), "one surface per part");
+        input.object.validate()?;
         input
             .plan
             .check(input.stage_end_frames.len(), input.object.parts.len())?;
@@ -360,6 +372,12 @@ impl<'a> Scene<'a> {
                 states: input.states.len(),
                 last,
             });
+        }
+        check_stage_ends(input.stage_end_frames, input.states.len()).map_err(SynthError::Stages)?;
+        input.object.check_states(input.states)?;
+        let hand = input.initial_hand;
+        if !(hand.pose.iter().all(|v| v.is_finite()) && hand.wrist.is_finite()) {
+            return Err(SynthError::InitialHand);
         }
         let world_from_part: Vec<Vec<Rigid>> = input.states.iter().map(|s| input.object.part_poses(s)).collect();
         let part_from_world = world_from_part

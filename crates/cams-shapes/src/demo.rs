@@ -483,6 +483,9 @@ fn demonstration_settings() -> SynthSettings {
 /// first stage's end and then moves with the style's ride part; that scripted motion's
 /// plan (with fingers on other parts held at their own contacts) is then synthesized, so
 /// the demonstration touches, does not penetrate and is smooth.
+///
+/// # Panics
+/// If `stage_end_frames` is empty or its last end is not a frame of `states`.
 pub fn demonstrate(
     hand: &Hand,
     object: &ArticulatedObject,

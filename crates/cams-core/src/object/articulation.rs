@@ -140,6 +140,13 @@ pub enum ObjectError {
         /// What is wrong.
         message: String,
     },
+    /// A state of the object (a frame of a motion) is not one it can take.
+    State {
+        /// The frame.
+        frame: usize,
+        /// What is wrong.
+        message: String,
+    },
 }
 
 impl fmt::Display for ObjectError {
@@ -148,6 +155,7 @@ impl fmt::Display for ObjectError {
             ObjectError::NoParts => write!(f, "the object has no parts"),
             ObjectError::Joints(m) => write!(f, "joints: {m}"),
             ObjectError::Mesh { part, message } => write!(f, "part `{part}`: {message}"),
+            ObjectError::State { frame, message } => write!(f, "frame {frame}: {message}"),
         }
     }
 }
@@ -196,11 +204,55 @@ impl ArticulatedObject {
             }
         }
         for part in &self.parts {
-            if part.mesh.triangles.is_empty() {
-                return Err(ObjectError::Mesh {
-                    part: part.name.clone(),
-                    message: "has no triangles".into(),
-                });
+            let mesh = &part.mesh;
+            let bad = |message: String| ObjectError::Mesh {
+                part: part.name.clone(),
+                message,
+            };
+            if let Some(vertex) = mesh.vertices.iter().position(|v| !v.is_finite()) {
+                return Err(bad(format!("vertex {vertex} is not finite")));
+            }
+            if let Some(face) = mesh
+                .triangles
+                .iter()
+                .position(|t| t.iter().any(|i| *i as usize >= mesh.vertices.len()))
+            {
+                return Err(bad(format!("face {face} refers to a missing vertex")));
+            }
+            // Degenerate triangles are ignored by the queries; a part needs one that is not.
+            if (0..mesh.triangles.len()).all(|face| mesh.is_degenerate(face)) {
+                return Err(bad("has no triangle of positive area".into()));
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks states of this object (a motion's, frame by frame): one finite value per
+    /// joint within its limits (to [`JOINT_ANGLE_TOLERANCE`] or
+    /// [`JOINT_DISTANCE_TOLERANCE`]), and a finite root pose with a unit rotation.
+    pub fn check_states(&self, states: &[ObjectState]) -> Result<(), ObjectError> {
+        for (frame, s) in states.iter().enumerate() {
+            let bad = |message: String| Err(ObjectError::State { frame, message });
+            if s.joint_values.len() != self.joints.len() {
+                return bad(format!(
+                    "{} joint value(s) for {} joint(s)",
+                    s.joint_values.len(),
+                    self.joints.len()
+                ));
+            }
+            let root = &s.world_from_root;
+            if !root.translation.is_finite() || !root.rotation.is_finite() || !root.rotation.is_normalized() {
+                return bad("the root pose needs a finite translation and a unit rotation".into());
+            }
+            for (j, v) in self.joints.iter().zip(&s.joint_values) {
+                let tolerance = match j.kind {
+                    JointKind::Prismatic { .. } => JOINT_DISTANCE_TOLERANCE,
+                    _ => JOINT_ANGLE_TOLERANCE,
+                };
+                let [lo, hi] = j.limits();
+                if !v.is_finite() || *v < lo - tolerance || *v > hi + tolerance {
+                    return bad(format!("joint `{}` at {v}, outside its limits [{lo}, {hi}]", j.name));
+                }
             }
         }
         Ok(())

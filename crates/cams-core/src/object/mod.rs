@@ -14,6 +14,6 @@ pub use category::{Category, CategoryInfo, DefaultGoal, StageInfo};
 pub use npcs::{Npcs, npcs_point_cloud};
 pub use rigid::Rigid;
 pub use trajectory::{
-    GoalSequence, ObjectTrajectory, StageGoal, TrajectoryError, bezier_ease, check_stage_ends, stage_end_frames,
-    stage_of_frame,
+    GoalSequence, MAX_LAST_FRAME, ObjectTrajectory, StageGoal, TrajectoryError, bezier_ease, check_stage_ends,
+    stage_end_frames, stage_of_frame,
 };

@@ -110,7 +110,28 @@ pub enum TrajectoryError {
     },
     /// There are no stages.
     NoStages,
+    /// The task would run past [`MAX_LAST_FRAME`] by this stage's end.
+    TooLong {
+        /// The stage's index.
+        stage: usize,
+        /// The frame rate.
+        fps: f64,
+    },
+    /// A stage's goal has another number of joint values than the initial state.
+    JointCount {
+        /// The stage's index.
+        stage: usize,
+        /// The initial state's number of joint values.
+        expected: usize,
+        /// The goal's.
+        found: usize,
+    },
 }
+
+/// The last frame a trajectory may have: about 9.7 hours at 30 fps, far past any task,
+/// short of allocations that would abort the process (a duration typed in the wrong
+/// unit).
+pub const MAX_LAST_FRAME: usize = 1 << 20;
 
 impl fmt::Display for TrajectoryError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -125,6 +146,13 @@ impl fmt::Display for TrajectoryError {
                 "stage {stage} lasts {duration_secs} s, less than one frame at {fps} fps"
             ),
             TrajectoryError::NoStages => write!(f, "there are no stages"),
+            TrajectoryError::TooLong { stage, fps } => {
+                write!(f, "stage {stage} would end past frame {MAX_LAST_FRAME} at {fps} fps")
+            }
+            TrajectoryError::JointCount { stage, expected, found } => write!(
+                f,
+                "stage {stage}'s goal has {found} joint value(s), the initial state {expected}"
+            ),
         }
     }
 }
@@ -152,6 +180,9 @@ pub fn stage_end_frames(durations_secs: &[f64], fps: f64) -> Result<Vec<usize>, 
                 duration_secs: *d,
                 fps,
             });
+        }
+        if end > MAX_LAST_FRAME {
+            return Err(TrajectoryError::TooLong { stage, fps });
         }
         ends.push(end);
         previous = end;
@@ -216,6 +247,19 @@ fn interpolate_state(a: &ObjectState, b: &ObjectState, s: f64) -> ObjectState {
 impl ObjectTrajectory {
     /// Samples the goal sequence at `fps`.
     pub fn new(goals: &GoalSequence, fps: f64) -> Result<Self, TrajectoryError> {
+        let expected = goals.initial.joint_values.len();
+        if let Some((stage, g)) = goals
+            .stages
+            .iter()
+            .enumerate()
+            .find(|(_, g)| g.end.joint_values.len() != expected)
+        {
+            return Err(TrajectoryError::JointCount {
+                stage,
+                expected,
+                found: g.end.joint_values.len(),
+            });
+        }
         let durations: Vec<f64> = goals.stages.iter().map(|s| s.duration_secs).collect();
         let ends = stage_end_frames(&durations, fps)?;
         let mut states = Vec::with_capacity(ends.last().map_or(1, |e| e + 1));
@@ -299,6 +343,41 @@ mod tests {
         assert!(matches!(
             stage_end_frames(&[-1.0], 30.0),
             Err(TrajectoryError::StageTooShort { .. })
+        ));
+        // A duration in the wrong unit is refused, not allocated.
+        assert!(matches!(
+            stage_end_frames(&[1.0, 1e12], 30.0),
+            Err(TrajectoryError::TooLong { stage: 1, .. })
+        ));
+    }
+
+    #[test]
+    fn goals_keep_the_initial_states_joint_count() {
+        let initial = ObjectState {
+            world_from_root: crate::object::Rigid::IDENTITY,
+            joint_values: vec![0.0],
+        };
+        let stage = |joint_values: Vec<f64>| StageGoal {
+            name: "open".into(),
+            duration_secs: 1.0,
+            end: ObjectState {
+                world_from_root: crate::object::Rigid::IDENTITY,
+                joint_values,
+            },
+        };
+        let mut goals = GoalSequence {
+            initial,
+            stages: vec![stage(vec![1.0])],
+        };
+        assert_eq!(ObjectTrajectory::new(&goals, 30.0).unwrap().num_frames(), 31);
+        goals.stages.push(stage(vec![]));
+        assert!(matches!(
+            ObjectTrajectory::new(&goals, 30.0),
+            Err(TrajectoryError::JointCount {
+                stage: 1,
+                expected: 1,
+                found: 0
+            })
         ));
     }
 }
