@@ -85,7 +85,8 @@ impl Error {
                 format!("line {line} column {column}")
             },
         );
-        Self::invalid(path, place, error.message())
+        let message = toml_message(text, error);
+        Self::invalid(path, place, message)
     }
 
     pub(crate) fn io(path: &std::path::Path, error: std::io::Error) -> Self {
@@ -128,4 +129,20 @@ pub(crate) fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let line = before.matches('\n').count() + 1;
     let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
     (line, column)
+}
+
+/// The first line of toml's message, naming the key of a "duplicate key" (toml's span
+/// starts at it, but its message does not say it).
+pub(crate) fn toml_message(text: &str, error: &toml::de::Error) -> String {
+    let message = error.message().lines().next().unwrap_or_default().trim().to_string();
+    let key = error
+        .span()
+        .and_then(|span| text.get(span.start..))
+        .and_then(|rest| rest.split(['=', '\n', '.', ']']).next())
+        .map(str::trim)
+        .filter(|key| !key.is_empty() && key.len() <= 64);
+    match key {
+        Some(key) if message == "duplicate key" => format!("duplicate key `{key}`"),
+        _ => message,
+    }
 }

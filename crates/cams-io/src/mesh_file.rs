@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use cams_core::mesh::TriMesh;
+use cams_core::mesh::{TriMesh, has_no_area};
 use glam::{DMat4, DVec3};
 
 use crate::{Error, write_atomic};
@@ -65,10 +65,11 @@ pub fn mesh_files(path: &Path) -> Vec<PathBuf> {
 
 fn read_obj(path: &Path) -> Result<TriMesh, Error> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    // tobj drops faces of fewer than three vertices and names no face for an index out
-    // of range: both are found here first, at their line. (Binary files are left to tobj.)
+    // tobj drops faces of fewer than three vertices, names no face for an index out of
+    // range, and renumbers vertices: these are found here first, at their line. (Binary
+    // files are left to tobj.)
     if let Ok(text) = std::str::from_utf8(&bytes) {
-        check_obj_faces(path, text)?;
+        check_obj_lines(path, text)?;
     }
     let options = tobj::LoadOptions {
         single_index: true,
@@ -104,23 +105,37 @@ fn read_obj(path: &Path) -> Result<TriMesh, Error> {
     Ok(mesh)
 }
 
-/// The OBJ's face lines against its vertex lines: every face has three or more
-/// vertices, and each vertex index (1-based, or negative: back from the latest vertex)
-/// names a vertex of the file. Faces are counted from 0, as elsewhere in errors.
-fn check_obj_faces(path: &Path, text: &str) -> Result<(), Error> {
+/// The OBJ's lines, each error at its line: every vertex is finite; every face has three
+/// or more vertices, each vertex index (1-based, or negative: back from the latest
+/// vertex) names a vertex of the file, and a triangle has area. Vertices are numbered as
+/// the file's faces name them (from 1), faces from 0, as elsewhere in errors.
+fn check_obj_lines(path: &Path, text: &str) -> Result<(), Error> {
     let is = |line: &str, tag: &str| line.strip_prefix(tag).is_some_and(|r| r.starts_with([' ', '\t']));
     let total = text.lines().filter(|l| is(l.trim_start(), "v")).count() as i64;
-    let (mut seen, mut face) = (0i64, 0usize);
+    // The vertices so far (`None`: malformed, which tobj reports).
+    let mut positions: Vec<Option<DVec3>> = Vec::new();
+    let mut face = 0usize;
     for (number, line) in text.lines().enumerate() {
         let line = line.trim_start();
+        let fields = || line[1..].split('#').next().unwrap_or("").split_whitespace();
         if is(line, "v") {
-            seen += 1;
+            let xyz: Vec<f64> = fields().take(3).map_while(|t| t.parse().ok()).collect();
+            let p = (xyz.len() == 3).then(|| DVec3::new(xyz[0], xyz[1], xyz[2]));
+            if p.is_some_and(|p| !p.is_finite()) {
+                return Err(Error::invalid(
+                    path,
+                    format!("line {} (vertex {})", number + 1, positions.len() + 1),
+                    "is not finite",
+                ));
+            }
+            positions.push(p);
+            continue;
         }
         if !is(line, "f") {
             continue;
         }
         let place = || format!("line {} (face {face})", number + 1);
-        let corners: Vec<&str> = line[1..].split('#').next().unwrap_or("").split_whitespace().collect();
+        let corners: Vec<&str> = fields().collect();
         if corners.len() < 3 {
             return Err(Error::invalid(
                 path,
@@ -128,11 +143,13 @@ fn check_obj_faces(path: &Path, text: &str) -> Result<(), Error> {
                 format!("has {} vertices; a face needs at least 3", corners.len()),
             ));
         }
-        for corner in corners {
+        let mut resolved = Vec::with_capacity(corners.len());
+        for corner in &corners {
             // Malformed numbers are tobj's to report.
             let Ok(index) = corner.split('/').next().unwrap_or("").parse::<i64>() else {
                 continue;
             };
+            let seen = positions.len() as i64;
             let valid = if index > 0 {
                 index <= total
             } else {
@@ -143,6 +160,20 @@ fn check_obj_faces(path: &Path, text: &str) -> Result<(), Error> {
                     path,
                     place(),
                     format!("vertex index {index} names no vertex (the file has {total})"),
+                ));
+            }
+            resolved.push(if index > 0 { index - 1 } else { seen + index } as usize);
+        }
+        if let [i, j, k] = resolved[..] {
+            let repeated = i == j || j == k || i == k;
+            // A vertex declared after the face is left to the mesh's own check.
+            let at = |i: usize| positions.get(i).copied().flatten();
+            let no_area = matches!((at(i), at(j), at(k)), (Some(a), Some(b), Some(c)) if has_no_area([a, b, c]));
+            if repeated || no_area {
+                return Err(Error::invalid(
+                    path,
+                    place(),
+                    "is degenerate (a vertex repeated, or zero area)",
                 ));
             }
         }
@@ -293,7 +324,7 @@ mod tests {
         let degenerate = dir.path().join("flat.obj");
         std::fs::write(&degenerate, "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n").unwrap();
         let e = read_mesh(&degenerate).unwrap_err().to_string();
-        assert!(e.contains("face 0 is degenerate"), "{e}");
+        assert!(e.contains("flat.obj: line 4 (face 0): is degenerate"), "{e}");
         let empty = dir.path().join("empty.obj");
         std::fs::write(&empty, "# nothing\n").unwrap();
         assert!(read_mesh(&empty).unwrap_err().to_string().contains("no triangles"));
@@ -332,6 +363,15 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("line 2 (face 0): vertex index -2"), "{e}");
+        // Vertices are named as the faces name them (tobj renumbers them in order of use).
+        let e = write("nan.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 nan\nf 4 2 3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("nan.obj: line 4 (vertex 4): is not finite"), "{e}");
+        let e = write("repeat.obj", &format!("{v}f 1 3 2\nf 2 2 4\n"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("line 6 (face 1): is degenerate"), "{e}");
         let tetra = "f -4 -2 -3\nf -4 -3 -1\nf -4 -1 -2\nf 2/1 3/2 4/3\n";
         let mesh = write("relative.obj", &format!("{v}vt 0 0\nvt 1 0\nvt 0 1\n{tetra}")).unwrap();
         assert_eq!(mesh.triangles.len(), 4);

@@ -130,6 +130,13 @@ fn every_kind_of_mistake_is_reported_at_its_line() {
             "",
         ),
         (
+            "duplicate key",
+            laptop_with("fps = 30", "fps = 30\nfps = 25"),
+            GoalsErrorKind::Syntax,
+            3,
+            "duplicate key `fps`",
+        ),
+        (
             "unknown key",
             laptop_with("fps = 30", "fpz = 30"),
             GoalsErrorKind::UnknownKey,
