@@ -25,7 +25,60 @@ fn example_then_check_for_every_category() {
         let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
         assert_eq!(v["category"], category);
         assert!(v["frames"].as_u64().unwrap() > 30);
+        assert_eq!(v["warnings"], serde_json::json!([]), "a sound task has none");
     }
+}
+
+#[test]
+fn meshes_in_millimetres_or_z_up_and_goals_through_the_table_are_warned_about() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    ok(&cams(d, &["example", "laptop", "--meshes", "--out", "m"]));
+    let out = cams(d, &["check", "m/goals.toml"]);
+    assert!(out.stderr.is_empty(), "{}", String::from_utf8_lossy(&out.stderr));
+    // The same meshes scaled to millimetres, and turned z-up.
+    let remap = |name: &str, f: fn([f64; 3]) -> [f64; 3]| {
+        std::fs::create_dir_all(d.join(name)).unwrap();
+        for file in ["base.obj", "lid.obj", "goals.toml"] {
+            let text = std::fs::read_to_string(d.join("m").join(file)).unwrap();
+            let mapped: Vec<String> = text
+                .lines()
+                .map(|line| match line.strip_prefix("v ") {
+                    Some(rest) if file.ends_with(".obj") => {
+                        let v: Vec<f64> = rest.split_whitespace().map(|x| x.parse().unwrap()).collect();
+                        let [x, y, z] = f([v[0], v[1], v[2]]);
+                        format!("v {x} {y} {z}")
+                    }
+                    _ => line.to_string(),
+                })
+                .collect();
+            std::fs::write(d.join(name).join(file), mapped.join("\n")).unwrap();
+        }
+    };
+    remap("mm", |[x, y, z]| [x * 1000.0, y * 1000.0, z * 1000.0]);
+    remap("zup", |[x, y, z]| [x, -z, y]);
+    let json = |goals: &str| -> serde_json::Value {
+        let out = cams(d, &["check", "--json", goals]);
+        assert!(!out.stderr.is_empty(), "a warning on stderr too");
+        serde_json::from_str(ok(&out).trim()).unwrap()
+    };
+    let mm = json("mm/goals.toml");
+    assert!(
+        mm["warnings"][0].as_str().unwrap().contains("are they in metres?"),
+        "{mm}"
+    );
+    let zup = json("zup/goals.toml");
+    assert!(zup["warnings"][0].as_str().unwrap().contains("a z-up mesh?"), "{zup}");
+    // --quiet silences them.
+    assert!(cams(d, &["check", "-q", "zup/goals.toml"]).stderr.is_empty());
+
+    // A kettle put down 15 cm under where it was picked up.
+    let kettle = std::fs::read_to_string(root().join("assets/examples/kettle.toml")).unwrap();
+    let under = kettle.replacen("position = [0.0, 0.15, 0.0]", "position = [0.0, -0.15, 0.0]", 1);
+    assert_ne!(under, kettle);
+    write(d, "under.toml", &under);
+    let v = json("under.toml");
+    assert!(v["warnings"][0].as_str().unwrap().contains("through the table"), "{v}");
 }
 
 #[test]

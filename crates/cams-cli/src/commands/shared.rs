@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use cams_core::hand::{Hand, HandModel};
-use cams_core::object::{ArticulatedObject, Category};
-use cams_core::request::{ObjectSource, SynthRequest};
+use cams_core::object::{ArticulatedObject, Category, JointKind};
+use cams_core::request::{ObjectSource, SynthRequest, object_bounds};
 
 use crate::exit::InputError;
 
@@ -38,15 +38,75 @@ pub fn generate(category: Category, seed: u64, size: Option<f64>) -> Result<Arti
     Ok(cams_shapes::generate(category, seed, &cams_shapes::Overrides { size }))
 }
 
-/// The hand (open, or MANO from `mano`) and the validated request of a goals file.
-pub fn load_request(goals: &Path, mano: Option<&Path>) -> anyhow::Result<(Hand, SynthRequest)> {
+/// The hand (open, or MANO from `mano`) and the validated request of a goals file; the
+/// request's [`task_warnings`] go to stderr unless `quiet`.
+pub fn load_request(goals: &Path, mano: Option<&Path>, quiet: bool) -> anyhow::Result<(Hand, SynthRequest)> {
     let hand = load_hand_model(mano)?.shaped(&[])?;
     let ctx = cams_io::GoalsContext {
         generator: &generate,
         frames: hand.anatomical_frames(),
     };
     let request = cams_io::read_goals(goals, &ctx)?;
+    if !quiet {
+        for warning in task_warnings(&request) {
+            eprintln!("warning: {}: {warning}", goals.display());
+        }
+    }
     Ok((hand, request))
+}
+
+/// What in a valid task looks like a mistake: meshes in another unit or with another up
+/// axis, a hinge away from its parent part, a goal that takes the object through the
+/// table. Valid tasks can do these on purpose, so they are warnings, not errors.
+pub fn task_warnings(request: &SynthRequest) -> Vec<String> {
+    let (object, category) = (&request.object, request.category);
+    let mut out = Vec::new();
+    let (start_lo, start_hi) = object_bounds(object, &request.goals.initial);
+    if matches!(request.object_source, ObjectSource::Meshes(_)) {
+        let [lo, hi] = cams_shapes::size_range(category);
+        let size = cams_shapes::size_of(category, object);
+        if !(size >= 0.5 * lo && size <= 2.0 * hi) {
+            out.push(format!(
+                "the meshes make a {} of {size:.3} m, outside {:.3} to {:.3} m: are they in metres?",
+                category.name(),
+                0.5 * lo,
+                2.0 * hi
+            ));
+        }
+        // Laptops, scissors and pliers lie flat: their smallest extent is the height.
+        let extent = start_hi - start_lo;
+        let flat = matches!(category, Category::Laptop | Category::Scissors | Category::Pliers);
+        if flat && extent.y > extent.x.min(extent.z) {
+            out.push(format!(
+                "the {} is {:.3} m tall (y) but {:.3} m thin along a level axis: cams takes +y as up (a z-up mesh?)",
+                category.name(),
+                extent.y,
+                extent.z.min(extent.x)
+            ));
+        }
+        for joint in &object.joints {
+            if let JointKind::Revolute { pivot, .. } = joint.kind {
+                let (a, b) = object.parts[joint.parent].mesh.bounds();
+                let gap = pivot.clamp(a, b).distance(pivot);
+                if gap > 0.25 * extent.max_element() {
+                    out.push(format!(
+                        "joint `{}`'s pivot is {gap:.3} m from its parent part `{}`",
+                        joint.name, object.parts[joint.parent].name
+                    ));
+                }
+            }
+        }
+    }
+    for stage in &request.goals.stages {
+        let drop = start_lo.y - object_bounds(object, &stage.end).0.y;
+        if drop > 0.01 {
+            out.push(format!(
+                "stage `{}` ends with the object {drop:.3} m lower than it starts, through the table",
+                stage.name
+            ));
+        }
+    }
+    out
 }
 
 /// A progress bar of `len` steps drawn with `template`, hidden under `--quiet` or `--json`.
