@@ -310,20 +310,33 @@ fn an_imported_recording_of_a_generated_demonstration_gives_the_same_training_da
     let bad = cams(d, &["dataset", "import", "recording", "--out", "imported", "--force"]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("stage_end_frames"));
-    // meta.toml mistakes name the key and the line; limits in degrees are caught.
+    // meta.toml mistakes name the key and the line; limits in degrees are caught; the
+    // stages must end at the recording's last frame (frames after would be in none).
+    let ends = &generated.trajectory.stage_end_frames;
+    let last = ends[ends.len() - 1];
     for (meta, needle) in [
         (
-            "stage_end_frames = [3, 9]\n",
-            "line 1 column 1: missing field `category`",
+            format!("stage_end_frames = {ends:?}\n"),
+            "line 1 column 1: missing field `category`".to_string(),
         ),
         (
-            "category = \"scissors\"\nstage_end_frames = [3, 9]\nfps = 30\n",
-            "line 3 column 1: unknown field `fps`",
+            format!("category = \"scissors\"\nstage_end_frames = {ends:?}\nfps = 30\n"),
+            "line 3 column 1: unknown field `fps`".to_string(),
         ),
         (
-            "category = \"scissors\"\nstage_end_frames = [3, 9]\n[[joint]]\nname = \"pivot\"\nparent = \"lower\"\n\
-             child = \"upper\"\nkind = \"revolute\"\nlimits = [0, 135]\n",
-            "pass a full turn",
+            format!(
+                "category = \"scissors\"\nstage_end_frames = {ends:?}\n[[joint]]\nname = \"pivot\"\nparent = \"lower\"\n\
+                 child = \"upper\"\nkind = \"revolute\"\nlimits = [0, 135]\n"
+            ),
+            "pass a full turn".to_string(),
+        ),
+        (
+            format!(
+                "category = \"scissors\"\nstage_end_frames = [{}, {}]\n",
+                ends[0],
+                last - 3
+            ),
+            format!("the last at the recording's last frame {last}"),
         ),
     ] {
         std::fs::write(rec.join("meta.toml"), meta).unwrap();
@@ -331,7 +344,7 @@ fn an_imported_recording_of_a_generated_demonstration_gives_the_same_training_da
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{err}");
         assert!(
-            err.contains("meta.toml") && err.contains(needle),
+            err.contains("meta.toml") && err.contains(needle.as_str()),
             "`{needle}` not in {err}"
         );
     }

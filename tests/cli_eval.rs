@@ -32,6 +32,15 @@ fn eval_scores_a_replayed_sequence() {
     assert!(v["contact_movement"].as_f64().unwrap() < 0.9, "{v}");
     let text = ok(&cams(dir.path(), &["eval", "kettle.glb", "--frames"]));
     assert!(text.contains("Pen") && text.lines().count() > frames, "{text}");
+    // With --frames, one record per frame, numbered as the table's rows.
+    let json = ok(&cams(dir.path(), &["eval", "--json", "--frames", "kettle.glb"]));
+    let v: serde_json::Value = serde_json::from_str(json.trim()).unwrap();
+    let records = v["per_frame"].as_array().unwrap();
+    assert_eq!(records.len(), frames);
+    for (i, r) in records.iter().enumerate() {
+        assert_eq!(r["frame"], i, "{r}");
+        assert!(r["max_depth_m"].is_number() && r["contacts"].is_number(), "{r}");
+    }
 }
 
 #[test]

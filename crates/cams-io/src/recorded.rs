@@ -106,11 +106,19 @@ pub fn read_recorded(dir: &Path) -> Result<Recorded, Error> {
     let t = hand_params.len();
     let stages = info.stages.len();
     let ends = &meta.stage_end_frames;
-    if ends.len() != stages || ends.windows(2).any(|w| w[1] <= w[0]) || ends.last().is_some_and(|e| *e >= t) {
+    // The last stage ends at the last frame: frames after it would belong to no stage.
+    if ends.len() != stages
+        || cams_core::object::check_stage_ends(ends, t).is_err()
+        || ends.last() != Some(&(t.max(1) - 1))
+    {
         return Err(Error::invalid(
             &meta_path,
             "stage_end_frames",
-            format!("{ends:?}: a {} needs {stages} increasing frames below {t}", info.name),
+            format!(
+                "{ends:?}: a {} needs {stages} increasing frames above 0, the last at the recording's last frame {}",
+                info.name,
+                t.max(1) - 1
+            ),
         ));
     }
     let parts = part_names

@@ -344,7 +344,7 @@ struct Manifest {
     rejections_by_kind: BTreeMap<&'static str, usize>,
     by_style: BTreeMap<&'static str, StyleCounts>,
     accepted_means: Option<Means>,
-    elapsed_secs: f64,
+    elapsed_seconds: f64,
     jobs: usize,
     command_line: Vec<String>,
     demos: Vec<Entry>,
@@ -486,7 +486,7 @@ fn generate(global: &GlobalArgs, args: &GenerateArgs) -> anyhow::Result<ExitCode
         rejections_by_kind,
         by_style,
         accepted_means,
-        elapsed_secs: started.elapsed().as_secs_f64(),
+        elapsed_seconds: started.elapsed().as_secs_f64(),
         jobs,
         command_line: std::env::args().collect(),
         demos: entries,
@@ -578,10 +578,11 @@ fn report(global: &GlobalArgs, m: &Manifest, path: &Path) -> anyhow::Result<()> 
         let value = serde_json::json!({
             "manifest": path,
             "category": m.category,
+            "seed": m.seed,
             "split": m.split,
             "counts": m.counts,
             "accepted_means": m.accepted_means,
-            "elapsed_secs": m.elapsed_secs,
+            "elapsed_seconds": m.elapsed_seconds,
         });
         writeln!(out, "{value}")?;
     } else if !global.quiet {
@@ -596,7 +597,7 @@ fn report(global: &GlobalArgs, m: &Manifest, path: &Path) -> anyhow::Result<()> 
             c.accepted,
             c.attempted,
             c.reused,
-            m.elapsed_secs,
+            m.elapsed_seconds,
             path.display()
         )?;
         if let Some(means) = &m.accepted_means {

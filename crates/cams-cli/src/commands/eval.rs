@@ -28,6 +28,16 @@ pub fn run(global: &GlobalArgs, args: &EvalArgs) -> anyhow::Result<ExitCode> {
     let mut out = std::io::stdout().lock();
     if global.json {
         let mut value = serde_json::to_value(&report)?;
+        if args.frames
+            && let Some(serde_json::Value::Array(records)) = value.get_mut("per_frame")
+        {
+            // Numbered as the table's rows are.
+            for (frame, record) in records.iter_mut().enumerate() {
+                if let Some(record) = record.as_object_mut() {
+                    record.insert("frame".into(), frame.into());
+                }
+            }
+        }
         if !args.frames
             && let Some(map) = value.as_object_mut()
         {
