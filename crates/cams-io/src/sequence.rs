@@ -54,13 +54,16 @@ const VERSION: u32 = 1;
 const MAX_FRAMES: usize = 864_000;
 
 #[derive(Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, expecting = "an object with the key `cams`")]
 struct Extras {
     cams: SequenceJson,
 }
 
 #[derive(Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(
+    deny_unknown_fields,
+    expecting = "a cams sequence (an object with `format`, `version`, ..)"
+)]
 struct SequenceJson {
     format: String,
     version: u32,

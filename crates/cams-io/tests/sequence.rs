@@ -176,4 +176,23 @@ fn other_and_broken_files_are_refused() {
         assert!(e.contains(needle), "`{needle}` not in {e}");
     }
     error_of(b"not a glb at all");
+
+    // Extras of the wrong shape are said in the file's terms, not the reader's types.
+    let json_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
+    let mut json: serde_json::Value = serde_json::from_slice(&bytes[20..20 + json_len]).unwrap();
+    json["scenes"][0]["extras"]["cams"] = "hello".into();
+    let mut text = serde_json::to_vec(&json).unwrap();
+    text.resize(text.len().next_multiple_of(4), b' ');
+    let rest = &bytes[20 + json_len..];
+    let mut glb = bytes[..8].to_vec();
+    glb.extend_from_slice(&((20 + text.len() + rest.len()) as u32).to_le_bytes());
+    glb.extend_from_slice(&(text.len() as u32).to_le_bytes());
+    glb.extend_from_slice(b"JSON");
+    glb.extend_from_slice(&text);
+    glb.extend_from_slice(rest);
+    let e = error_of(&glb);
+    assert!(
+        e.contains("expected a cams sequence") && !e.contains("SequenceJson"),
+        "{e}"
+    );
 }
