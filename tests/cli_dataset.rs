@@ -328,7 +328,7 @@ fn an_imported_recording_of_a_generated_demonstration_gives_the_same_training_da
                 "category = \"scissors\"\nstage_end_frames = {ends:?}\n[[joint]]\nname = \"pivot\"\nparent = \"lower\"\n\
                  child = \"upper\"\nkind = \"revolute\"\nlimits = [0, 135]\n"
             ),
-            "pass a full turn".to_string(),
+            "line 3 column 1 (joint): joint `pivot`: revolute limits".to_string(),
         ),
         (
             format!(
@@ -336,7 +336,7 @@ fn an_imported_recording_of_a_generated_demonstration_gives_the_same_training_da
                 ends[0],
                 last - 3
             ),
-            format!("the last at the recording's last frame {last}"),
+            format!("line 2 column 20 (stage_end_frames): [{}, {}]", ends[0], last - 3),
         ),
     ] {
         std::fs::write(rec.join("meta.toml"), meta).unwrap();

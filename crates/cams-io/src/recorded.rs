@@ -33,6 +33,7 @@ use cams_core::object::{ArticulatedObject, Category, Joint, JointKind, ObjectSta
 use cams_core::so3;
 use glam::{DQuat, DVec3};
 use serde::Deserialize;
+use toml::Spanned;
 
 use crate::dataset::Reader;
 use crate::sequence::joint_kind_from;
@@ -54,10 +55,10 @@ pub struct Recorded {
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Meta {
-    category: String,
-    stage_end_frames: Vec<usize>,
+    category: Spanned<String>,
+    stage_end_frames: Spanned<Vec<usize>>,
     #[serde(default)]
-    joint: Vec<JointMeta>,
+    joint: Vec<Spanned<JointMeta>>,
 }
 
 #[derive(Deserialize)]
@@ -83,13 +84,18 @@ pub fn read_recorded(dir: &Path) -> Result<Recorded, Error> {
     let meta_path = dir.join("meta.toml");
     let text = Error::read_text(&meta_path)?;
     let meta: Meta = toml::from_str(&text).map_err(|e| Error::toml(&meta_path, &text, &e))?;
-    let category = Category::from_name(&meta.category).ok_or_else(|| {
+    // Where a key's value starts, as toml's own errors say it.
+    let at = |span: std::ops::Range<usize>, key: &str| {
+        let (line, column) = crate::error::line_col(&text, span.start);
+        format!("line {line} column {column} ({key})")
+    };
+    let category = Category::from_name(meta.category.get_ref()).ok_or_else(|| {
         Error::invalid(
             &meta_path,
-            "category",
+            at(meta.category.span(), "category"),
             format!(
                 "unknown category `{}` (laptop, bucket, scissors, pliers, kettle)",
-                meta.category
+                meta.category.get_ref()
             ),
         )
     })?;
@@ -105,7 +111,7 @@ pub fn read_recorded(dir: &Path) -> Result<Recorded, Error> {
     }
     let t = hand_params.len();
     let stages = info.stages.len();
-    let ends = &meta.stage_end_frames;
+    let ends = meta.stage_end_frames.get_ref();
     // The last stage ends at the last frame: frames after it would belong to no stage.
     if ends.len() != stages
         || cams_core::object::check_stage_ends(ends, t).is_err()
@@ -113,7 +119,7 @@ pub fn read_recorded(dir: &Path) -> Result<Recorded, Error> {
     {
         return Err(Error::invalid(
             &meta_path,
-            "stage_end_frames",
+            at(meta.stage_end_frames.span(), "stage_end_frames"),
             format!(
                 "{ends:?}: a {} needs {stages} increasing frames above 0, the last at the recording's last frame {}",
                 info.name,
@@ -138,9 +144,10 @@ pub fn read_recorded(dir: &Path) -> Result<Recorded, Error> {
     } else {
         meta.joint
             .iter()
-            .map(|j| given_joint(j, &part_names))
-            .collect::<Result<Vec<_>, String>>()
-            .map_err(|m| Error::invalid(&meta_path, "joint", m))?
+            .map(|j| {
+                given_joint(j.get_ref(), &part_names).map_err(|m| Error::invalid(&meta_path, at(j.span(), "joint"), m))
+            })
+            .collect::<Result<Vec<_>, Error>>()?
     };
     let object = ArticulatedObject {
         category: Some(category),
@@ -179,7 +186,7 @@ pub fn read_recorded(dir: &Path) -> Result<Recorded, Error> {
         object,
         trajectory: ObjectTrajectory {
             fps,
-            stage_end_frames: meta.stage_end_frames,
+            stage_end_frames: meta.stage_end_frames.into_inner(),
             states: object_states,
         },
         hand_params,

@@ -145,8 +145,8 @@ pub fn run(global: &GlobalArgs, args: &CheckArgs) -> anyhow::Result<ExitCode> {
             .collect();
         writeln!(
             out,
-            "  {} {:<9} {:>5.2} s  frames {start:>3}-{end:<3}  {}",
-            i + 1,
+            // Numbered as errors name them (`stage[0].duration_secs`).
+            "  stage[{i}] {:<9} {:>5.2} s  frames {start:>3}-{end:<3}  {}",
             s.name,
             s.duration_secs,
             goal.join(", ")
