@@ -67,7 +67,7 @@ pub struct SynthSettings {
     /// rejected step costs a whole evaluation.
     pub round_lm: LmSettings,
     /// The contact patch's normal cone, radians (45 degrees).
-    pub patch_angle: f64,
+    pub patch_angle_rad: f64,
     /// Falloff of contact weights with the offset along the normal, metres (2 mm).
     pub contact_falloff_m: f64,
     /// Relative weight of a contact's in-surface offset.
@@ -106,7 +106,7 @@ impl Default for SynthSettings {
                 initial_damping: 1e-2,
                 split_uncoupled: true,
             },
-            patch_angle: 45f64.to_radians(),
+            patch_angle_rad: 45f64.to_radians(),
             contact_falloff_m: 0.002,
             contact_tangential: 0.3,
             guard_m: 0.002,
@@ -151,7 +151,9 @@ pub struct StageReport {
     pub linear_seconds: f64,
     /// Cost per term at the end ([`Term::ALL`] order; terms the stage lacks are zero).
     pub costs: [f64; Term::COUNT],
-    /// Whether every solve stopped by its convergence test.
+    /// Whether every solve stopped by its convergence test. Stage 2's rounds are capped by
+    /// design ([`SynthSettings::round_steps`]: the next round recomputes the targets), so
+    /// there it is usually false and not a warning.
     pub converged: bool,
 }
 
@@ -787,7 +789,7 @@ pub fn synthesize_in(
     settings: &SynthSettings,
     reporter: &mut dyn Reporter,
 ) -> Result<Synthesis, SynthError> {
-    let matched = MatchedContacts::new(scene.input.plan, &scene.surfaces, settings.patch_angle, reporter);
+    let matched = MatchedContacts::new(scene.input.plan, &scene.surfaces, settings.patch_angle_rad, reporter);
     let mut workspace = None;
     let (stage1_params, stage1) = fit_plan_in(scene, &matched, settings, &mut workspace);
     if !stage1.converged {
@@ -812,10 +814,8 @@ pub fn synthesize_in(
             stage2: None,
         });
     }
+    // Stage 2 reaching its round caps is its schedule (see `StageReport::converged`).
     let (hand_params, stage2) = contact_stage_in(scene, &schedule, &stage1_params, settings, &mut workspace);
-    if !stage2.converged {
-        reporter.warn("stage 2 stopped at its iteration cap in some round before converging");
-    }
     Ok(Synthesis {
         hand_params,
         stage1_hand_params: stage1_params,

@@ -148,7 +148,7 @@ fn contact_stage_pushes_a_sunken_hand_out() {
     let case = Case::new(Category::Laptop, 0);
     let scene = Scene::new(case.input()).unwrap();
     let settings = SynthSettings::default();
-    let matched = MatchedContacts::new(&case.plan, scene.surfaces(), settings.patch_angle, &mut Silent);
+    let matched = MatchedContacts::new(&case.plan, scene.surfaces(), settings.patch_angle_rad, &mut Silent);
     let (stage1, _) = fit_plan(&scene, &matched, &settings);
     // Push the hand 1 cm into the lid against the index finger's contact normal from the
     // grasp on, easing in over the frames before it (a motion, not a jump).
@@ -201,7 +201,7 @@ fn the_aligned_start_reaches_as_low_a_stage_1_minimum_in_fewer_steps() {
                 aligned_start,
                 ..SynthSettings::default()
             };
-            let matched = MatchedContacts::new(&case.plan, scene.surfaces(), settings.patch_angle, &mut Silent);
+            let matched = MatchedContacts::new(&case.plan, scene.surfaces(), settings.patch_angle_rad, &mut Silent);
             fit_plan(&scene, &matched, &settings).1
         };
         let (aligned, initial) = (run(true), run(false));
