@@ -78,7 +78,28 @@ fn meshes_in_millimetres_or_z_up_and_goals_through_the_table_are_warned_about() 
     assert_ne!(under, kettle);
     write(d, "under.toml", &under);
     let v = json("under.toml");
-    assert!(v["warnings"][0].as_str().unwrap().contains("through the table"), "{v}");
+    assert!(v["warnings"][0].as_str().unwrap().contains("below the table"), "{v}");
+
+    // Sound tasks a first version warned about: a kettle that starts raised and is put
+    // down on the table, a laptop that starts open.
+    let quiet = |name: &str, text: String| {
+        write(d, name, &text);
+        let out = cams(d, &["check", name]);
+        assert!(
+            out.stderr.is_empty(),
+            "{name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    quiet(
+        "raised.toml",
+        format!("{kettle}\n[object.start.kettle]\nposition = [0.0, 0.15, 0.0]\n"),
+    );
+    let meshes = std::fs::read_to_string(d.join("m/goals.toml")).unwrap();
+    quiet(
+        "m/open.toml",
+        format!("{meshes}\n[object.start.lid]\nangle_deg = 90.0\n"),
+    );
 }
 
 #[test]

@@ -18,6 +18,8 @@ pub fn code_for(err: &anyhow::Error) -> ExitCode {
                 .downcast_ref::<cams_viewer::ViewerError>()
                 .is_some_and(cams_viewer::ViewerError::is_input_error)
             || cause.is::<cams_core::hand::HandModelError>()
+            // The task's object, states, stages or plan, all from the user's files.
+            || cause.is::<cams_optim::SynthError>()
             || cause.is::<InputError>()
             || cause
                 .downcast_ref::<std::io::Error>()

@@ -1,5 +1,5 @@
 //! Signed distances against trimesh (tools/check_penetration.py), an independent
-//! implementation. Skipped with a note when python3, numpy, trimesh or rtree are
+//! implementation. Skipped with a note when python3, numpy, scipy, trimesh or rtree are
 //! missing, except under `CAMS_REQUIRE_CROSSCHECKS=1` (as in CI), where they must exist.
 
 mod common;
@@ -18,15 +18,15 @@ fn tools() -> PathBuf {
 
 fn have_trimesh() -> bool {
     let present = Command::new("python3")
-        .args(["-c", "import numpy, trimesh, rtree"])
+        .args(["-c", "import numpy, scipy, trimesh, rtree"])
         .output()
         .is_ok_and(|o| o.status.success());
     if !present {
         assert!(
             std::env::var("CAMS_REQUIRE_CROSSCHECKS").as_deref() != Ok("1"),
-            "python3 with numpy, trimesh and rtree is required (CAMS_REQUIRE_CROSSCHECKS=1)"
+            "python3 with numpy, scipy, trimesh and rtree is required (CAMS_REQUIRE_CROSSCHECKS=1)"
         );
-        eprintln!("note: python3 with numpy, trimesh and rtree not installed; skipping the trimesh cross-check");
+        eprintln!("note: python3 with numpy, scipy, trimesh and rtree not installed; skipping the trimesh cross-check");
     }
     present
 }

@@ -149,7 +149,8 @@ pub fn read_recorded(dir: &Path) -> Result<Recorded, Error> {
             })
             .collect::<Result<Vec<_>, Error>>()?
     };
-    let object = ArticulatedObject {
+    let fitted = meta.joint.is_empty();
+    let mut object = ArticulatedObject {
         category: Some(category),
         parts,
         joints,
@@ -157,7 +158,7 @@ pub fn read_recorded(dir: &Path) -> Result<Recorded, Error> {
     object
         .validate()
         .map_err(|e| Error::invalid(&meta_path, "joint", e.to_string()))?;
-    let object_states = part_poses
+    let object_states: Vec<ObjectState> = part_poses
         .iter()
         .enumerate()
         .map(|(f, poses)| {
@@ -181,6 +182,21 @@ pub fn read_recorded(dir: &Path) -> Result<Recorded, Error> {
         })
         .collect::<Result<Vec<_>, String>>()
         .map_err(|m| Error::invalid(&params_path, "array `obj_traj`", m))?;
+    // A fitted joint takes the category's limits, widened to what the recording does (a
+    // real hinge closes a little past 0); given limits must hold the recorded values.
+    if fitted {
+        for (k, joint) in object.joints.iter_mut().enumerate() {
+            if let JointKind::Revolute { limits, .. } = &mut joint.kind {
+                for s in &object_states {
+                    limits[0] = limits[0].min(s.joint_values[k]);
+                    limits[1] = limits[1].max(s.joint_values[k]);
+                }
+            }
+        }
+    }
+    object
+        .check_states(&object_states)
+        .map_err(|e| Error::invalid(&params_path, "array `obj_traj`", e.to_string()))?;
     Ok(Recorded {
         category,
         object,
@@ -268,7 +284,15 @@ fn fitted_joint(category: Category, child: usize, poses: &[Vec<Rigid>]) -> Resul
                 .total_cmp(&b.rotation.angle_between(DQuat::IDENTITY))
         })
         .expect("frames present");
-    let (axis, angle) = furthest.rotation.to_axis_angle();
+    // The rotation's half with w >= 0, so that the angle is at most pi and the axis points
+    // the way the part turns: the recorded values then come out positive, as the
+    // category's limits have them, not as 2 pi minus themselves about the reversed axis.
+    let rotation = if furthest.rotation.w < 0.0 {
+        -furthest.rotation
+    } else {
+        furthest.rotation
+    };
+    let (axis, angle) = rotation.to_axis_angle();
     if angle < 1e-3 {
         return Err(format!(
             "part `{}` never turns, so its joint cannot be fitted; give it as [[joint]] in meta.toml",
@@ -308,14 +332,22 @@ mod tests {
         let poses: Vec<Vec<Rigid>> = (0..10)
             .map(|f| vec![root, root * Rigid::about_axis(axis, pivot, 0.2 * f as f64)])
             .collect();
-        let joint = fitted_joint(Category::Laptop, 1, &poses).unwrap();
-        let JointKind::Revolute { axis: a, pivot: p, .. } = joint.kind else {
-            panic!("revolute")
-        };
-        assert!((a - axis).length() < 1e-9 && (p - pivot).length() < 1e-9, "{a} {p}");
-        for (f, pose) in poses.iter().enumerate() {
-            let v = joint.value_of(&(pose[0].inverse() * pose[1])).unwrap();
-            assert!((v - 0.2 * f as f64).abs() < 1e-9);
+        // The same motion with the child's quaternions negated (the same rotations, as a
+        // recording may store them) fits the same joint, not its reverse.
+        let negated: Vec<Vec<Rigid>> = poses
+            .iter()
+            .map(|p| vec![p[0], Rigid::new(-p[1].rotation, p[1].translation)])
+            .collect();
+        for poses in [&poses, &negated] {
+            let joint = fitted_joint(Category::Laptop, 1, poses).unwrap();
+            let JointKind::Revolute { axis: a, pivot: p, .. } = joint.kind else {
+                panic!("revolute")
+            };
+            assert!((a - axis).length() < 1e-9 && (p - pivot).length() < 1e-9, "{a} {p}");
+            for (f, pose) in poses.iter().enumerate() {
+                let v = joint.value_of(&(pose[0].inverse() * pose[1])).unwrap();
+                assert!((v - 0.2 * f as f64).abs() < 1e-9, "{v}");
+            }
         }
         let still: Vec<Vec<Rigid>> = (0..3).map(|_| vec![root, root]).collect();
         assert!(

@@ -220,7 +220,7 @@ impl Reporter for Silent {
 pub enum SynthError {
     /// The plan does not fit the task or the object.
     #[error("the plan does not fit: {0}")]
-    Plan(#[from] PlanError),
+    Plan(PlanError),
     /// Frame counts disagree.
     #[error("the object has {states} frames but the stages end at frame {last}")]
     Frames {
@@ -234,10 +234,24 @@ pub enum SynthError {
     Stages(String),
     /// The object, or one of its states, is unusable.
     #[error("the object: {0}")]
-    Object(#[from] ObjectError),
+    Object(ObjectError),
     /// The initial hand has a non-finite number.
     #[error("the initial hand is not finite")]
     InitialHand,
+}
+
+// By hand, not `#[from]`: that would also make the inner error the source, and reporters
+// that print an error's chain would print its message twice.
+impl From<PlanError> for SynthError {
+    fn from(e: PlanError) -> Self {
+        SynthError::Plan(e)
+    }
+}
+
+impl From<ObjectError> for SynthError {
+    fn from(e: ObjectError) -> Self {
+        SynthError::Object(e)
+    }
 }
 
 /// The matched contacts of a plan: per transition, part and finger.
@@ -354,7 +368,7 @@ impl<'a> Scene<'a> {
         // Before the surfaces, which index the meshes' vertices.
         input.object.validate()?;
         let surfaces = input.object.parts.iter().map(|p| PartSurface::new(&p.mesh)).collect();
-        Self::with_surfaces(input, surfaces)
+        Self::prepared(input, surfaces)
     }
 
     /// [`Scene::new`] with the parts' surfaces already prepared (one per part, in order,
@@ -365,6 +379,11 @@ impl<'a> Scene<'a> {
     pub fn with_surfaces(input: SynthInput<'a>, surfaces: Arc<[PartSurface]>) -> Result<Self, SynthError> {
         assert_eq!(surfaces.len(), input.object.parts.len(), "one surface per part");
         input.object.validate()?;
+        Self::prepared(input, surfaces)
+    }
+
+    /// [`Scene::with_surfaces`] for a validated object.
+    fn prepared(input: SynthInput<'a>, surfaces: Arc<[PartSurface]>) -> Result<Self, SynthError> {
         input
             .plan
             .check(input.stage_end_frames.len(), input.object.parts.len())?;

@@ -28,10 +28,15 @@ fn bad_input_is_refused_with_a_typed_error() {
     };
     let run = |input: SynthInput<'_>| synthesize(input, &settings, &mut Silent);
     assert!(run(input).is_ok(), "the task itself is fine");
+    // Within the tolerances: a joint a hair past its limit, a rotation unit to 1e-5.
+    let frame = ends[0] + 1;
+    let mut near = trajectory.states.clone();
+    near[frame].joint_values[0] = object.joints[0].limits()[1] + 0.5e-3;
+    near[frame].world_from_root.rotation *= 1.0 + 1e-5;
+    assert!(run(SynthInput { states: &near, ..input }).is_ok());
 
     // Object states: a joint value missing, NaN, past the limits; a root pose that is
     // not finite or not a rotation.
-    let frame = ends[0] + 1;
     let with_state = |edit: &dyn Fn(&mut cams_core::object::ObjectState)| {
         let mut states = trajectory.states.clone();
         edit(&mut states[frame]);

@@ -286,12 +286,12 @@ pub enum DemoError {
         finger: &'static str,
     },
     /// The synthesizer refused the problem.
-    #[error("style `{style}`: {source}")]
+    #[error("style `{style}`: {reason}")]
     Synth {
         /// The style.
         style: &'static str,
-        /// Why.
-        source: cams_optim::SynthError,
+        /// Why (in the message, not a source, so that a chain prints it once).
+        reason: cams_optim::SynthError,
     },
 }
 
@@ -440,9 +440,9 @@ fn solve_grasp(
     };
     let out = Scene::with_surfaces(input, surfaces.clone())
         .and_then(|scene| synthesize_in(&scene, &settings, &mut Silent))
-        .map_err(|source| DemoError::Synth {
+        .map_err(|reason| DemoError::Synth {
             style: style.name,
-            source,
+            reason,
         })?;
     Ok(out.hand_params[1])
 }
@@ -591,9 +591,9 @@ pub fn demonstrate(
     };
     let out = Scene::with_surfaces(input, surfaces.clone())
         .and_then(|scene| synthesize_in(&scene, &demonstration_settings(), &mut Silent))
-        .map_err(|source| DemoError::Synth {
+        .map_err(|reason| DemoError::Synth {
             style: style.name,
-            source,
+            reason,
         })?;
     Ok(Demonstration {
         hand_params: out.hand_params,

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use cams_core::hand::{Hand, HandModel};
-use cams_core::object::{ArticulatedObject, Category, JointKind};
+use cams_core::object::{ArticulatedObject, Category, JointKind, Rigid};
 use cams_core::request::{ObjectSource, SynthRequest, object_bounds};
 
 use crate::exit::InputError;
@@ -61,7 +61,7 @@ pub fn load_request(goals: &Path, mano: Option<&Path>, quiet: bool) -> anyhow::R
 pub fn task_warnings(request: &SynthRequest) -> Vec<String> {
     let (object, category) = (&request.object, request.category);
     let mut out = Vec::new();
-    let (start_lo, start_hi) = object_bounds(object, &request.goals.initial);
+    let (start_lo, _) = object_bounds(object, &request.goals.initial);
     if matches!(request.object_source, ObjectSource::Meshes(_)) {
         let [lo, hi] = cams_shapes::size_range(category);
         let size = cams_shapes::size_of(category, object);
@@ -73,8 +73,10 @@ pub fn task_warnings(request: &SynthRequest) -> Vec<String> {
                 2.0 * hi
             ));
         }
-        // Laptops, scissors and pliers lie flat: their smallest extent is the height.
-        let extent = start_hi - start_lo;
+        // Laptops, scissors and pliers lie flat, closed in their own frame: their
+        // smallest extent is the height. (At the start a laptop may stand open.)
+        let (rest_lo, rest_hi) = object_bounds(object, &object.rest_state(Rigid::IDENTITY));
+        let extent = rest_hi - rest_lo;
         let flat = matches!(category, Category::Laptop | Category::Scissors | Category::Pliers);
         if flat && extent.y > extent.x.min(extent.z) {
             out.push(format!(
@@ -97,11 +99,14 @@ pub fn task_warnings(request: &SynthRequest) -> Vec<String> {
             }
         }
     }
+    // The table is at y = 0, or where the object starts if that is lower; an object that
+    // starts raised may well be put down on it.
+    let table = start_lo.y.min(0.0);
     for stage in &request.goals.stages {
-        let drop = start_lo.y - object_bounds(object, &stage.end).0.y;
-        if drop > 0.01 {
+        let below = table - object_bounds(object, &stage.end).0.y;
+        if below > 0.01 {
             out.push(format!(
-                "stage `{}` ends with the object {drop:.3} m lower than it starts, through the table",
+                "stage `{}` ends with the object {below:.3} m below the table (y = {table:.3} m)",
                 stage.name
             ));
         }
