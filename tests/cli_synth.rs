@@ -127,8 +127,9 @@ fn synth_writes_scored_deterministic_samples_that_eval_agrees_with() {
         assert_eq!(reports[0]["warnings"], 0, "{}", reports[0]);
     }
 
-    // Without the contact stage: the plan's fit only, a different motion.
-    ok(&cams(
+    // Without the contact stage: the plan's fit only, a different motion, and no stage-2
+    // time (null, not 0).
+    let fit = json(&ok(&cams(
         d,
         &[
             "synth",
@@ -138,9 +139,11 @@ fn synth_writes_scored_deterministic_samples_that_eval_agrees_with() {
             "--seed",
             "4",
             "--no-contact-opt",
-            "-q",
+            "--json",
         ],
-    ));
+    )));
+    assert!(fit["samples"][0]["stage2_seconds"].is_null(), "{fit}");
+    assert!(first["samples"][0]["stage2_seconds"].as_f64().unwrap() > 0.0);
     assert_ne!(
         std::fs::read(d.join("fit.glb")).unwrap(),
         std::fs::read(d.join("one.glb")).unwrap()

@@ -214,7 +214,8 @@ struct Sample {
     grasp: Vec<String>,
     report: cams_eval::Report,
     stage1_secs: f64,
-    stage2_secs: f64,
+    /// `None` without the contact stage (`--no-contact-opt`).
+    stage2_secs: Option<f64>,
 }
 
 pub fn run(global: &GlobalArgs, args: &SynthArgs) -> anyhow::Result<ExitCode> {
@@ -309,7 +310,7 @@ pub fn run(global: &GlobalArgs, args: &SynthArgs) -> anyhow::Result<ExitCode> {
                     grasp: grasp_of(plan, object),
                     report,
                     stage1_secs: realized.stage1.seconds,
-                    stage2_secs: realized.stage2.map_or(0.0, |r| r.seconds),
+                    stage2_secs: realized.stage2.map(|r| r.seconds),
                 })
             })
             .collect()
