@@ -284,14 +284,18 @@ fn train_heldout_and_synth_close_the_loop_on_a_small_dataset() {
     assert!(err.contains("--validation ./train is the --data folder"), "{err}");
     let err = fails_with_input_error(&cams(
         d,
-        &[&base[..], &["models/nan", "--learning-rate", "1e30"]].concat(),
+        &[&base[..], &["models/nan", "--learning-rate", "1e30", "-q"]].concat(),
     ));
     assert!(err.contains("training diverged"), "{err}");
     assert!(!d.join("models/nan.bpk").exists() && !d.join("models/same.bpk").exists());
     // A checkpoint loads as a model (its folder shares one configuration); a re-run keeps
     // a run's checkpoints unless --force, which starts them afresh.
-    let checkpointed = [&base[..], &["models/ck", "--checkpoint-every", "1", "-q"]].concat();
-    ok(&cams(d, &checkpointed));
+    let checkpointed = [&base[..], &["models/ck", "--checkpoint-every", "1"]].concat();
+    let run = cams(d, &checkpointed);
+    ok(&run);
+    // Three demonstrations and no --validation: none is held out, and it says so.
+    let note = String::from_utf8_lossy(&run.stderr);
+    assert!(note.contains("none is held out"), "{note}");
     ok(&cams(
         d,
         &[

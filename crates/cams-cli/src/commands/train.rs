@@ -214,6 +214,12 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     if train_demos.is_empty() {
         return Err(InputError("--data: every demonstration went to validation; give more".into()).into());
     }
+    if valid_demos.is_empty() && !global.quiet {
+        eprintln!(
+            "note: fewer than {HOLD_OUT_EVERY} demonstrations and no --validation: none is held out, \
+             so there is no validation loss"
+        );
+    }
     let build = |demos: &[(usize, &Path, &DemoRecord)], draws: usize| -> anyhow::Result<Vec<TrainingSample>> {
         let nested = in_order(
             demos
