@@ -41,10 +41,12 @@ fn every_shipped_example_replays_to_a_valid_animated_glb() {
             assert_eq!(reports[0]["errors"], 0, "{}", reports[0]);
             assert_eq!(reports[0]["warnings"], 0, "{}", reports[0]);
         }
+        let resaved = format!("{category}-resaved.glb");
         let args = [
             d.join(&glb),
             d.join(format!("{category}.npz")),
             d.join(format!("{category}.json")),
+            d.join(&resaved),
         ];
         let refs: Vec<&std::path::Path> = args.iter().map(|p| p.as_path()).collect();
         if let Some(out) = python_check_with("check_sequence.py", &refs, &["numpy", "pygltflib", "trimesh"]) {
@@ -54,6 +56,10 @@ fn every_shipped_example_replays_to_a_valid_animated_glb() {
                 String::from_utf8_lossy(&out.stdout),
                 String::from_utf8_lossy(&out.stderr)
             );
+            // Saved again by another tool, which leaves out empty lists, it still reads
+            // as the same sequence.
+            let scores = |file: &str| ok(&cams(d, &["eval", "--json", file]));
+            assert_eq!(scores(&resaved), scores(&glb), "{category}");
         }
     }
 }

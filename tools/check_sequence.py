@@ -7,8 +7,10 @@ trimesh on the .glb. Usage:
 Checks the .npz keys and shapes (hand_pose T x 48, hand_trans T x 3, obj_traj
 T x parts x 6, keypoints T x 21 x 3, fps, part_names), that the .json holds the same
 numbers, that the .glb has the hand, MANO-named joint and part nodes, one animation with
-one key per frame, and that its extras carry the same hand parameters. Prints one JSON
-line; exits 1 on any mismatch.
+one key per frame whose rotation keys never flip sign from one key to the next (importers
+that interpolate each number would spin there), and that its extras carry the same hand
+parameters. With a fourth path, saves the .glb again there through pygltflib (which
+drops empty lists), for cams to read back. Prints one JSON line; exits 1 on any mismatch.
 """
 import json
 import sys
@@ -50,6 +52,17 @@ def main():
         counts = {g.accessors[s.input].count for s in g.animations[0].samplers}
         if counts != {t}:
             problems.append(f"animation key counts {counts} != {t} frames")
+        blob = g.binary_blob()
+        for channel in g.animations[0].channels:
+            if channel.target.path != "rotation":
+                continue
+            acc = g.accessors[g.animations[0].samplers[channel.sampler].output]
+            view = g.bufferViews[acc.bufferView]
+            start = (view.byteOffset or 0) + (acc.byteOffset or 0)
+            keys = np.frombuffer(blob, dtype="<f4", count=4 * acc.count, offset=start).reshape(-1, 4)
+            flips = np.nonzero(np.sum(keys[1:] * keys[:-1], axis=1) < 0)[0]
+            if len(flips):
+                problems.append(f"node `{g.nodes[channel.target.node].name}`: rotation keys flip sign after {flips.tolist()}")
     cams = g.scenes[0].extras["cams"]
     params = np.array(cams["hand_params"]).reshape(-1, 51)
     if cams["frames"] != t or not np.array_equal(params[:, :48], d["hand_pose"]) \
@@ -58,6 +71,8 @@ def main():
     scene = trimesh.load(glb, force="scene")
     if len(scene.geometry) != p + 1:
         problems.append(f"trimesh sees {len(scene.geometry)} meshes, expected {p + 1}")
+    if len(sys.argv) > 4:
+        g.save(sys.argv[4])
     print(json.dumps({"frames": t, "parts": names, "nodes": len(nodes), "problems": problems}))
     sys.exit(1 if problems else 0)
 

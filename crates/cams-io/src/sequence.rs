@@ -78,7 +78,11 @@ struct SequenceJson {
     stage_names: Vec<String>,
     stage_end_frames: Vec<usize>,
     contacts: Vec<[bool; 5]>,
+    // Empty collections may be left out: glTF tools such as pygltflib drop them when
+    // they save a file again.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     frame_metrics: BTreeMap<String, Vec<f64>>,
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     summary_metrics: BTreeMap<String, f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     plan: Option<CamsPlan>,
@@ -88,6 +92,7 @@ struct SequenceJson {
 #[serde(deny_unknown_fields)]
 struct HandJson {
     model: String,
+    #[serde(default)]
     betas: Vec<f64>,
 }
 
@@ -95,6 +100,7 @@ struct HandJson {
 #[serde(deny_unknown_fields)]
 struct ObjectJson {
     parts: Vec<PartJson>,
+    #[serde(default)]
     joints: Vec<JointJson>,
 }
 
@@ -123,6 +129,7 @@ struct JointJson {
 #[serde(deny_unknown_fields)]
 struct StateJson {
     root: [f64; 7],
+    #[serde(default)]
     joints: Vec<f64>,
 }
 
@@ -345,6 +352,24 @@ fn quat_f32(q: DQuat) -> [f32; 4] {
     [q.x, q.y, q.z, q.w]
 }
 
+/// Rotation keys with each in the hemisphere of the one before (q and -q are the same
+/// rotation): importers that interpolate the four numbers one by one (animation curves)
+/// would otherwise spin the part half a turn between two keys of a sign flip.
+fn rotation_track(rotations: impl IntoIterator<Item = DQuat>) -> Vec<f32> {
+    let mut previous: Option<DQuat> = None;
+    rotations
+        .into_iter()
+        .flat_map(|q| {
+            let q = match previous {
+                Some(p) if p.dot(q) < 0.0 => -q,
+                _ => q,
+            };
+            previous = Some(q);
+            quat_f32(q)
+        })
+        .collect()
+}
+
 /// Each vertex's four largest skin weights, renormalised (glTF's JOINTS_0 / WEIGHTS_0).
 fn top4_weights(hand: &Hand) -> (Vec<[u8; 4]>, Vec<[f32; 4]>) {
     let skin = hand.model().skin();
@@ -516,11 +541,7 @@ pub fn sequence_glb(seq: &ManipulationSequence, hand: &Hand) -> Result<Vec<u8>, 
     let wrist_track: Vec<f32> = seq.hand_params.iter().flat_map(|p| f32s(p.wrist)).collect();
     channel(&mut w, joint_nodes[0], Property::Translation, wrist_track);
     for (k, node) in joint_nodes.iter().enumerate() {
-        let track: Vec<f32> = seq
-            .hand_params
-            .iter()
-            .flat_map(|p| quat_f32(DQuat::from_mat3(&so3::exp(p.joint(k)))))
-            .collect();
+        let track = rotation_track(seq.hand_params.iter().map(|p| DQuat::from_mat3(&so3::exp(p.joint(k)))));
         channel(&mut w, *node, Property::Rotation, track);
     }
     for (i, node) in part_nodes.iter().enumerate() {
@@ -535,7 +556,7 @@ pub fn sequence_glb(seq: &ManipulationSequence, hand: &Hand) -> Result<Vec<u8>, 
             &mut w,
             *node,
             Property::Rotation,
-            poses.iter().flat_map(|p| quat_f32(p.rotation)).collect(),
+            rotation_track(poses.iter().map(|p| p.rotation)),
         );
     }
     w.root.push(json::Animation {

@@ -245,7 +245,12 @@ pub(super) fn side_panel_ui(ui: &mut egui::Ui, file: &OpenFile, state: &ViewStat
                     ("fps", format!("{}", seq.fps)),
                     (
                         "frames",
-                        format!("{} ({:.2} s)", seq.num_frames(), seq.num_frames() as f64 / seq.fps),
+                        // The clip's length: from frame 0's time to the last frame's, as glTF players see it.
+                        format!(
+                            "{} ({:.2} s)",
+                            seq.num_frames(),
+                            seq.num_frames().saturating_sub(1) as f64 / seq.fps
+                        ),
                     ),
                     ("hand", format!("{:?}", seq.hand.kind)),
                     (
@@ -296,7 +301,10 @@ pub(super) fn side_panel_ui(ui: &mut egui::Ui, file: &OpenFile, state: &ViewStat
             if seq.summary_metrics.is_empty() {
                 ui.weak("none stored in the file (cams eval scores it)");
             }
-            for (name, value) in &seq.summary_metrics {
+            // The paper's order (Pen, then Mov, then Art), then any others by name.
+            let mut metrics: Vec<_> = seq.summary_metrics.iter().collect();
+            metrics.sort_by_key(|(name, _)| (METRIC_ORDER.iter().position(|m| m == name).unwrap_or(usize::MAX), *name));
+            for (name, value) in metrics {
                 ui.label(format!("{}: {value:.4}", metric_label(name)));
             }
 
@@ -329,6 +337,14 @@ pub(super) fn side_panel_ui(ui: &mut egui::Ui, file: &OpenFile, state: &ViewStat
         });
     });
 }
+
+/// The summary metrics cams stores, in the order the panel lists them.
+const METRIC_ORDER: [&str; 4] = [
+    "penetration_percent",
+    "max_penetration_m",
+    "contact_movement",
+    "articulation",
+];
 
 /// The paper's names for the summary metrics cams stores.
 fn metric_label(name: &str) -> String {
