@@ -60,6 +60,11 @@ pub struct FrameReport {
     pub max_depth_m: f64,
     /// Hand vertices touching the object.
     pub contacts: usize,
+    /// Percentage of hand vertices deeper than the threshold below the table (the
+    /// object's lowest point at frame 0), which Pen does not count.
+    pub table_penetration_percent: f64,
+    /// The deepest hand vertex below the table, metres (0 when none is).
+    pub table_depth_m: f64,
     /// Mov's relative residual, for the frames Mov judges (all but the first and last).
     pub mov_residual: Option<f64>,
     /// Whether Mov passes on this frame.
@@ -82,6 +87,11 @@ pub struct Report {
     pub contact_movement: f64,
     /// Art: fraction of moving frames whose contacts drive the joint. 1 for rigid objects.
     pub articulation: f64,
+    /// Not one of the paper's metrics: hand vertices deeper than the threshold below the
+    /// table, percent, averaged over frames (Pen counts only the parts).
+    pub table_penetration_percent: f64,
+    /// The deepest hand vertex below the table over the sequence, metres.
+    pub max_table_depth_m: f64,
     /// Per frame.
     pub per_frame: Vec<FrameReport>,
 }
@@ -90,12 +100,14 @@ impl Report {
     /// A plain-text table: the summary, then one line per frame.
     pub fn to_table(&self) -> String {
         let mut s = format!(
-            "frames {}  Pen {:.3} %  max depth {:.2} mm  Mov {:.3}  Art {:.3}\n",
+            "frames {}  Pen {:.3} %  max depth {:.2} mm  Mov {:.3}  Art {:.3}  (below the table {:.3} %, {:.2} mm)\n",
             self.frames,
             self.penetration_percent,
             self.max_penetration_m * 1e3,
             self.contact_movement,
-            self.articulation
+            self.articulation,
+            self.table_penetration_percent,
+            self.max_table_depth_m * 1e3
         );
         s.push_str("frame    pen %  depth mm  contacts  mov residual  mov  art\n");
         let flag = |b: Option<bool>| match b {
@@ -118,8 +130,9 @@ impl Report {
     }
 
     /// Stores the report in the sequence it scores, replacing what it held: the summary
-    /// (`penetration_percent`, `max_penetration_m`, `contact_movement`, `articulation`)
-    /// and the per-frame `penetration_percent` (the viewer draws depths and contacts from
+    /// (`penetration_percent`, `max_penetration_m`, `contact_movement`, `articulation`,
+    /// `table_penetration_percent`, `max_table_depth_m`) and the per-frame
+    /// `penetration_percent` (the viewer draws depths and contacts from
     /// the geometry itself). A written sequence then carries its scores.
     pub fn store_in(&self, seq: &mut ManipulationSequence) {
         seq.summary_metrics = [
@@ -127,6 +140,8 @@ impl Report {
             ("max_penetration_m", self.max_penetration_m),
             ("contact_movement", self.contact_movement),
             ("articulation", self.articulation),
+            ("table_penetration_percent", self.table_penetration_percent),
+            ("max_table_depth_m", self.max_table_depth_m),
         ]
         .into_iter()
         .map(|(name, value)| (name.to_string(), value))
@@ -259,6 +274,9 @@ fn frame_contacts(
             penetration_percent: 100.0 * penetrating as f64 / hand.len().max(1) as f64,
             max_depth_m: max_depth,
             contacts: contacts.len(),
+            // Set by the caller, which knows the table.
+            table_penetration_percent: 0.0,
+            table_depth_m: 0.0,
             mov_residual: None,
             mov_pass: None,
             art_pass: None,
@@ -585,7 +603,14 @@ impl<'a> Evaluator<'a> {
         let mut frames = Vec::with_capacity(n);
         let mut all_contacts = Vec::with_capacity(n);
         for f in 0..n {
-            let (report, contacts) = frame_contacts(parts, &poses[f], &hand_vertices[f], config, &mut scratch);
+            let hand = &hand_vertices[f];
+            let (mut report, contacts) = frame_contacts(parts, &poses[f], hand, config, &mut scratch);
+            let below = hand
+                .iter()
+                .filter(|v| table_height - v.y > config.penetration_depth_m)
+                .count();
+            report.table_penetration_percent = 100.0 * below as f64 / hand.len().max(1) as f64;
+            report.table_depth_m = hand.iter().fold(0.0, |m, v| m.max(table_height - v.y));
             frames.push(report);
             all_contacts.push(contacts);
         }
@@ -636,6 +661,9 @@ impl<'a> Evaluator<'a> {
             max_penetration_m: frames.iter().fold(0.0, |m, f| m.max(f.max_depth_m)),
             contact_movement: fraction(frames.iter().filter_map(|f| f.mov_pass).collect()),
             articulation: fraction(frames.iter().filter_map(|f| f.art_pass).collect()),
+            table_penetration_percent: frames.iter().map(|f| f.table_penetration_percent).sum::<f64>()
+                / n.max(1) as f64,
+            max_table_depth_m: frames.iter().fold(0.0, |m, f| m.max(f.table_depth_m)),
             per_frame: frames,
         }
     }

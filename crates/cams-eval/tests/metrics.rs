@@ -73,6 +73,33 @@ fn a_hand_pushed_1_cm_into_a_box_gives_the_expected_pen() {
     );
 }
 
+#[test]
+fn a_hand_under_the_table_is_reported_beside_pen() {
+    // The box rests on y = 0; a flat hand beside it with its lowest point 2 cm under the
+    // table touches no part, so Pen is 0, but the table count sees it.
+    let object = rigid_box(0.1);
+    let hand = Hand::open();
+    let rest = hand.pose(&HandParams::default()).vertices();
+    let lowest = rest.iter().map(|v| v.y).fold(f64::INFINITY, f64::min);
+    let vertices = hand
+        .pose(&HandParams::flat(DVec3::new(0.5, -0.02 - lowest, 0.0)))
+        .vertices();
+    let expected = vertices.iter().filter(|v| v.y < -0.005).count() as f64 / vertices.len() as f64 * 100.0;
+    assert!(expected > 1.0, "a real dip: {expected} %");
+    let state = ObjectState {
+        world_from_root: Rigid::IDENTITY,
+        joint_values: vec![],
+    };
+    let report = evaluate_vertices(&object, &[state], 30.0, &[vertices], &EvalConfig::default());
+    assert_eq!(report.penetration_percent, 0.0);
+    assert!((report.table_penetration_percent - expected).abs() < 1e-9, "{report:?}");
+    assert!(
+        (report.max_table_depth_m - 0.02).abs() < 1e-9,
+        "{}",
+        report.max_table_depth_m
+    );
+}
+
 /// A box lifted off the table with constant upward acceleration, frame by frame.
 fn lifted_states(frames: usize, fps: f64) -> Vec<ObjectState> {
     (0..frames)

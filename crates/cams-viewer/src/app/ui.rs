@@ -339,11 +339,13 @@ pub(super) fn side_panel_ui(ui: &mut egui::Ui, file: &OpenFile, state: &ViewStat
 }
 
 /// The summary metrics cams stores, in the order the panel lists them.
-const METRIC_ORDER: [&str; 4] = [
+const METRIC_ORDER: [&str; 6] = [
     "penetration_percent",
     "max_penetration_m",
     "contact_movement",
     "articulation",
+    "table_penetration_percent",
+    "max_table_depth_m",
 ];
 
 /// The paper's names for the summary metrics cams stores.
@@ -353,6 +355,8 @@ fn metric_label(name: &str) -> String {
         "contact_movement" => "Mov".into(),
         "articulation" => "Art".into(),
         "max_penetration_m" => "deepest penetration (m)".into(),
+        "table_penetration_percent" => "below the table (%)".into(),
+        "max_table_depth_m" => "deepest below the table (m)".into(),
         other => other.into(),
     }
 }
