@@ -43,11 +43,22 @@ pub struct ManipulationSequence {
     pub contacts: Vec<[bool; 5]>,
     /// Per-frame metric series by name (e.g. `penetration_percent`), when computed.
     pub frame_metrics: BTreeMap<String, Vec<f64>>,
-    /// Summary metrics by name, when computed.
+    /// Summary metrics by name, when computed (cams-eval stores [`SUMMARY_METRICS`]).
     pub summary_metrics: BTreeMap<String, f64>,
     /// The CAMS plan the motion realizes (synthesized sequences), or its extracted plan.
     pub plan: Option<CamsPlan>,
 }
+
+/// The summary metrics a scored sequence carries, by name, in the order they are shown:
+/// the paper's Pen (with its deepest vertex), Mov and Art, then the hand under the table.
+pub const SUMMARY_METRICS: [&str; 6] = [
+    "penetration_percent",
+    "max_penetration_m",
+    "contact_movement",
+    "articulation",
+    "table_penetration_percent",
+    "max_table_depth_m",
+];
 
 /// A sequence whose parts do not fit together.
 #[derive(Clone, Debug, PartialEq)]

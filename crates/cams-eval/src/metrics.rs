@@ -2,7 +2,7 @@
 
 use cams_core::hand::Hand;
 use cams_core::object::{ArticulatedObject, JointKind, ObjectState, Rigid};
-use cams_core::sequence::ManipulationSequence;
+use cams_core::sequence::{ManipulationSequence, SUMMARY_METRICS};
 use cams_core::so3;
 use std::borrow::Cow;
 
@@ -130,22 +130,22 @@ impl Report {
     }
 
     /// Stores the report in the sequence it scores, replacing what it held: the summary
-    /// (`penetration_percent`, `max_penetration_m`, `contact_movement`, `articulation`,
-    /// `table_penetration_percent`, `max_table_depth_m`) and the per-frame
-    /// `penetration_percent` (the viewer draws depths and contacts from
+    /// ([`SUMMARY_METRICS`]) and the per-frame `penetration_percent` (the viewer draws depths and contacts from
     /// the geometry itself). A written sequence then carries its scores.
     pub fn store_in(&self, seq: &mut ManipulationSequence) {
-        seq.summary_metrics = [
-            ("penetration_percent", self.penetration_percent),
-            ("max_penetration_m", self.max_penetration_m),
-            ("contact_movement", self.contact_movement),
-            ("articulation", self.articulation),
-            ("table_penetration_percent", self.table_penetration_percent),
-            ("max_table_depth_m", self.max_table_depth_m),
-        ]
-        .into_iter()
-        .map(|(name, value)| (name.to_string(), value))
-        .collect();
+        let values = [
+            self.penetration_percent,
+            self.max_penetration_m,
+            self.contact_movement,
+            self.articulation,
+            self.table_penetration_percent,
+            self.max_table_depth_m,
+        ];
+        seq.summary_metrics = SUMMARY_METRICS
+            .iter()
+            .zip(values)
+            .map(|(name, value)| (name.to_string(), value))
+            .collect();
         let pen = self.per_frame.iter().map(|f| f.penetration_percent).collect();
         seq.frame_metrics = [("penetration_percent".to_string(), pen)].into_iter().collect();
     }

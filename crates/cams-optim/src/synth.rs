@@ -396,8 +396,7 @@ impl<'a> Scene<'a> {
         }
         check_stage_ends(input.stage_end_frames, input.states.len()).map_err(SynthError::Stages)?;
         input.object.check_states(input.states)?;
-        let hand = input.initial_hand;
-        if !(hand.pose.iter().all(|v| v.is_finite()) && hand.wrist.is_finite()) {
+        if !input.initial_hand.is_finite() {
             return Err(SynthError::InitialHand);
         }
         let world_from_part: Vec<Vec<Rigid>> = input.states.iter().map(|s| input.object.part_poses(s)).collect();

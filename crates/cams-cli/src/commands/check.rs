@@ -6,11 +6,11 @@ use std::process::ExitCode;
 use cams_core::object::JointKind;
 use cams_core::request::{ObjectSource, object_bounds};
 
-use super::shared::{load_request, task_warnings};
+use super::shared::load_request;
 use crate::cli::{CheckArgs, GlobalArgs};
 
 pub fn run(global: &GlobalArgs, args: &CheckArgs) -> anyhow::Result<ExitCode> {
-    let (_, request) = load_request(&args.goals, args.mano.as_deref(), global.quiet)?;
+    let (_, request, warnings) = load_request(&args.goals, args.mano.as_deref(), global.quiet)?;
     let object = &request.object;
     let trajectory = &request.trajectory;
     let (lo, hi) = object_bounds(object, &request.goals.initial);
@@ -65,7 +65,7 @@ pub fn run(global: &GlobalArgs, args: &CheckArgs) -> anyhow::Result<ExitCode> {
             "duration_secs": request.goals.stages.iter().map(|s| s.duration_secs).sum::<f64>(),
             "stages": stages,
             "hand_wrist": request.initial_hand.wrist.to_array(),
-            "warnings": task_warnings(&request),
+            "warnings": warnings,
         });
         writeln!(out, "{summary}")?;
         return Ok(ExitCode::SUCCESS);

@@ -10,7 +10,7 @@ use crate::cli::{GlobalArgs, ReplayArgs};
 use crate::exit::InputError;
 
 pub fn run(global: &GlobalArgs, args: &ReplayArgs) -> anyhow::Result<ExitCode> {
-    let (hand, request) = load_request(&args.goals, args.mano.as_deref(), global.quiet)?;
+    let (hand, request, _) = load_request(&args.goals, args.mano.as_deref(), global.quiet)?;
     let meshes = mesh_inputs(&args.goals, &request);
     let inputs = task_inputs(&args.goals, &meshes, args.mano.as_deref());
     let mut outputs = vec![Output::glb(&args.output)];

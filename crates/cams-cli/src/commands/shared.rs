@@ -38,27 +38,32 @@ pub fn generate(category: Category, seed: u64, size: Option<f64>) -> Result<Arti
     Ok(cams_shapes::generate(category, seed, &cams_shapes::Overrides { size }))
 }
 
-/// The hand (open, or MANO from `mano`) and the validated request of a goals file; the
-/// request's [`task_warnings`] go to stderr unless `quiet`.
-pub fn load_request(goals: &Path, mano: Option<&Path>, quiet: bool) -> anyhow::Result<(Hand, SynthRequest)> {
+/// The hand (open, or MANO from `mano`), the validated request of a goals file and its
+/// [`task_warnings`], which also go to stderr unless `quiet`.
+pub fn load_request(
+    goals: &Path,
+    mano: Option<&Path>,
+    quiet: bool,
+) -> anyhow::Result<(Hand, SynthRequest, Vec<String>)> {
     let hand = load_hand_model(mano)?.shaped(&[])?;
     let ctx = cams_io::GoalsContext {
         generator: &generate,
         frames: hand.anatomical_frames(),
     };
     let request = cams_io::read_goals(goals, &ctx)?;
+    let warnings = task_warnings(&request);
     if !quiet {
-        for warning in task_warnings(&request) {
+        for warning in &warnings {
             eprintln!("warning: {}: {warning}", goals.display());
         }
     }
-    Ok((hand, request))
+    Ok((hand, request, warnings))
 }
 
 /// What in a valid task looks like a mistake: meshes in another unit or with another up
 /// axis, a hinge away from its parent part, a goal that takes the object through the
 /// table. Valid tasks can do these on purpose, so they are warnings, not errors.
-pub fn task_warnings(request: &SynthRequest) -> Vec<String> {
+fn task_warnings(request: &SynthRequest) -> Vec<String> {
     let (object, category) = (&request.object, request.category);
     let mut out = Vec::new();
     let (start_lo, _) = object_bounds(object, &request.goals.initial);

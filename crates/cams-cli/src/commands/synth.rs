@@ -232,7 +232,7 @@ pub fn run(global: &GlobalArgs, args: &SynthArgs) -> anyhow::Result<ExitCode> {
             )
         })
         .collect();
-    let (hand, request) = load_request(&args.goals, args.mano.as_deref(), global.quiet)?;
+    let (hand, request, _) = load_request(&args.goals, args.mano.as_deref(), global.quiet)?;
     let meshes = mesh_inputs(&args.goals, &request);
     let model = args.model.as_deref().map(ModelFiles::to_load);
     let mut inputs = task_inputs(&args.goals, &meshes, args.mano.as_deref());

@@ -1,7 +1,7 @@
 //! The window's UI functions. Each reads the data and the view state and pushes
 //! [`Command`]s; none changes anything itself.
 
-use cams_core::sequence::ManipulationSequence;
+use cams_core::sequence::{ManipulationSequence, SUMMARY_METRICS};
 use eframe::egui::{self, Align2, Color32, FontId, Key, PointerButton, Pos2, Rect, Sense, Stroke, Vec2};
 use egui_plot::{Line, Plot, PlotPoints, VLine};
 
@@ -301,9 +301,14 @@ pub(super) fn side_panel_ui(ui: &mut egui::Ui, file: &OpenFile, state: &ViewStat
             if seq.summary_metrics.is_empty() {
                 ui.weak("none stored in the file (cams eval scores it)");
             }
-            // The paper's order (Pen, then Mov, then Art), then any others by name.
+            // In SUMMARY_METRICS order, then any others by name.
             let mut metrics: Vec<_> = seq.summary_metrics.iter().collect();
-            metrics.sort_by_key(|(name, _)| (METRIC_ORDER.iter().position(|m| m == name).unwrap_or(usize::MAX), *name));
+            metrics.sort_by_key(|(name, _)| {
+                (
+                    SUMMARY_METRICS.iter().position(|m| m == name).unwrap_or(usize::MAX),
+                    *name,
+                )
+            });
             for (name, value) in metrics {
                 ui.label(format!("{}: {value:.4}", metric_label(name)));
             }
@@ -337,16 +342,6 @@ pub(super) fn side_panel_ui(ui: &mut egui::Ui, file: &OpenFile, state: &ViewStat
         });
     });
 }
-
-/// The summary metrics cams stores, in the order the panel lists them.
-const METRIC_ORDER: [&str; 6] = [
-    "penetration_percent",
-    "max_penetration_m",
-    "contact_movement",
-    "articulation",
-    "table_penetration_percent",
-    "max_table_depth_m",
-];
 
 /// The paper's names for the summary metrics cams stores.
 fn metric_label(name: &str) -> String {
