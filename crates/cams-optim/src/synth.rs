@@ -88,6 +88,14 @@ pub struct SynthSettings {
     /// the steps or fewer. Levenberg-Marquardt only; the reference mode starts as the
     /// reference implementation does, from the initial hand.
     pub aligned_start: bool,
+    /// The share of the first stage over which stage 1's targets fade in (smoothstep)
+    /// from the initial hand's own tips and directions; 0: the plan's targets from frame 1
+    /// on. A sampled plan's first targets are seldom where the initial hand is (the
+    /// planner sees it only through its condition, a plan extracted from another motion
+    /// not at all), and they pulled frame 1 onto the plan at once: the wrist's first step
+    /// was 1.7 to 4.9 cm on the shipped examples. Half the approach leaves the other half
+    /// to follow the plan (the demonstrations' pre-grasp comes at 65 %).
+    pub start_blend: f64,
 }
 
 impl Default for SynthSettings {
@@ -112,6 +120,7 @@ impl Default for SynthSettings {
             guard_m: 0.002,
             contact_samples: Some(34),
             aligned_start: true,
+            start_blend: 0.5,
         }
     }
 }
@@ -462,9 +471,19 @@ impl<'a> Scene<'a> {
     }
 
     /// Stage 1's targets: per frame, each near finger's tip and directions from the plan,
-    /// relative to the matched contacts, blended between the stage's two ends.
-    pub fn stage1_targets(&self, matched: &MatchedContacts) -> Vec<Vec<FingerTarget>> {
+    /// relative to the matched contacts, blended between the stage's two ends, and faded
+    /// in from the initial hand over the first `start_blend` of the first stage (see
+    /// [`SynthSettings::start_blend`]).
+    pub fn stage1_targets(&self, matched: &MatchedContacts, start_blend: f64) -> Vec<Vec<FingerTarget>> {
         let plan = self.input.plan;
+        let hand = self.input.hand;
+        let initial = hand.pose(self.input.initial_hand);
+        let tips = hand.model().tip_vertices();
+        let start_of = |finger: Finger| -> (DVec3, [DVec3; 4]) {
+            let tip = initial.vertex(tips[finger.index()] as usize);
+            let directions = direction_joints(finger).map(|j| (initial.joints()[j] - tip).normalize_or_zero());
+            (tip, directions)
+        };
         (0..self.num_frames())
             .map(|f| {
                 let (stage, t) = stage_of_frame(self.input.stage_end_frames, f);
@@ -491,13 +510,23 @@ impl<'a> Scene<'a> {
                             (None, None) => continue,
                         };
                         let tip: DVec3 = ends.iter().map(|(w, p, _)| *p * *w).sum();
-                        let directions = std::array::from_fn(|k| {
+                        let mut directions: [DVec3; 4] = std::array::from_fn(|k| {
                             let d: DVec3 = ends.iter().map(|(w, _, d)| d[k] * *w).sum();
                             pose.transform_vector(d.normalize_or_zero())
                         });
+                        let mut tip = pose.transform_point(tip);
+                        if stage == 0 && t < start_blend {
+                            let s = t / start_blend;
+                            let w = s * s * (3.0 - 2.0 * s);
+                            let (tip0, directions0) = start_of(Finger::ALL[fi]);
+                            tip = tip0.lerp(tip, w);
+                            for (d, d0) in directions.iter_mut().zip(directions0) {
+                                *d = d0.lerp(*d, w).normalize_or_zero();
+                            }
+                        }
                         targets.push(FingerTarget {
                             finger: Finger::ALL[fi],
-                            tip: pose.transform_point(tip),
+                            tip,
                             directions,
                         });
                     }
@@ -864,7 +893,7 @@ fn fit_plan_in(
     let hand = scene.input.hand;
     let objective = Stage1 {
         hand,
-        targets: scene.stage1_targets(matched),
+        targets: scene.stage1_targets(matched, settings.start_blend),
         weights: settings.stage1,
     };
     let initial = vars_from_params(hand.anatomical_frames(), scene.input.initial_hand);

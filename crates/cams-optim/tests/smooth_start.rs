@@ -1,0 +1,76 @@
+//! The hand leaves its initial pose smoothly when the plan was made for another start:
+//! stage 1's targets fade in over the first part of the approach instead of pulling
+//! frame 1 onto the plan at once.
+
+use cams_core::hand::{Hand, HandParams};
+use cams_core::object::Category;
+use cams_optim::{Silent, SynthInput, SynthSettings, synthesize};
+use cams_shapes::demo::{demonstrate_task, sample_task};
+use glam::{DQuat, DVec3};
+
+/// Per frame step of the wrist over the first stage, metres.
+fn approach_steps(hand: &Hand, params: &[HandParams], grasp_frame: usize) -> Vec<f64> {
+    let wrists: Vec<DVec3> = params[..=grasp_frame]
+        .iter()
+        .map(|p| hand.pose(p).keypoints()[0])
+        .collect();
+    wrists.windows(2).map(|w| w[0].distance(w[1])).collect()
+}
+
+#[test]
+fn a_plan_made_for_another_start_is_joined_smoothly() {
+    let hand = Hand::open();
+    let task = sample_task(&hand, Category::Laptop, 0, 0);
+    let demo = demonstrate_task(&hand, &task).unwrap();
+    // The user's hand starts 6 cm off and turned 25 degrees from where the plan's did.
+    let mut initial = task.initial_hand;
+    initial.wrist += DVec3::new(0.04, 0.03, 0.03);
+    let turn = DQuat::from_rotation_y(25f64.to_radians());
+    initial.set_joint(
+        0,
+        (turn * DQuat::from_scaled_axis(initial.global_orient())).to_scaled_axis(),
+    );
+    let input = SynthInput {
+        hand: &hand,
+        object: &task.object,
+        states: &task.trajectory.states,
+        stage_end_frames: &task.trajectory.stage_end_frames,
+        initial_hand: &initial,
+        plan: &demo.plan,
+    };
+    let grasp = task.trajectory.stage_end_frames[0];
+    let run = |start_blend: f64| {
+        let settings = SynthSettings {
+            start_blend,
+            ..SynthSettings::default()
+        };
+        let out = synthesize(input, &settings, &mut Silent).unwrap();
+        assert_eq!(out.hand_params[0], initial, "frame 0 is the initial hand");
+        approach_steps(&hand, &out.hand_params, grasp)
+    };
+    let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
+
+    let blended = run(SynthSettings::default().start_blend);
+    let abrupt = run(0.0);
+    println!(
+        "first wrist steps: {:.1}, {:.1} mm faded in, {:.1}, {:.1} mm without (approach means {:.1}, {:.1} mm)",
+        blended[0] * 1e3,
+        blended[1] * 1e3,
+        abrupt[0] * 1e3,
+        abrupt[1] * 1e3,
+        mean(&blended) * 1e3,
+        mean(&abrupt) * 1e3
+    );
+    // Without the fade the hand rushes onto the plan (3.7 mm and 17 mm here, against
+    // approach means of 7.6 and 7.7 mm): a slow first step, then, is the fade's doing.
+    assert!(
+        abrupt[0] > 1.5 * mean(&abrupt),
+        "the case needs a plan far from the start"
+    );
+    assert!(
+        blended[0] < 0.7 * mean(&blended) && blended[0] < 0.5 * abrupt[0],
+        "a start that rushes: first step {:.1} mm faded in, {:.1} mm without",
+        blended[0] * 1e3,
+        abrupt[0] * 1e3
+    );
+}
