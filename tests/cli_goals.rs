@@ -30,7 +30,7 @@ fn example_then_check_for_every_category() {
 }
 
 #[test]
-fn meshes_in_millimetres_or_z_up_and_goals_through_the_table_are_warned_about() {
+fn meshes_in_millimetres_or_z_up_goals_through_the_table_and_a_hand_inside_are_warned_about() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     ok(&cams(d, &["example", "laptop", "--meshes", "--out", "m"]));
@@ -79,6 +79,28 @@ fn meshes_in_millimetres_or_z_up_and_goals_through_the_table_are_warned_about() 
     write(d, "under.toml", &under);
     let v = json("under.toml");
     assert!(v["warnings"][0].as_str().unwrap().contains("below the table"), "{v}");
+
+    // A hand that starts in the laptop's base, reaching through the table: frame 0 keeps
+    // it there, so both are said.
+    let laptop = std::fs::read_to_string(root().join("assets/examples/laptop.toml")).unwrap();
+    let wrist = laptop.find("\nwrist = [").unwrap() + 1;
+    let end = wrist + laptop[wrist..].find('\n').unwrap();
+    write(
+        d,
+        "inside.toml",
+        &format!("{}wrist = [0.0, 0.02, 0.05]{}", &laptop[..wrist], &laptop[end..]),
+    );
+    let v = json("inside.toml");
+    let warnings: Vec<&str> = v["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w.as_str().unwrap())
+        .collect();
+    assert!(
+        warnings.len() == 2 && warnings[0].contains("inside part `base`") && warnings[1].contains("below the table"),
+        "{v}"
+    );
 
     // Sound tasks a first version warned about: a kettle that starts raised and is put
     // down on the table, a laptop that starts open.

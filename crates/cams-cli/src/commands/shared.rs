@@ -51,7 +51,7 @@ pub fn load_request(
         frames: hand.anatomical_frames(),
     };
     let request = cams_io::read_goals(goals, &ctx)?;
-    let warnings = task_warnings(&request);
+    let warnings = task_warnings(&hand, &request);
     if !quiet {
         for warning in &warnings {
             eprintln!("warning: {}: {warning}", goals.display());
@@ -62,8 +62,9 @@ pub fn load_request(
 
 /// What in a valid task looks like a mistake: meshes in another unit or with another up
 /// axis, a hinge away from its parent part, a goal that takes the object through the
-/// table. Valid tasks can do these on purpose, so they are warnings, not errors.
-fn task_warnings(request: &SynthRequest) -> Vec<String> {
+/// table, an initial hand in the object or under the table. Valid tasks can do these on
+/// purpose, so they are warnings, not errors.
+fn task_warnings(hand: &Hand, request: &SynthRequest) -> Vec<String> {
     let (object, category) = (&request.object, request.category);
     let mut out = Vec::new();
     let (start_lo, _) = object_bounds(object, &request.goals.initial);
@@ -115,6 +116,46 @@ fn task_warnings(request: &SynthRequest) -> Vec<String> {
                 stage.name
             ));
         }
+    }
+    out.extend(initial_hand_warnings(hand, request, table));
+    out
+}
+
+/// Frame 0 is the initial hand as given (no stage moves it): one that starts inside a
+/// part, deeper than the penetration metric's threshold, or under the table shows in the
+/// result's first frames and its scores.
+fn initial_hand_warnings(hand: &Hand, request: &SynthRequest, table: f64) -> Vec<String> {
+    let depth_m = cams_eval::EvalConfig::default().penetration_depth_m;
+    let vertices = hand.pose(&request.initial_hand).vertices();
+    let object = &request.object;
+    let mut out = Vec::new();
+    for (part, pose) in object.parts.iter().zip(object.part_poses(&request.goals.initial)) {
+        let bvh = cams_geom::MeshBvh::with_quality(&part.mesh, cams_geom::BuildQuality::Fast);
+        let part_from_world = pose.inverse();
+        let depths: Vec<f64> = vertices
+            .iter()
+            .map(|v| -bvh.signed_distance(part_from_world.transform_point(*v)))
+            .filter(|d| *d > depth_m)
+            .collect();
+        if let Some(deepest) = depths.iter().copied().reduce(f64::max) {
+            out.push(format!(
+                "the initial hand starts {:.1} mm inside part `{}` ({} of its {} vertices deeper than {:.0} mm), and frame 0 keeps it there",
+                deepest * 1e3,
+                part.name,
+                depths.len(),
+                vertices.len(),
+                depth_m * 1e3
+            ));
+        }
+    }
+    let under = vertices.iter().filter(|v| table - v.y > depth_m).count();
+    if under > 0 {
+        let lowest = vertices.iter().map(|v| v.y).fold(f64::INFINITY, f64::min);
+        out.push(format!(
+            "the initial hand reaches {:.1} mm below the table (y = {table:.3} m; {under} vertices deeper than {:.0} mm)",
+            (table - lowest) * 1e3,
+            depth_m * 1e3
+        ));
     }
     out
 }
