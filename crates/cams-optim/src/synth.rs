@@ -88,13 +88,17 @@ pub struct SynthSettings {
     /// the steps or fewer. Levenberg-Marquardt only; the reference mode starts as the
     /// reference implementation does, from the initial hand.
     pub aligned_start: bool,
-    /// The share of the first stage over which stage 1's targets fade in (smoothstep)
-    /// from the initial hand's own tips and directions; 0: the plan's targets from frame 1
-    /// on. A sampled plan's first targets are seldom where the initial hand is (the
-    /// planner sees it only through its condition, a plan extracted from another motion
-    /// not at all), and they pulled frame 1 onto the plan at once: the wrist's first step
-    /// was 1.7 to 4.9 cm on the shipped examples. Half the approach leaves the other half
-    /// to follow the plan (the demonstrations' pre-grasp comes at 65 %).
+    /// Where in the first stage (a share of it, clamped to 0..1) stage 1's targets are the
+    /// plan's alone. A sampled plan's first targets are seldom where the initial hand is
+    /// (the planner sees it only through its condition, a plan extracted from another
+    /// motion not at all), and they pulled frame 1 onto the plan at once: the wrist's first
+    /// step was 1.7 to 4.9 cm on the shipped examples. So each finger's targets are
+    /// shifted by the initial hand's offset from its first one, the shift fading out
+    /// (smoothstep) by this point: the plan's own approach is kept, started from where the
+    /// hand is, and a plan that starts there is followed as it is; its closing on the
+    /// contacts after this point is untouched (the demonstrations' pre-grasp comes at
+    /// 65 %). 0: the plan's targets from frame 1 on. The reference mode uses the same
+    /// targets (the same residuals).
     pub start_blend: f64,
 }
 
@@ -120,7 +124,7 @@ impl Default for SynthSettings {
             guard_m: 0.002,
             contact_samples: Some(34),
             aligned_start: true,
-            start_blend: 0.5,
+            start_blend: 0.65,
         }
     }
 }
@@ -471,8 +475,8 @@ impl<'a> Scene<'a> {
     }
 
     /// Stage 1's targets: per frame, each near finger's tip and directions from the plan,
-    /// relative to the matched contacts, blended between the stage's two ends, and faded
-    /// in from the initial hand over the first `start_blend` of the first stage (see
+    /// relative to the matched contacts, blended between the stage's two ends; early in
+    /// the first stage, shifted by the initial hand's offset from them, fading out (see
     /// [`SynthSettings::start_blend`]).
     pub fn stage1_targets(&self, matched: &MatchedContacts, start_blend: f64) -> Vec<Vec<FingerTarget>> {
         let plan = self.input.plan;
@@ -484,6 +488,12 @@ impl<'a> Scene<'a> {
             let directions = direction_joints(finger).map(|j| (initial.joints()[j] - tip).normalize_or_zero());
             (tip, directions)
         };
+        // Outside [0, 1] (or NaN) the fade would end past the first stage, or mean nothing.
+        let blend = if start_blend > 0.0 { start_blend.min(1.0) } else { 0.0 };
+        // Per part and finger, the initial hand's offset from the finger's first target:
+        // (tip, directions).
+        type Offset = (DVec3, [DVec3; 4]);
+        let mut offsets: Vec<[Option<Offset>; 5]> = vec![[None; 5]; self.input.object.parts.len()];
         (0..self.num_frames())
             .map(|f| {
                 let (stage, t) = stage_of_frame(self.input.stage_end_frames, f);
@@ -510,25 +520,30 @@ impl<'a> Scene<'a> {
                             (None, None) => continue,
                         };
                         let tip: DVec3 = ends.iter().map(|(w, p, _)| *p * *w).sum();
-                        let mut directions: [DVec3; 4] = std::array::from_fn(|k| {
-                            let d: DVec3 = ends.iter().map(|(w, _, d)| d[k] * *w).sum();
-                            pose.transform_vector(d.normalize_or_zero())
-                        });
-                        let mut tip = pose.transform_point(tip);
-                        if stage == 0 && t < start_blend {
-                            let s = t / start_blend;
-                            let w = s * s * (3.0 - 2.0 * s);
-                            let (tip0, directions0) = start_of(Finger::ALL[fi]);
-                            tip = tip0.lerp(tip, w);
-                            for (d, d0) in directions.iter_mut().zip(directions0) {
-                                *d = d0.lerp(*d, w).normalize_or_zero();
+                        let mut target = FingerTarget {
+                            finger: Finger::ALL[fi],
+                            tip: pose.transform_point(tip),
+                            directions: std::array::from_fn(|k| {
+                                let d: DVec3 = ends.iter().map(|(w, _, d)| d[k] * *w).sum();
+                                pose.transform_vector(d.normalize_or_zero())
+                            }),
+                        };
+                        if stage == 0 && t < blend {
+                            let (tip0, directions0) = start_of(target.finger);
+                            let (d_tip, d_directions) = *offsets[p][fi].get_or_insert_with(|| {
+                                (
+                                    tip0 - target.tip,
+                                    std::array::from_fn(|k| directions0[k] - target.directions[k]),
+                                )
+                            });
+                            let s = t / blend;
+                            let keep = 1.0 - s * s * (3.0 - 2.0 * s);
+                            target.tip += d_tip * keep;
+                            for (d, dd) in target.directions.iter_mut().zip(d_directions) {
+                                *d = (*d + dd * keep).normalize_or_zero();
                             }
                         }
-                        targets.push(FingerTarget {
-                            finger: Finger::ALL[fi],
-                            tip,
-                            directions,
-                        });
+                        targets.push(target);
                     }
                 }
                 targets

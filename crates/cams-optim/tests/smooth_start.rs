@@ -1,6 +1,6 @@
 //! The hand leaves its initial pose smoothly when the plan was made for another start:
-//! stage 1's targets fade in over the first part of the approach instead of pulling
-//! frame 1 onto the plan at once.
+//! stage 1's targets are shifted to start at the initial hand, the shift fading out over
+//! the first part of the approach, instead of pulling frame 1 onto the plan at once.
 
 use cams_core::hand::{Hand, HandParams};
 use cams_core::object::Category;
@@ -52,25 +52,36 @@ fn a_plan_made_for_another_start_is_joined_smoothly() {
 
     let blended = run(SynthSettings::default().start_blend);
     let abrupt = run(0.0);
+    let peak = |s: &[f64]| s.iter().copied().fold(0.0, f64::max);
     println!(
-        "first wrist steps: {:.1}, {:.1} mm faded in, {:.1}, {:.1} mm without (approach means {:.1}, {:.1} mm)",
+        "wrist steps: first {:.1} mm blended, {:.1} mm without; fastest {:.1} and {:.1} mm (after the first: {:.1} mm without); means {:.1}, {:.1} mm",
         blended[0] * 1e3,
-        blended[1] * 1e3,
         abrupt[0] * 1e3,
-        abrupt[1] * 1e3,
+        peak(&blended) * 1e3,
+        peak(&abrupt) * 1e3,
+        peak(&abrupt[1..]) * 1e3,
         mean(&blended) * 1e3,
         mean(&abrupt) * 1e3
     );
-    // Without the fade the hand rushes onto the plan (3.7 mm and 17 mm here, against
-    // approach means of 7.6 and 7.7 mm): a slow first step, then, is the fade's doing.
+    // Without the blend the hand rushes onto the plan: the case is one that shows it.
     assert!(
         abrupt[0] > 1.5 * mean(&abrupt),
         "the case needs a plan far from the start"
     );
+    // With it the hand starts slowly, and makes up the distance without a rush either.
     assert!(
-        blended[0] < 0.7 * mean(&blended) && blended[0] < 0.5 * abrupt[0],
-        "a start that rushes: first step {:.1} mm faded in, {:.1} mm without",
+        blended[0] < 0.5 * mean(&blended) && blended[0] < 0.25 * abrupt[0],
+        "a start that rushes: first step {:.1} mm blended, {:.1} mm without",
         blended[0] * 1e3,
         abrupt[0] * 1e3
     );
+    assert!(
+        peak(&blended) < 2.0 * peak(&abrupt[1..]),
+        "a rush later on: fastest step {:.1} mm, {:.1} mm without (after its first)",
+        peak(&blended) * 1e3,
+        peak(&abrupt[1..]) * 1e3
+    );
+    // Past the stage's end (or NaN) the setting is clamped: no snap onto the plan there.
+    assert_eq!(run(2.0), run(1.0));
+    assert_eq!(run(f64::NAN), abrupt);
 }
