@@ -996,7 +996,8 @@ fn oriented_box(verts: &[DVec3]) -> Obb {
     }
 }
 
-/// Levels of nodes below (and including) `r`, through shell references.
+/// Levels of nodes below (and including) `r`; shell references end a path (a tree over
+/// shells and a shell's own tree are measured apart, and their depths added).
 fn depth(nodes: &[Node4], r: u32) -> usize {
     if r == refs::EMPTY || !refs::is_node(r) {
         return 0;

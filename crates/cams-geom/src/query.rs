@@ -13,8 +13,9 @@ const MARGIN_ULPS: f64 = 32.0;
 /// Stack entries beyond a one-cursor traversal's need (3 per level + 4), which let a
 /// nearest search run a second cursor: two chains of dependent loads and arithmetic in
 /// flight instead of one. The second runs only while at most `DUAL_ROOM - 7` entries are
-/// in use: both then push at most 6 more, and the first can finish alone within 3 per
-/// level above that.
+/// in use: both then push at most 6 more (a push writes four slots from the top, so
+/// writes reach one further), and the first can finish alone within 3 per level above
+/// that.
 pub(crate) const DUAL_ROOM: usize = 16;
 thread_local! {
     /// The traversal stack of this thread's single queries.
@@ -161,9 +162,10 @@ fn pack_dist2(k: &Pack, px: Vec4, py: Vec4, pz: Vec4) -> Vec4 {
 /// Lane numbers, to mask a pack's unused lanes.
 const LANE: Vec4 = Vec4::new(0.0, 1.0, 2.0, 3.0);
 
-/// Writes an entry (bound, child) for each lane set in `mask`, in lane order, at
-/// `out[*len..]`. Branch-free: all four lanes are written (`out` needs room for four),
-/// and the length moves past those in the mask. A loop over the mask's bits mispredicted
+/// Pushes an entry (bound, child) for each lane set in `mask`, in lane order, at
+/// `out[*len..]`. Branch-free: four slots from `*len` are written (`out` needs room for
+/// four; those past the new length hold nothing), and the length moves past the lanes in
+/// the mask. A loop over the mask's bits mispredicted
 /// its exit at two nodes in five (cachegrind's model), the most of any branch in a
 /// nearest search; without it single searches ran 5 % faster.
 #[inline(always)]
