@@ -377,3 +377,66 @@ fn train_heldout_and_synth_close_the_loop_on_a_small_dataset() {
     let err = String::from_utf8_lossy(&on_train.stderr);
     assert!(err.contains("is a train split"), "{err}");
 }
+
+/// Per frame step of the wrist (MANO's translation moves with it), metres.
+fn wrist_steps(params: &serde_json::Value) -> Vec<f64> {
+    let trans: Vec<[f64; 3]> = params["hand_trans"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| std::array::from_fn(|k| t[k].as_f64().unwrap()))
+        .collect();
+    trans
+        .windows(2)
+        .map(|w| (0..3).map(|k| (w[1][k] - w[0][k]).powi(2)).sum::<f64>().sqrt())
+        .collect()
+}
+
+#[test]
+fn the_shipped_examples_move_without_jumps() {
+    // A plan's start is seldom where the initial hand is, and its stages do not quite
+    // meet: followed as they were, the wrist jumped at frame 1 (17-49 mm) and where the
+    // object starts to move (up to 12 times the neighbouring steps).
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    for category in ["laptop", "bucket", "scissors", "pliers", "kettle"] {
+        let goals = root().join(format!("assets/examples/{category}.toml"));
+        let params = format!("{category}.json");
+        ok(&cams(
+            d,
+            &[
+                "synth",
+                &goals.to_string_lossy(),
+                "-o",
+                "x.glb",
+                "--params",
+                &params,
+                "-q",
+            ],
+        ));
+        let text = std::fs::read_to_string(d.join(&params)).unwrap();
+        let steps = wrist_steps(&json(&text));
+        let median = |s: &[f64]| {
+            let mut v = s.to_vec();
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        for (i, step) in steps.iter().enumerate() {
+            // Against the median of up to three steps on either side (and 1 mm, below
+            // which nothing is a jump).
+            let around: Vec<f64> = steps[i.saturating_sub(3)..i]
+                .iter()
+                .chain(steps.iter().skip(i + 1).take(3))
+                .copied()
+                .collect();
+            let usual = median(&around).max(0.001);
+            assert!(
+                *step <= 2.5 * usual,
+                "{category}: the wrist moves {:.1} mm from frame {i} to {}, against {:.1} mm around",
+                step * 1e3,
+                i + 1,
+                usual * 1e3
+            );
+        }
+    }
+}

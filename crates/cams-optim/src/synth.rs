@@ -88,18 +88,26 @@ pub struct SynthSettings {
     /// the steps or fewer. Levenberg-Marquardt only; the reference mode starts as the
     /// reference implementation does, from the initial hand.
     pub aligned_start: bool,
-    /// Where in the first stage (a share of it, clamped to 0..1) stage 1's targets are the
-    /// plan's alone. A sampled plan's first targets are seldom where the initial hand is
-    /// (the planner sees it only through its condition, a plan extracted from another
-    /// motion not at all), and they pulled frame 1 onto the plan at once: the wrist's first
-    /// step was 1.7 to 4.9 cm on the shipped examples. So each finger's targets are
-    /// shifted by the initial hand's offset from its first one, the shift fading out
-    /// (smoothstep) by this point: the plan's own approach is kept, started from where the
-    /// hand is, and a plan that starts there is followed as it is; its closing on the
-    /// contacts after this point is untouched (the demonstrations' pre-grasp comes at
-    /// 65 %). 0: the plan's targets from frame 1 on. The reference mode uses the same
-    /// targets (the same residuals).
+    /// Until where in the first stage (a share of it, clamped to 0..1) stage 1's targets
+    /// are shifted toward the initial hand. A sampled plan's first targets are seldom
+    /// where the initial hand is (the planner sees it only through its condition, a plan
+    /// extracted from another motion not at all), and followed as they are, they pulled
+    /// frame 1 onto the plan at once: the wrist's first step was 1.7 to 4.9 cm on the
+    /// shipped examples. So each finger's targets are shifted by the initial hand's
+    /// offset from the plan's start, the shift fading out (smoothstep) by this point: the
+    /// plan's own approach is kept, only started where the hand is, and a plan that
+    /// starts there is followed as it is. 0: no shift. The reference mode uses the same
+    /// targets (the same residuals), as it does those of `handover_blend`.
     pub start_blend: f64,
+    /// The last share of a stage (clamped to 0..1) over which stage 1's targets blend
+    /// (smoothstep) into the next stage's first ones: a plan's stages are predicted
+    /// apart, and one's last targets are not quite where the next one's first are, so
+    /// the hand jumped for a frame where the object starts to move (2 to 12 times its
+    /// neighbouring steps, on every shipped example). Blending before the stage's end, not
+    /// after it, sets the grip while the object is still: shifting the next stage's start
+    /// instead held held-out laptops' fingers back from the lid as it began to open (Art
+    /// 0.995 to 0.774). 0: no blend.
+    pub handover_blend: f64,
 }
 
 impl Default for SynthSettings {
@@ -125,6 +133,7 @@ impl Default for SynthSettings {
             contact_samples: Some(34),
             aligned_start: true,
             start_blend: 0.65,
+            handover_blend: 0.35,
         }
     }
 }
@@ -476,74 +485,91 @@ impl<'a> Scene<'a> {
 
     /// Stage 1's targets: per frame, each near finger's tip and directions from the plan,
     /// relative to the matched contacts, blended between the stage's two ends; early in
-    /// the first stage, shifted by the initial hand's offset from them, fading out (see
-    /// [`SynthSettings::start_blend`]).
-    pub fn stage1_targets(&self, matched: &MatchedContacts, start_blend: f64) -> Vec<Vec<FingerTarget>> {
+    /// the first stage shifted to start at the initial hand, and late in a stage blended
+    /// into the next one's first (see [`SynthSettings::start_blend`] and
+    /// [`SynthSettings::handover_blend`]).
+    pub fn stage1_targets(&self, matched: &MatchedContacts, settings: &SynthSettings) -> Vec<Vec<FingerTarget>> {
         let plan = self.input.plan;
         let hand = self.input.hand;
+        let ends = self.input.stage_end_frames;
         let initial = hand.pose(self.input.initial_hand);
         let tips = hand.model().tip_vertices();
-        let start_of = |finger: Finger| -> (DVec3, [DVec3; 4]) {
-            let tip = initial.vertex(tips[finger.index()] as usize);
-            let directions = direction_joints(finger).map(|j| (initial.joints()[j] - tip).normalize_or_zero());
-            (tip, directions)
+        // Outside [0, 1] (or NaN) a blend would run past its stage, or mean nothing.
+        let share = |x: f64| if x > 0.0 { x.min(1.0) } else { 0.0 };
+        let (start_blend, handover) = (share(settings.start_blend), share(settings.handover_blend));
+        let smoothstep = |s: f64| s * s * (3.0 - 2.0 * s);
+        // A finger's target in its part's frame: (tip, unit directions).
+        type Target = (DVec3, [DVec3; 4]);
+        // The plan's target for part `p`, finger `fi` at (stage, t), whether near or not.
+        let plan_target = |stage: usize, t: f64, p: usize, fi: usize| -> Option<Target> {
+            let state = &plan.sample(stage, t)[p][fi];
+            let start = stage
+                .checked_sub(1)
+                .and_then(|s| matched.patches[s][p][fi].as_ref())
+                .map(|c| (c.point, state.start));
+            let end = matched.patches[stage][p][fi].as_ref().map(|c| (c.point, state.end));
+            let weighted: Vec<(f64, DVec3, [DVec3; 4])> = match (start, end) {
+                (Some(a), Some(b)) => vec![
+                    (1.0 - t, a.0 + a.1.tip_offset, a.1.directions),
+                    (t, b.0 + b.1.tip_offset, b.1.directions),
+                ],
+                (Some((c, e)), None) | (None, Some((c, e))) => vec![(1.0, c + e.tip_offset, e.directions)],
+                (None, None) => return None,
+            };
+            let tip = weighted.iter().map(|(w, p, _)| *p * *w).sum();
+            let directions = std::array::from_fn(|k| {
+                let d: DVec3 = weighted.iter().map(|(w, _, d)| d[k] * *w).sum();
+                d.normalize_or_zero()
+            });
+            Some((tip, directions))
         };
-        // Outside [0, 1] (or NaN) the fade would end past the first stage, or mean nothing.
-        let blend = if start_blend > 0.0 { start_blend.min(1.0) } else { 0.0 };
-        // Per part and finger, the initial hand's offset from the finger's first target:
-        // (tip, directions).
-        type Offset = (DVec3, [DVec3; 4]);
-        let mut offsets: Vec<[Option<Offset>; 5]> = vec![[None; 5]; self.input.object.parts.len()];
+        // `target` moved by `weight` times the difference `to - from`, directions kept unit.
+        let shift = |target: &mut Target, to: &Target, from: &Target, weight: f64| {
+            target.0 += (to.0 - from.0) * weight;
+            for k in 0..4 {
+                target.1[k] = (target.1[k] + (to.1[k] - from.1[k]) * weight).normalize_or_zero();
+            }
+        };
+        // The initial hand's tip and directions for finger `fi`, in part `p`'s frame.
+        let initial_target = |p: usize, fi: usize| -> Target {
+            let to_part = &self.part_from_world[0][p];
+            let finger = Finger::ALL[fi];
+            let tip = initial.vertex(tips[finger.index()] as usize);
+            let directions = direction_joints(finger)
+                .map(|j| to_part.transform_vector3(initial.joints()[j] - tip).normalize_or_zero());
+            (to_part.transform_point3(tip), directions)
+        };
         (0..self.num_frames())
             .map(|f| {
-                let (stage, t) = stage_of_frame(self.input.stage_end_frames, f);
+                let (stage, t) = stage_of_frame(ends, f);
                 let sample = plan.sample(stage, t);
                 let mut targets = Vec::new();
                 for (p, fingers) in sample.iter().enumerate() {
-                    let pose = &self.world_from_part[f][p];
                     for (fi, state) in fingers.iter().enumerate() {
                         if state.near <= 0.5 {
                             continue;
                         }
-                        let start = stage
-                            .checked_sub(1)
-                            .and_then(|s| matched.patches[s][p][fi].as_ref())
-                            .map(|c| (c.point, state.start));
-                        let end = matched.patches[stage][p][fi].as_ref().map(|c| (c.point, state.end));
-                        let ends: Vec<(f64, DVec3, [DVec3; 4])> = match (start, end) {
-                            (Some(a), Some(b)) => vec![(1.0 - t, a.0, a.1.directions), (t, b.0, b.1.directions)]
-                                .into_iter()
-                                .zip([a.1.tip_offset, b.1.tip_offset])
-                                .map(|((w, c, d), o)| (w, c + o, d))
-                                .collect(),
-                            (Some((c, e)), None) | (None, Some((c, e))) => vec![(1.0, c + e.tip_offset, e.directions)],
-                            (None, None) => continue,
+                        let Some(mut target) = plan_target(stage, t, p, fi) else {
+                            continue;
                         };
-                        let tip: DVec3 = ends.iter().map(|(w, p, _)| *p * *w).sum();
-                        let mut target = FingerTarget {
-                            finger: Finger::ALL[fi],
-                            tip: pose.transform_point(tip),
-                            directions: std::array::from_fn(|k| {
-                                let d: DVec3 = ends.iter().map(|(w, _, d)| d[k] * *w).sum();
-                                pose.transform_vector(d.normalize_or_zero())
-                            }),
-                        };
-                        if stage == 0 && t < blend {
-                            let (tip0, directions0) = start_of(target.finger);
-                            let (d_tip, d_directions) = *offsets[p][fi].get_or_insert_with(|| {
-                                (
-                                    tip0 - target.tip,
-                                    std::array::from_fn(|k| directions0[k] - target.directions[k]),
-                                )
-                            });
-                            let s = t / blend;
-                            let keep = 1.0 - s * s * (3.0 - 2.0 * s);
-                            target.tip += d_tip * keep;
-                            for (d, dd) in target.directions.iter_mut().zip(d_directions) {
-                                *d = (*d + dd * keep).normalize_or_zero();
-                            }
+                        if stage == 0 && t < start_blend {
+                            let at_start = plan_target(0, 0.0, p, fi).unwrap_or(target);
+                            let keep = 1.0 - smoothstep(t / start_blend);
+                            shift(&mut target, &initial_target(p, fi), &at_start, keep);
                         }
-                        targets.push(target);
+                        if stage + 1 < ends.len()
+                            && t > 1.0 - handover
+                            && let (Some(next), Some(here)) =
+                                (plan_target(stage + 1, 0.0, p, fi), plan_target(stage, 1.0, p, fi))
+                        {
+                            shift(&mut target, &next, &here, smoothstep((t - (1.0 - handover)) / handover));
+                        }
+                        let pose = &self.world_from_part[f][p];
+                        targets.push(FingerTarget {
+                            finger: Finger::ALL[fi],
+                            tip: pose.transform_point(target.0),
+                            directions: target.1.map(|d| pose.transform_vector(d)),
+                        });
                     }
                 }
                 targets
@@ -908,7 +934,7 @@ fn fit_plan_in(
     let hand = scene.input.hand;
     let objective = Stage1 {
         hand,
-        targets: scene.stage1_targets(matched, settings.start_blend),
+        targets: scene.stage1_targets(matched, settings),
         weights: settings.stage1,
     };
     let initial = vars_from_params(hand.anatomical_frames(), scene.input.initial_hand);

@@ -1,6 +1,8 @@
 //! The hand leaves its initial pose smoothly when the plan was made for another start:
 //! stage 1's targets are shifted to start at the initial hand, the shift fading out over
 //! the first part of the approach, instead of pulling frame 1 onto the plan at once.
+//! (Jumps between stages are checked end to end on the shipped examples, whose sampled
+//! plans have them: `tests/cli_synth.rs`.)
 
 use cams_core::hand::{Hand, HandParams};
 use cams_core::object::Category;
@@ -51,12 +53,15 @@ fn a_plan_made_for_another_start_is_joined_smoothly() {
     let mean = |s: &[f64]| s.iter().sum::<f64>() / s.len() as f64;
 
     let blended = run(SynthSettings::default().start_blend);
+    // The motion the plan was extracted from, which starts slowly (an eased approach).
+    let demo_steps = approach_steps(&hand, &demo.hand_params, grasp);
     let abrupt = run(0.0);
     let peak = |s: &[f64]| s.iter().copied().fold(0.0, f64::max);
     println!(
-        "wrist steps: first {:.1} mm blended, {:.1} mm without; fastest {:.1} and {:.1} mm (after the first: {:.1} mm without); means {:.1}, {:.1} mm",
+        "wrist steps: first {:.1} mm shifted, {:.1} mm without, {:.1} mm in the plan's motion; fastest {:.1} and {:.1} mm (after the first: {:.1} mm without); means {:.1}, {:.1} mm",
         blended[0] * 1e3,
         abrupt[0] * 1e3,
+        demo_steps[0] * 1e3,
         peak(&blended) * 1e3,
         peak(&abrupt) * 1e3,
         peak(&abrupt[1..]) * 1e3,
@@ -68,12 +73,15 @@ fn a_plan_made_for_another_start_is_joined_smoothly() {
         abrupt[0] > 1.5 * mean(&abrupt),
         "the case needs a plan far from the start"
     );
-    // With it the hand starts slowly, and makes up the distance without a rush either.
+    // With it the hand starts as the plan's own motion does (only from elsewhere, so a
+    // little faster: it has the offset to make up too), and makes up the distance
+    // without a rush later on either.
     assert!(
-        blended[0] < 0.5 * mean(&blended) && blended[0] < 0.25 * abrupt[0],
-        "a start that rushes: first step {:.1} mm blended, {:.1} mm without",
+        blended[0] < 2.0 * demo_steps[0] && blended[0] < 0.5 * abrupt[0],
+        "a start that rushes: first step {:.1} mm shifted, {:.1} mm without, {:.1} mm in the plan's motion",
         blended[0] * 1e3,
-        abrupt[0] * 1e3
+        abrupt[0] * 1e3,
+        demo_steps[0] * 1e3
     );
     assert!(
         peak(&blended) < 2.0 * peak(&abrupt[1..]),

@@ -474,6 +474,7 @@ fn demonstration_settings() -> SynthSettings {
         contact_samples: None,
         aligned_start: false,
         start_blend: 0.0,
+        handover_blend: 0.0,
         ..SynthSettings::default()
     }
 }
