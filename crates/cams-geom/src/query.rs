@@ -629,7 +629,10 @@ impl MeshBvh {
         let Some(g) = g else { return f64::INFINITY };
         let d = g.d2.sqrt();
         if self.single_solid {
-            return if self.behind(p, g) { -d } else { d };
+            // The sign bit set without a branch: the side waits on the normal's load (often
+            // a cache miss), and a branch on it mispredicted half the time, each time
+            // throwing away the next query's work done meanwhile.
+            return f64::from_bits(d.to_bits() | (u64::from(self.behind(p, g)) << 63));
         }
         let (top, rest) = stack.split_at_mut(self.top_stack);
         let (w, deepest) = self.winding_parts(p, Some(g), top, rest, true);
