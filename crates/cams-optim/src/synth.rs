@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use cams_core::hand::{Finger, Hand, HandParams, PosedHand};
 use cams_core::object::{ArticulatedObject, ObjectError, ObjectState, Rigid, check_stage_ends, stage_of_frame};
-use cams_core::plan::{CamsPlan, PlanError};
+use cams_core::plan::{CamsPlan, FingerState, PlanError};
 use cams_core::so3;
 use cams_geom::QueryScratch;
 use glam::{DAffine3, DQuat, DVec3};
@@ -500,9 +500,9 @@ impl<'a> Scene<'a> {
         let smoothstep = |s: f64| s * s * (3.0 - 2.0 * s);
         // A finger's target in its part's frame: (tip, unit directions).
         type Target = (DVec3, [DVec3; 4]);
-        // The plan's target for part `p`, finger `fi` at (stage, t), whether near or not.
-        let plan_target = |stage: usize, t: f64, p: usize, fi: usize| -> Option<Target> {
-            let state = &plan.sample(stage, t)[p][fi];
+        // The plan's target for part `p`, finger `fi` at (stage, t) from its `state` there,
+        // whether near or not.
+        let plan_target = |stage: usize, t: f64, p: usize, fi: usize, state: &FingerState| -> Option<Target> {
             let start = stage
                 .checked_sub(1)
                 .and_then(|s| matched.patches[s][p][fi].as_ref())
@@ -539,6 +539,9 @@ impl<'a> Scene<'a> {
                 .map(|j| to_part.transform_vector3(initial.joints()[j] - tip).normalize_or_zero());
             (to_part.transform_point3(tip), directions)
         };
+        // Each stage's first and last samples, for the blends (sampled once).
+        let firsts: Vec<_> = (0..ends.len()).map(|k| plan.sample(k, 0.0)).collect();
+        let lasts: Vec<_> = (0..ends.len()).map(|k| plan.sample(k, 1.0)).collect();
         (0..self.num_frames())
             .map(|f| {
                 let (stage, t) = stage_of_frame(ends, f);
@@ -549,18 +552,20 @@ impl<'a> Scene<'a> {
                         if state.near <= 0.5 {
                             continue;
                         }
-                        let Some(mut target) = plan_target(stage, t, p, fi) else {
+                        let Some(mut target) = plan_target(stage, t, p, fi, state) else {
                             continue;
                         };
                         if stage == 0 && t < start_blend {
-                            let at_start = plan_target(0, 0.0, p, fi).unwrap_or(target);
+                            let at_start = plan_target(0, 0.0, p, fi, &firsts[0][p][fi]).unwrap_or(target);
                             let keep = 1.0 - smoothstep(t / start_blend);
                             shift(&mut target, &initial_target(p, fi), &at_start, keep);
                         }
                         if stage + 1 < ends.len()
                             && t > 1.0 - handover
-                            && let (Some(next), Some(here)) =
-                                (plan_target(stage + 1, 0.0, p, fi), plan_target(stage, 1.0, p, fi))
+                            && let (Some(next), Some(here)) = (
+                                plan_target(stage + 1, 0.0, p, fi, &firsts[stage + 1][p][fi]),
+                                plan_target(stage, 1.0, p, fi, &lasts[stage][p][fi]),
+                            )
                         {
                             shift(&mut target, &next, &here, smoothstep((t - (1.0 - handover)) / handover));
                         }
