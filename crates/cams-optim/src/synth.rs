@@ -96,8 +96,10 @@ pub struct SynthSettings {
     /// shipped examples. So each finger's targets are shifted by the initial hand's
     /// offset from the plan's start, the shift fading out (smoothstep) by this point: the
     /// plan's own approach is kept, only started where the hand is, and a plan that
-    /// starts there is followed as it is. 0: no shift. The reference mode uses the same
-    /// targets (the same residuals), as it does those of `handover_blend`.
+    /// starts there is followed as it is. Its first frames are kept too, so where a plan
+    /// wanders there the hand does (back by 2-6 mm before it reaches, 13-26 mm on the
+    /// kettle's samples). 0: no shift. The reference mode uses the same targets (the same
+    /// residuals), as it does those of `handover_blend`.
     pub start_blend: f64,
     /// The last share of a stage (clamped to 0..1) over which stage 1's targets blend
     /// (smoothstep) into the next stage's first ones: a plan's stages are predicted
@@ -106,7 +108,8 @@ pub struct SynthSettings {
     /// neighbouring steps, on every shipped example). Blending before the stage's end, not
     /// after it, sets the grip while the object is still: shifting the next stage's start
     /// instead held held-out laptops' fingers back from the lid as it began to open (Art
-    /// 0.995 to 0.774). 0: no blend.
+    /// 0.995 to 0.774). A finger whose target appears only in the next stage still
+    /// arrives at once (some samples' scissors jump about 1 cm there). 0: no blend.
     pub handover_blend: f64,
 }
 
