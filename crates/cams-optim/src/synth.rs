@@ -108,8 +108,9 @@ pub struct SynthSettings {
     /// neighbouring steps, on every shipped example). Blending before the stage's end, not
     /// after it, sets the grip while the object is still: shifting the next stage's start
     /// instead held held-out laptops' fingers back from the lid as it began to open (Art
-    /// 0.995 to 0.774). A finger whose target appears only in the next stage still
-    /// arrives at once (some samples' scissors jump about 1 cm there). 0: no blend.
+    /// 0.995 to 0.774). Where the stages' targets differ otherwise (a finger near in only
+    /// one of them, say), the hand can still jump: two of the scissors example's first
+    /// four samples do, by about 1 cm. 0: no blend.
     pub handover_blend: f64,
 }
 
