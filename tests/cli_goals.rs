@@ -1,5 +1,7 @@
 //! End to end: `cams example` writes goals that `cams check` accepts; the shipped
-//! examples are current; bad goals exit with code 2 and a one-line message.
+//! examples are current; bad goals exit with code 2 and a one-line message; tasks that
+//! look like mistakes (mesh units, up axis, goals through the table, an initial hand in
+//! the object) are warned about.
 
 mod support;
 

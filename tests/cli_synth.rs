@@ -2,7 +2,8 @@
 //! valid, scored, byte-deterministic sequences; several samples are numbered and differ;
 //! `cams eval` agrees with the scores it prints; bad models and arguments exit 2 with a
 //! one-line error that says how to train; `cams train` and `cams heldout` run the loop from
-//! a small dataset to weights that `cams synth --model` loads.
+//! a small dataset to weights that `cams synth --model` loads; the shipped examples' wrists
+//! move without one-frame jumps.
 
 mod support;
 
