@@ -3,7 +3,7 @@
 //! `cams eval` agrees with the scores it prints; bad models and arguments exit 2 with a
 //! one-line error that says how to train; `cams train` and `cams heldout` run the loop from
 //! a small dataset to weights that `cams synth --model` loads; the shipped examples' wrists
-//! move without one-frame jumps.
+//! move without one-frame jumps and do not back off before they head in.
 
 mod support;
 
@@ -379,22 +379,23 @@ fn train_heldout_and_synth_close_the_loop_on_a_small_dataset() {
     assert!(err.contains("is a train split"), "{err}");
 }
 
-/// Per frame step of the wrist (MANO's translation moves with it), metres.
-fn wrist_steps(params: &serde_json::Value) -> Vec<f64> {
-    let trans: Vec<[f64; 3]> = params["hand_trans"]
+/// The wrist per frame (MANO's translation moves with it), metres.
+fn hand_trans(params: &serde_json::Value) -> Vec<glam::DVec3> {
+    params["hand_trans"]
         .as_array()
         .unwrap()
         .iter()
-        .map(|t| std::array::from_fn(|k| t[k].as_f64().unwrap()))
-        .collect();
-    trans
-        .windows(2)
-        .map(|w| (0..3).map(|k| (w[1][k] - w[0][k]).powi(2)).sum::<f64>().sqrt())
+        .map(|t| glam::DVec3::from_array(std::array::from_fn(|k| t[k].as_f64().unwrap())))
         .collect()
 }
 
+/// Per frame step of the wrist, metres.
+fn wrist_steps(params: &serde_json::Value) -> Vec<f64> {
+    hand_trans(params).windows(2).map(|w| w[0].distance(w[1])).collect()
+}
+
 #[test]
-fn the_shipped_examples_move_without_jumps() {
+fn the_shipped_examples_move_without_jumps_or_backing_off() {
     // A plan's start is seldom where the initial hand is, and its stages do not quite
     // meet: followed as they were, the wrist jumped at frame 1 (17-49 mm) and where the
     // object starts to move (up to 12 times the neighbouring steps).
@@ -416,7 +417,20 @@ fn the_shipped_examples_move_without_jumps() {
             ],
         ));
         let text = std::fs::read_to_string(d.join(&params)).unwrap();
-        let steps = wrist_steps(&json(&text));
+        let params = json(&text);
+        // Nor does it back off before it heads in (a sampled plan's first frames may
+        // wander back: the wrist followed by 2-13 mm on these).
+        let trans = hand_trans(&params);
+        let way = (trans[15] - trans[0]).normalize();
+        for (f, t) in trans.iter().enumerate().take(11) {
+            let along = (*t - trans[0]).dot(way);
+            assert!(
+                along > -0.001,
+                "{category}: the wrist is {:.1} mm back along its way in on frame {f}",
+                -along * 1e3
+            );
+        }
+        let steps = wrist_steps(&params);
         let median = |s: &[f64]| {
             let mut v = s.to_vec();
             v.sort_by(f64::total_cmp);

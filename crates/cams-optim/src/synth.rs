@@ -96,10 +96,12 @@ pub struct SynthSettings {
     /// shipped examples. So each finger's targets are shifted by the initial hand's
     /// offset from the plan's start, the shift fading out (smoothstep) by this point: the
     /// plan's own approach is kept, only started where the hand is, and a plan that
-    /// starts there is followed as it is. Its first frames are kept too, so where a plan
-    /// wanders there the hand does (back by 2-6 mm before it reaches, 13-26 mm on the
-    /// kettle's samples). 0: no shift. The reference mode uses the same targets (the same
-    /// residuals), as it does those of `handover_blend`.
+    /// starts there is followed as it is. Where a plan's first frames wander back, the
+    /// shifted targets would too (the wrist went back 2-6 mm before it reached, 13-26 mm
+    /// on the kettle's samples): over this share each finger's target instead stays where
+    /// it had come farthest on its way in (from the initial tip toward the plan's tip at
+    /// this point) until the plan passes it again. 0: no shift. The reference mode uses
+    /// the same targets (the same residuals), as it does those of `handover_blend`.
     pub start_blend: f64,
     /// The last share of a stage (clamped to 0..1) over which stage 1's targets blend
     /// (smoothstep) into the next stage's first ones: a plan's stages are predicted
@@ -546,6 +548,33 @@ impl<'a> Scene<'a> {
         // Each stage's first and last samples, for the blends (sampled once).
         let firsts: Vec<_> = (0..ends.len()).map(|k| plan.sample(k, 0.0)).collect();
         let lasts: Vec<_> = (0..ends.len()).map(|k| plan.sample(k, 1.0)).collect();
+        // Per part and finger over the start blend, the tip's way in: from the initial
+        // hand's tip toward the plan's at the blend's end. A plan that wanders back over
+        // its first frames would take the hand back with it; instead the finger's target
+        // stays where it had come farthest along the way until the plan passes it again,
+        // which leaves a plan that heads straight in as it is.
+        struct Way {
+            start: DVec3,
+            unit: DVec3,
+            farthest: f64,
+            held: Target,
+        }
+        let at_blend_end = (!ends.is_empty() && start_blend > 0.0).then(|| plan.sample(0, start_blend));
+        let mut ways: Vec<[Option<Way>; 5]> = (0..self.surfaces.len())
+            .map(|p| {
+                std::array::from_fn(|fi| {
+                    let sample = at_blend_end.as_ref()?;
+                    let end = plan_target(0, start_blend, p, fi, &sample[p][fi])?.0;
+                    let held = initial_target(p, fi);
+                    Some(Way {
+                        start: held.0,
+                        unit: (end - held.0).try_normalize()?,
+                        farthest: 0.0,
+                        held,
+                    })
+                })
+            })
+            .collect();
         (0..self.num_frames())
             .map(|f| {
                 let (stage, t) = stage_of_frame(ends, f);
@@ -563,6 +592,14 @@ impl<'a> Scene<'a> {
                             let at_start = plan_target(0, 0.0, p, fi, &firsts[0][p][fi]).unwrap_or(target);
                             let keep = 1.0 - smoothstep(t / start_blend);
                             shift(&mut target, &initial_target(p, fi), &at_start, keep);
+                            if let Some(way) = &mut ways[p][fi] {
+                                let along = (target.0 - way.start).dot(way.unit);
+                                if along >= way.farthest {
+                                    (way.farthest, way.held) = (along, target);
+                                } else {
+                                    target = way.held;
+                                }
+                            }
                         }
                         if stage + 1 < ends.len()
                             && t > 1.0 - handover

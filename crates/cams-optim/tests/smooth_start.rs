@@ -1,12 +1,15 @@
 //! The hand leaves its initial pose smoothly when the plan was made for another start:
 //! stage 1's targets are shifted to start at the initial hand, the shift fading out over
 //! the first part of the approach, instead of pulling frame 1 onto the plan at once.
-//! (Jumps between stages are checked end to end on the shipped examples, whose sampled
-//! plans have them: `tests/cli_synth.rs`.)
+//! A plan whose first frames wander back is not followed back. (Jumps between stages,
+//! and backing off at the start, are checked end to end on the shipped examples, whose
+//! sampled plans have them: `tests/cli_synth.rs`.)
 
+use cams_core::hand::Finger;
 use cams_core::hand::{Hand, HandParams};
 use cams_core::object::Category;
-use cams_optim::{Silent, SynthInput, SynthSettings, synthesize};
+use cams_core::object::stage_of_frame;
+use cams_optim::{MatchedContacts, Scene, Silent, SynthInput, SynthSettings, synthesize};
 use cams_shapes::demo::{demonstrate_task, sample_task};
 use glam::{DQuat, DVec3};
 
@@ -92,4 +95,106 @@ fn a_plan_made_for_another_start_is_joined_smoothly() {
     // Past the stage's end (or NaN) the setting is clamped: no snap onto the plan there.
     assert_eq!(run(2.0), run(1.0));
     assert_eq!(run(f64::NAN), abrupt);
+}
+
+#[test]
+fn a_plan_that_wanders_back_at_first_is_not_followed_back() {
+    let hand = Hand::open();
+    let task = sample_task(&hand, Category::Laptop, 0, 0);
+    let demo = demonstrate_task(&hand, &task).unwrap();
+    // The demonstration's plan with every tip pushed out from its contact in the middle of
+    // the start blend (its thumb and index finger are near both parts from about a third
+    // of the approach on): up to 60 % farther at 0.45 of the stage, back to the plan by
+    // 0.55. A plan that backs off before it heads in.
+    let (from, to) = (0.35, 0.55);
+    let mut plan = demo.plan.clone();
+    let approach = &mut plan.stages[0];
+    for (time, parts) in approach.times.iter().zip(&mut approach.states) {
+        if (from..to).contains(time) {
+            let bump = 0.6 * (std::f64::consts::PI * (time - from) / (to - from)).sin();
+            for state in parts.iter_mut().flatten() {
+                state.end.tip_offset *= 1.0 + bump;
+            }
+        }
+    }
+    let input = SynthInput {
+        hand: &hand,
+        object: &task.object,
+        states: &task.trajectory.states,
+        stage_end_frames: &task.trajectory.stage_end_frames,
+        initial_hand: &task.initial_hand,
+        plan: &plan,
+    };
+    let scene = Scene::new(input).unwrap();
+    let settings = SynthSettings::default();
+    let matched = MatchedContacts::new(&plan, scene.surfaces(), settings.patch_angle_rad, &mut Silent);
+    let ends = &task.trajectory.stage_end_frames;
+    let time = |f: usize| stage_of_frame(ends, f).1;
+    // The start blend's frames from the bump's start, and the first frame after it
+    // (where the plan is followed as it is).
+    let window: Vec<usize> = (1..=ends[0])
+        .filter(|&f| time(f) >= from)
+        .take_while(|&f| time(f) < settings.start_blend)
+        .collect();
+    let after = window.last().unwrap() + 1;
+    // Per finger target (the finger and which of its targets, one per part it is near, in
+    // part order), the most its tip backs off along its way in over the window (toward the
+    // first frame after it), metres. The laptop does not move in its first stage.
+    let backing = |start_blend: f64| -> Vec<((Finger, usize), f64)> {
+        let targets = scene.stage1_targets(
+            &matched,
+            &SynthSettings {
+                start_blend,
+                ..settings.clone()
+            },
+        );
+        let tips = |f: usize, finger: Finger| -> Vec<DVec3> {
+            targets[f]
+                .iter()
+                .filter(|t| t.finger == finger)
+                .map(|t| t.tip)
+                .collect()
+        };
+        let mut out = Vec::new();
+        for finger in Finger::ALL {
+            let last = tips(after, finger);
+            for (k, end) in last.iter().enumerate() {
+                let series: Vec<DVec3> = window
+                    .iter()
+                    .map(|&f| tips(f, finger))
+                    .filter(|t| t.len() == last.len())
+                    .map(|t| t[k])
+                    .collect();
+                assert_eq!(
+                    series.len(),
+                    window.len(),
+                    "{} is near the same parts all along",
+                    finger.name()
+                );
+                let way = (*end - series[0]).normalize();
+                let (mut farthest, mut back) = (f64::NEG_INFINITY, 0.0f64);
+                for tip in &series {
+                    let along = (*tip - series[0]).dot(way);
+                    farthest = farthest.max(along);
+                    back = back.max(farthest - along);
+                }
+                out.push(((finger, k), back));
+            }
+        }
+        out
+    };
+    let followed = backing(0.0);
+    let shifted = backing(settings.start_blend);
+    println!("backing off along the way in, m: plan {followed:?}, shifted {shifted:?}");
+    assert!(!shifted.is_empty(), "the plan has fingers near the laptop in the blend");
+    // The case wanders: the plan's own targets back off by centimetres.
+    assert!(
+        followed.iter().any(|(_, b)| *b > 0.01),
+        "the plan must back off: {followed:?}"
+    );
+    // Each shifted target stays where it had come farthest (measured along a way a little
+    // off the one it is held on: up to half a millimetre).
+    for ((finger, k), back) in &shifted {
+        assert!(*back < 5e-4, "{} ({k}): back by {:.2} mm", finger.name(), back * 1e3);
+    }
 }
