@@ -398,7 +398,8 @@ fn wrist_steps(params: &serde_json::Value) -> Vec<f64> {
 fn the_shipped_examples_move_without_jumps_or_backing_off() {
     // A plan's start is seldom where the initial hand is, and its stages do not quite
     // meet: followed as they were, the wrist jumped at frame 1 (17-49 mm) and where the
-    // object starts to move (up to 12 times the neighbouring steps).
+    // object starts to move (up to 12 times the neighbouring steps; 6 to 7 times where a
+    // finger is near a part only from the next stage on, two of the scissors' four).
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path();
     for category in ["laptop", "bucket", "scissors", "pliers", "kettle"] {
@@ -411,47 +412,52 @@ fn the_shipped_examples_move_without_jumps_or_backing_off() {
                 &goals.to_string_lossy(),
                 "-o",
                 "x.glb",
+                "--samples",
+                "4",
                 "--params",
                 &params,
                 "-q",
             ],
         ));
-        let text = std::fs::read_to_string(d.join(&params)).unwrap();
-        let params = json(&text);
-        // Nor does it back off before it heads in (a sampled plan's first frames may
-        // wander back: the wrist followed by 2-13 mm on these).
-        let trans = hand_trans(&params);
-        let way = (trans[15] - trans[0]).normalize();
-        for (f, t) in trans.iter().enumerate().take(11) {
-            let along = (*t - trans[0]).dot(way);
-            assert!(
-                along > -0.001,
-                "{category}: the wrist is {:.1} mm back along its way in on frame {f}",
-                -along * 1e3
-            );
-        }
-        let steps = wrist_steps(&params);
-        let median = |s: &[f64]| {
-            let mut v = s.to_vec();
-            v.sort_by(f64::total_cmp);
-            v[v.len() / 2]
-        };
-        for (i, step) in steps.iter().enumerate() {
-            // Against the median of up to three steps on either side (and 1 mm, below
-            // which nothing is a jump).
-            let around: Vec<f64> = steps[i.saturating_sub(3)..i]
-                .iter()
-                .chain(steps.iter().skip(i + 1).take(3))
-                .copied()
-                .collect();
-            let usual = median(&around).max(0.001);
-            assert!(
-                *step <= 2.5 * usual,
-                "{category}: the wrist moves {:.1} mm from frame {i} to {}, against {:.1} mm around",
-                step * 1e3,
-                i + 1,
-                usual * 1e3
-            );
+        for sample in 0..4 {
+            let text = std::fs::read_to_string(d.join(format!("{category}-{sample}.json"))).unwrap();
+            let params = json(&text);
+            let name = format!("{category} sample {sample}");
+            // Nor does it back off before it heads in (a sampled plan's first frames may
+            // wander back: the wrist followed by 2-13 mm on these, 26 on the kettle's).
+            let trans = hand_trans(&params);
+            let way = (trans[15] - trans[0]).normalize();
+            for (f, t) in trans.iter().enumerate().take(11) {
+                let along = (*t - trans[0]).dot(way);
+                assert!(
+                    along > -0.001,
+                    "{name}: the wrist is {:.1} mm back along its way in on frame {f}",
+                    -along * 1e3
+                );
+            }
+            let steps = wrist_steps(&params);
+            let median = |s: &[f64]| {
+                let mut v = s.to_vec();
+                v.sort_by(f64::total_cmp);
+                v[v.len() / 2]
+            };
+            for (i, step) in steps.iter().enumerate() {
+                // Against the median of up to three steps on either side (and 1 mm, below
+                // which nothing is a jump).
+                let around: Vec<f64> = steps[i.saturating_sub(3)..i]
+                    .iter()
+                    .chain(steps.iter().skip(i + 1).take(3))
+                    .copied()
+                    .collect();
+                let usual = median(&around).max(0.001);
+                assert!(
+                    *step <= 2.5 * usual,
+                    "{name}: the wrist moves {:.1} mm from frame {i} to {}, against {:.1} mm around",
+                    step * 1e3,
+                    i + 1,
+                    usual * 1e3
+                );
+            }
         }
     }
 }

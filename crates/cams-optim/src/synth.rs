@@ -110,9 +110,11 @@ pub struct SynthSettings {
     /// neighbouring steps, on every shipped example). Blending before the stage's end, not
     /// after it, sets the grip while the object is still: shifting the next stage's start
     /// instead held held-out laptops' fingers back from the lid as it began to open (Art
-    /// 0.995 to 0.774). Where the stages' targets differ otherwise (a finger near in only
-    /// one of them, say), the hand can still jump: two of the scissors example's first
-    /// four samples do, by about 1 cm. 0: no blend.
+    /// 0.995 to 0.774). A finger near a part only from the next stage on takes that
+    /// stage's first target over the same share, its weight rising from 0 to 1 (by the
+    /// same smoothstep): appearing at once, it pulled the hand along by about 1 cm in a
+    /// frame (6 to 7 times the neighbouring steps, two of the scissors example's first
+    /// four samples). 0: no blend.
     pub handover_blend: f64,
 }
 
@@ -582,39 +584,59 @@ impl<'a> Scene<'a> {
                 let mut targets = Vec::new();
                 for (p, fingers) in sample.iter().enumerate() {
                     for (fi, state) in fingers.iter().enumerate() {
-                        if state.near <= 0.5 {
-                            continue;
-                        }
-                        let Some(mut target) = plan_target(stage, t, p, fi, state) else {
-                            continue;
+                        let handing_over = stage + 1 < ends.len() && t > 1.0 - handover;
+                        let here = if state.near > 0.5 {
+                            plan_target(stage, t, p, fi, state)
+                        } else {
+                            None
                         };
-                        if stage == 0 && t < start_blend {
-                            let at_start = plan_target(0, 0.0, p, fi, &firsts[0][p][fi]).unwrap_or(target);
-                            let keep = 1.0 - smoothstep(t / start_blend);
-                            shift(&mut target, &initial_target(p, fi), &at_start, keep);
-                            if let Some(way) = &mut ways[p][fi] {
-                                let along = (target.0 - way.start).dot(way.unit);
-                                if along >= way.farthest {
-                                    (way.farthest, way.held) = (along, target);
-                                } else {
-                                    target = way.held;
+                        let (target, weight) = match here {
+                            Some(mut target) => {
+                                if stage == 0 && t < start_blend {
+                                    let at_start = plan_target(0, 0.0, p, fi, &firsts[0][p][fi]).unwrap_or(target);
+                                    let keep = 1.0 - smoothstep(t / start_blend);
+                                    shift(&mut target, &initial_target(p, fi), &at_start, keep);
+                                    if let Some(way) = &mut ways[p][fi] {
+                                        let along = (target.0 - way.start).dot(way.unit);
+                                        if along >= way.farthest {
+                                            (way.farthest, way.held) = (along, target);
+                                        } else {
+                                            target = way.held;
+                                        }
+                                    }
+                                }
+                                if handing_over
+                                    && let (Some(next), Some(here)) = (
+                                        plan_target(stage + 1, 0.0, p, fi, &firsts[stage + 1][p][fi]),
+                                        plan_target(stage, 1.0, p, fi, &lasts[stage][p][fi]),
+                                    )
+                                {
+                                    shift(&mut target, &next, &here, smoothstep((t - (1.0 - handover)) / handover));
+                                }
+                                (target, 1.0)
+                            }
+                            // A finger near only from the next stage on takes that stage's
+                            // first target over the handover, its weight rising from 0 to
+                            // 1, instead of all at once where the stage starts.
+                            None if handing_over => {
+                                let first = &firsts[stage + 1][p][fi];
+                                let next = (first.near > 0.5)
+                                    .then(|| plan_target(stage + 1, 0.0, p, fi, first))
+                                    .flatten();
+                                let weight = smoothstep((t - (1.0 - handover)) / handover);
+                                match next {
+                                    Some(next) if weight > 0.0 => (next, weight),
+                                    _ => continue,
                                 }
                             }
-                        }
-                        if stage + 1 < ends.len()
-                            && t > 1.0 - handover
-                            && let (Some(next), Some(here)) = (
-                                plan_target(stage + 1, 0.0, p, fi, &firsts[stage + 1][p][fi]),
-                                plan_target(stage, 1.0, p, fi, &lasts[stage][p][fi]),
-                            )
-                        {
-                            shift(&mut target, &next, &here, smoothstep((t - (1.0 - handover)) / handover));
-                        }
+                            None => continue,
+                        };
                         let pose = &self.world_from_part[f][p];
                         targets.push(FingerTarget {
                             finger: Finger::ALL[fi],
                             tip: pose.transform_point(target.0),
                             directions: target.1.map(|d| pose.transform_vector(d)),
+                            weight,
                         });
                     }
                 }
@@ -1035,6 +1057,7 @@ fn aligned_start(hand: &Hand, initial: &Vars, targets: &[Vec<FingerTarget>]) -> 
     for (f, targets) in targets.iter().enumerate().skip(1) {
         from.clear();
         to.clear();
+        weights.clear();
         for t in targets {
             let (tip, joints) = &keypoints[t.finger.index()];
             from.push(*tip);
@@ -1043,8 +1066,8 @@ fn aligned_start(hand: &Hand, initial: &Vars, targets: &[Vec<FingerTarget>]) -> 
                 from.push(*p);
                 to.push(t.tip + direction * *length);
             }
+            weights.resize(from.len(), t.weight);
         }
-        weights.resize(from.len(), 1.0);
         let fit = (!from.is_empty())
             .then(|| {
                 let mean = from.iter().sum::<DVec3>() / from.len() as f64;

@@ -15,6 +15,9 @@ pub struct FingerTarget {
     pub tip: DVec3,
     /// Target unit directions tip -> DIP, PIP, MCP, wrist.
     pub directions: [DVec3; 4],
+    /// Scales the finger's tip and direction costs: 1 for a plan's own target, less for
+    /// one fading in (in `0..=1`).
+    pub weight: f64,
 }
 
 /// Stage 1's cost weights (the reference's).
@@ -88,6 +91,8 @@ impl Objective for Stage1<'_> {
                 None => posed.insert(PosedFrame::new(self.hand, &x[f])),
             };
             for t in targets {
+                // (A weight of 1 leaves the factors as they are, to the bit.)
+                let (w_tip, w_dir) = (w_tip * t.weight.sqrt(), w_dir * t.weight.sqrt());
                 let tip = frame.vertex(tips[t.finger.index()] as usize, &mut j_tip);
                 scaled.clone_from(&j_tip);
                 scaled.derivatives_mut().iter_mut().for_each(|d| *d *= w_tip);

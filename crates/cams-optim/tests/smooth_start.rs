@@ -1,7 +1,8 @@
 //! The hand leaves its initial pose smoothly when the plan was made for another start:
 //! stage 1's targets are shifted to start at the initial hand, the shift fading out over
 //! the first part of the approach, instead of pulling frame 1 onto the plan at once.
-//! A plan whose first frames wander back is not followed back. (Jumps between stages,
+//! A plan whose first frames wander back is not followed back, and a finger near a part
+//! only from the next stage on fades in over the handover instead of snapping in. (Jumps between stages,
 //! and backing off at the start, are checked end to end on the shipped examples, whose
 //! sampled plans have them: `tests/cli_synth.rs`.)
 
@@ -9,8 +10,9 @@ use cams_core::hand::Finger;
 use cams_core::hand::{Hand, HandParams};
 use cams_core::object::Category;
 use cams_core::object::stage_of_frame;
-use cams_optim::{MatchedContacts, Scene, Silent, SynthInput, SynthSettings, synthesize};
-use cams_shapes::demo::{demonstrate_task, sample_task};
+use cams_core::plan::CamsPlan;
+use cams_optim::{FingerTarget, MatchedContacts, Scene, Silent, SynthInput, SynthSettings, synthesize};
+use cams_shapes::demo::{Task, demonstrate_task, sample_task};
 use glam::{DQuat, DVec3};
 
 /// Per frame step of the wrist over the first stage, metres.
@@ -20,6 +22,21 @@ fn approach_steps(hand: &Hand, params: &[HandParams], grasp_frame: usize) -> Vec
         .map(|p| hand.pose(p).keypoints()[0])
         .collect();
     wrists.windows(2).map(|w| w[0].distance(w[1])).collect()
+}
+
+/// Stage 1's targets for the task's initial hand following `plan`.
+fn stage1_targets(hand: &Hand, task: &Task, plan: &CamsPlan, settings: &SynthSettings) -> Vec<Vec<FingerTarget>> {
+    let input = SynthInput {
+        hand,
+        object: &task.object,
+        states: &task.trajectory.states,
+        stage_end_frames: &task.trajectory.stage_end_frames,
+        initial_hand: &task.initial_hand,
+        plan,
+    };
+    let scene = Scene::new(input).unwrap();
+    let matched = MatchedContacts::new(plan, scene.surfaces(), settings.patch_angle_rad, &mut Silent);
+    scene.stage1_targets(&matched, settings)
 }
 
 #[test]
@@ -117,17 +134,7 @@ fn a_plan_that_wanders_back_at_first_is_not_followed_back() {
             }
         }
     }
-    let input = SynthInput {
-        hand: &hand,
-        object: &task.object,
-        states: &task.trajectory.states,
-        stage_end_frames: &task.trajectory.stage_end_frames,
-        initial_hand: &task.initial_hand,
-        plan: &plan,
-    };
-    let scene = Scene::new(input).unwrap();
     let settings = SynthSettings::default();
-    let matched = MatchedContacts::new(&plan, scene.surfaces(), settings.patch_angle_rad, &mut Silent);
     let ends = &task.trajectory.stage_end_frames;
     let time = |f: usize| stage_of_frame(ends, f).1;
     // The start blend's frames from the bump's start, and the first frame after it
@@ -141,13 +148,11 @@ fn a_plan_that_wanders_back_at_first_is_not_followed_back() {
     // part order), the most its tip backs off along its way in over the window (toward the
     // first frame after it), metres. The laptop does not move in its first stage.
     let backing = |start_blend: f64| -> Vec<((Finger, usize), f64)> {
-        let targets = scene.stage1_targets(
-            &matched,
-            &SynthSettings {
-                start_blend,
-                ..settings.clone()
-            },
-        );
+        let settings = SynthSettings {
+            start_blend,
+            ..settings.clone()
+        };
+        let targets = stage1_targets(&hand, &task, &plan, &settings);
         let tips = |f: usize, finger: Finger| -> Vec<DVec3> {
             targets[f]
                 .iter()
@@ -197,4 +202,51 @@ fn a_plan_that_wanders_back_at_first_is_not_followed_back() {
     for ((finger, k), back) in &shifted {
         assert!(*back < 5e-4, "{} ({k}): back by {:.2} mm", finger.name(), back * 1e3);
     }
+}
+
+#[test]
+fn a_finger_near_only_in_the_next_stage_fades_in_over_the_handover() {
+    let hand = Hand::open();
+    let task = sample_task(&hand, Category::Laptop, 0, 0);
+    let demo = demonstrate_task(&hand, &task).unwrap();
+    // The demonstration's plan with its fingers far from everything over the approach:
+    // each is near a part only from the opening stage on.
+    let mut plan = demo.plan.clone();
+    for state in plan.stages[0].states.iter_mut().flatten().flatten() {
+        state.near = 0.0;
+    }
+    let settings = SynthSettings::default();
+    let targets = stage1_targets(&hand, &task, &plan, &settings);
+    let ends = &task.trajectory.stage_end_frames;
+    let grasp = ends[0];
+    let time = |f: usize| stage_of_frame(ends, f).1;
+    let opening = &targets[grasp + 1];
+    assert!(!opening.is_empty(), "fingers are near the lid once it opens");
+    for (f, frame) in targets.iter().enumerate().take(grasp + 1) {
+        let weights: Vec<f64> = frame.iter().map(|t| t.weight).collect();
+        if time(f) <= 1.0 - settings.handover_blend {
+            assert!(weights.is_empty(), "frame {f}: no finger is near before the handover");
+        } else {
+            // The next stage's fingers, each weighed in by the handover's smoothstep.
+            let s = (time(f) - (1.0 - settings.handover_blend)) / settings.handover_blend;
+            let expected = s * s * (3.0 - 2.0 * s);
+            assert_eq!(frame.len(), opening.len(), "frame {f}");
+            for (t, next) in frame.iter().zip(opening) {
+                assert_eq!(t.finger, next.finger);
+                assert!((t.weight - expected).abs() < 1e-12, "frame {f}: weight {}", t.weight);
+            }
+        }
+    }
+    // Full weight by the stage's end, at the next stage's first targets (the laptop is
+    // still until then; the opening stage's first frame is a thirtieth of a second on).
+    for (t, next) in targets[grasp].iter().zip(opening) {
+        assert_eq!(t.weight, 1.0);
+        assert!(
+            t.tip.distance(next.tip) < 0.005,
+            "{}: {} m",
+            t.finger.name(),
+            t.tip.distance(next.tip)
+        );
+    }
+    assert!(opening.iter().all(|t| t.weight == 1.0));
 }

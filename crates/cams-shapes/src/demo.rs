@@ -396,6 +396,7 @@ fn solve_grasp(
                     finger: c.finger,
                     tip: tip_goal(c),
                     directions: [DVec3::ZERO; 4],
+                    weight: 1.0,
                 })
                 .collect(),
         ],
