@@ -4,7 +4,7 @@
 use glam::DVec3;
 
 use crate::query::{Entry, Hit, Walk};
-use crate::{ClosestPoint, MeshBvh, refs};
+use crate::{ClosestPoint, MeshBvh, Seed, refs};
 
 /// Below this many points the batch is not reordered.
 const SORT_MIN: usize = 64;
@@ -114,6 +114,38 @@ impl MeshBvh {
                 seed = self.leaf_of(h.slot);
             }
             done(i, hit, rest);
+        }
+    }
+
+    /// Closest points within `upper` in the order given, each search seeded by its own
+    /// seed where it has one, else by the previous answer's leaf; `seeds` gets each
+    /// answer's leaf.
+    pub(crate) fn batch_closest_tracked(
+        &self,
+        points: &[DVec3],
+        upper: f64,
+        scratch: &mut QueryScratch,
+        seeds: &mut [Seed],
+        out: &mut [Option<ClosestPoint>],
+    ) {
+        scratch.stack.resize(self.stack, Entry::default());
+        let mut w = Walk::idle();
+        let mut previous = refs::EMPTY;
+        for ((&p, seed), o) in points.iter().zip(seeds.iter_mut()).zip(out.iter_mut()) {
+            let mut hit = None;
+            if w.start(self, self.root, p, upper) {
+                let from = self.seed_leaf(*seed).unwrap_or(previous);
+                if from != refs::EMPTY {
+                    w.seed(self, from);
+                }
+                w.run(self, &mut scratch.stack);
+                hit = w.s.finish(self, upper);
+            }
+            if let Some(h) = &hit {
+                previous = self.leaf_of(h.slot);
+                *seed = Seed(previous);
+            }
+            *o = hit.map(|h| self.to_closest(&h));
         }
     }
 

@@ -83,6 +83,23 @@ use glam::{DVec3, Vec4};
 
 pub use batch::QueryScratch;
 
+/// Where a tracked point's last nearest triangle was, for its next search
+/// ([`MeshBvh::closest_points_tracked`]) to start from. Only a hint: a stale seed, or one
+/// from another tree, changes no answer, only what the search costs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Seed(u32);
+
+impl Seed {
+    /// No seed yet.
+    pub const NONE: Seed = Seed(refs::EMPTY);
+}
+
+impl Default for Seed {
+    fn default() -> Self {
+        Self::NONE
+    }
+}
+
 /// The closest point on triangle `abc` to `p`, exactly as the BVH's queries compute it: for
 /// a handful of triangles, or one pass over a set, where building a BVH would not pay.
 pub fn closest_point_on_triangle(p: DVec3, a: DVec3, b: DVec3, c: DVec3) -> DVec3 {
@@ -306,6 +323,33 @@ impl MeshBvh {
         out: &mut [Option<ClosestPoint>],
     ) {
         self.batch_closest(points, max_distance, true, scratch, out);
+    }
+
+    /// [`closest_points_in_order`](Self::closest_points_in_order) for points tracked over
+    /// time (a hand's vertices, frame after frame): each search starts from the point's
+    /// seed where it has one, else from the previous point's answer, and `seeds` gets
+    /// each answer's (unchanged where there is none). The same answers either way.
+    ///
+    /// # Panics
+    /// If `out`, `seeds` and `points` differ in length.
+    pub fn closest_points_tracked(
+        &self,
+        points: &[DVec3],
+        max_distance: f64,
+        scratch: &mut QueryScratch,
+        seeds: &mut [Seed],
+        out: &mut [Option<ClosestPoint>],
+    ) {
+        assert_eq!(points.len(), out.len(), "one output per point");
+        assert_eq!(points.len(), seeds.len(), "one seed per point");
+        self.batch_closest_tracked(points, max_distance, scratch, seeds, out);
+    }
+
+    /// The leaf a seed names, if it is one of this tree's (its pack, with as many
+    /// triangles as that pack holds: a leaf of another tree could count lanes unused here).
+    fn seed_leaf(&self, seed: Seed) -> Option<u32> {
+        let pack = refs::leaf_parts(seed.0).0;
+        (seed != Seed::NONE && pack < self.packs.len() && self.leaf_of(4 * pack) == seed.0).then_some(seed.0)
     }
 }
 

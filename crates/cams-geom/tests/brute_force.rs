@@ -6,7 +6,7 @@ mod common;
 
 use cams_core::mesh::TriMesh;
 use cams_core::object::Category;
-use cams_geom::{BuildQuality, MeshBvh, QueryScratch};
+use cams_geom::{BuildQuality, MeshBvh, QueryScratch, Seed};
 use common::*;
 use glam::DVec3;
 
@@ -222,6 +222,26 @@ fn batched_queries_equal_single_ones() {
             let mut in_order = vec![None; points.len()];
             bvh.closest_points_in_order(&points, radius, &mut scratch, &mut in_order);
             assert_eq!(in_order, out);
+            // Tracked: without seeds, then from the seeds of the points 3 mm off (the
+            // next frame's), of other points altogether, and of another mesh's tree.
+            let mut seeds = vec![Seed::NONE; points.len()];
+            let mut tracked = vec![None; points.len()];
+            bvh.closest_points_tracked(&points, radius, &mut scratch, &mut seeds, &mut tracked);
+            assert_eq!(tracked, out);
+            assert!(seeds.iter().zip(&out).all(|(s, c)| (*s != Seed::NONE) == c.is_some()));
+            let moved: Vec<DVec3> = points.iter().map(|p| *p + DVec3::new(0.003, -0.001, 0.002)).collect();
+            let mut expected = vec![None; points.len()];
+            bvh.closest_points(&moved, radius, &mut scratch, &mut expected);
+            bvh.closest_points_tracked(&moved, radius, &mut scratch, &mut seeds, &mut tracked);
+            assert_eq!(tracked, expected);
+            seeds.reverse();
+            bvh.closest_points_tracked(&points, radius, &mut scratch, &mut seeds, &mut tracked);
+            assert_eq!(tracked, out);
+            let other = MeshBvh::new(&meshes[0].0);
+            let mut foreign = vec![Seed::NONE; points.len()];
+            other.closest_points_tracked(&points, f64::INFINITY, &mut scratch, &mut foreign, &mut expected);
+            bvh.closest_points_tracked(&points, radius, &mut scratch, &mut foreign, &mut tracked);
+            assert_eq!(tracked, out);
         }
         // Small batches are not reordered, and must agree too.
         let mut few = vec![0.0; 10];

@@ -8,7 +8,7 @@ use cams_core::hand::{Finger, Hand, HandParams, PosedHand};
 use cams_core::object::{ArticulatedObject, ObjectError, ObjectState, Rigid, check_stage_ends, stage_of_frame};
 use cams_core::plan::{CamsPlan, FingerState, PlanError};
 use cams_core::so3;
-use cams_geom::QueryScratch;
+use cams_geom::{MeshBvh, QueryScratch, Seed};
 use glam::{DAffine3, DQuat, DVec3};
 
 use crate::contact::{ContactPatch, HandRegions, PartSurface, PatchTrees};
@@ -712,6 +712,11 @@ impl<'a> Scene<'a> {
         let mut found = Vec::new();
         let (mut local, mut hits, mut guard_ids) = (Vec::new(), Vec::new(), Vec::new());
         let mut skinned = vec![(usize::MAX, DVec3::ZERO); hand.num_vertices()];
+        // Per part and finger, the patch its contact vertices were last searched on and
+        // their seeds there.
+        let mut contact_seeds: Vec<[PatchSeeds; 5]> = (0..self.surfaces.len())
+            .map(|_| std::array::from_fn(|_| (None, Vec::new())))
+            .collect();
         let mut part_targets: Vec<Vec<PlaneTarget>> = vec![Vec::new(); self.surfaces.len()];
         let mut near_cluster = vec![false; self.surfaces.len()];
         // Without skin groups the guard takes the whole hand as one cluster.
@@ -748,14 +753,21 @@ impl<'a> Scene<'a> {
                     local.extend(distal.iter().map(|&i| to_part.transform_point3(vertex(i as usize))));
                     // Vertices far beyond the nearest one get no weight: search within a
                     // cap first, and everywhere only when the whole finger is farther.
-                    // One batch per finger, in vertex order: the segment's vertices are
-                    // neighbours in that order, so each search starts from the previous
-                    // one's answer (a Morton sort made searches 7 % dearer).
+                    // One batch per finger, in vertex order, each search starting from
+                    // the vertex's answer on the frame before (on the same patch), else
+                    // from the previous vertex's (the segment's vertices are neighbours
+                    // in that order; a Morton sort made searches 7 % dearer).
                     found.clear();
                     found.resize(distal.len(), None);
+                    let (on, seeds) = &mut contact_seeds[p][fi];
+                    if !on.as_ref().is_some_and(|on| Arc::ptr_eq(on, &patch.bvh)) {
+                        *on = Some(Arc::clone(&patch.bvh));
+                        seeds.clear();
+                        seeds.resize(distal.len(), Seed::NONE);
+                    }
                     patch
                         .bvh
-                        .closest_points_in_order(&local, CONTACT_SEARCH_M, &mut scratch, &mut found);
+                        .closest_points_tracked(&local, CONTACT_SEARCH_M, &mut scratch, seeds, &mut found);
                     if found.iter().all(Option::is_none) {
                         patch
                             .bvh
@@ -910,6 +922,9 @@ impl<'a> Scene<'a> {
             .collect()
     }
 }
+
+/// The patch a finger's contact vertices were last searched on, and their seeds there.
+type PatchSeeds = (Option<Arc<MeshBvh>>, Vec<Seed>);
 
 /// Per finger, its contact vertices and the share of its distal segment each stands for.
 type ContactSamples = [(Vec<u32>, f64); 5];
