@@ -1,8 +1,10 @@
 //! The synthesizer's speed on one core: a 120-frame, two-stage laptop opening synthesized
 //! from a scripted demonstration's plan, by Levenberg-Marquardt (cams) and by the
 //! reference implementation's Adam schedule over the same residuals, with the final costs
-//! and the paper's metrics of both. cams' time is the median of 14 runs, seven on each
-//! side of the reference's one. Run with `cargo bench -p cams-optim`.
+//! and the paper's metrics of both. cams and the reference take turns (seven cams runs
+//! before and after each of three reference runs); the speed-up is the median, over the
+//! reference runs, of each against the cams runs beside it. Run with
+//! `cargo bench -p cams-optim`.
 
 use std::time::Instant;
 
@@ -18,6 +20,9 @@ use cams_shapes::{Overrides, generate};
 use glam::DVec3;
 
 const FPS: f64 = 30.0;
+
+/// Reference runs, each between two blocks of cams runs.
+const REFERENCE_RUNS: usize = 3;
 
 fn main() {
     // `cargo bench` passes `--bench`; `-- --no-reference` skips the slow reference mode.
@@ -72,8 +77,10 @@ fn main() {
         trajectory.stage_end_frames
     );
 
-    // cams runs on both sides of the reference's one, so that a slow minute of this
-    // machine weighs on both methods alike.
+    // cams and the reference take turns: seven cams runs, a reference run, seven more,
+    // and so on; each reference run is set against the cams runs on either side of it,
+    // so that a slow minute of this machine weighs on both methods alike, and the
+    // speed-up is the median over those pairs.
     let run_cams = |runs: usize| -> Vec<(f64, Synthesis)> {
         (0..runs)
             .map(|_| {
@@ -83,41 +90,61 @@ fn main() {
             })
             .collect()
     };
-    let runs = 7;
-    let mut lm = run_cams(runs);
-    let reference = (!skip_reference).then(|| {
+    let run_reference = || -> (f64, Synthesis) {
         let settings = SynthSettings {
             method: Method::ReferenceAdam,
             ..SynthSettings::default()
         };
         let start = Instant::now();
         let out = synthesize(input, &settings, &mut Silent).expect("the plan fits");
-        let total = start.elapsed().as_secs_f64();
-        lm.extend(run_cams(runs));
-        (total, out)
-    });
+        (start.elapsed().as_secs_f64(), out)
+    };
+    let (runs, reference_runs) = (7, if skip_reference { 0 } else { REFERENCE_RUNS });
+    let mut blocks = vec![run_cams(runs)];
+    let mut references = Vec::new();
+    for _ in 0..reference_runs {
+        references.push(run_reference());
+        blocks.push(run_cams(runs));
+    }
+    let median = |mut times: Vec<f64>| -> f64 {
+        times.sort_by(f64::total_cmp);
+        times[times.len() / 2]
+    };
+    let ratios: Vec<f64> = references
+        .iter()
+        .enumerate()
+        .map(|(i, (t, _))| t / median(blocks[i].iter().chain(&blocks[i + 1]).map(|r| r.0).collect()))
+        .collect();
+    let mut lm: Vec<(f64, Synthesis)> = blocks.into_iter().flatten().collect();
     lm.sort_by(|a, b| a.0.total_cmp(&b.0));
     let (lm_total, lm_out) = &lm[lm.len() / 2];
     let label = if skip_reference {
         format!("cams (LM), median of {runs} runs (fastest {:.4} s)", lm[0].0)
     } else {
         format!(
-            "cams (LM), median of {} runs, half before and half after the reference (fastest {:.4} s)",
+            "cams (LM), median of {} runs, taking turns with the reference's (fastest {:.4} s)",
             lm.len(),
             lm[0].0
         )
     };
     print_row(&label, *lm_total, lm_out, &report(&lm_out.hand_params));
-    let Some((adam_total, adam_out)) = reference else {
+    if references.is_empty() {
         return;
-    };
+    }
+    references.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (adam_total, adam_out) = &references[references.len() / 2];
     print_row(
-        "reference mode (Adam)",
-        adam_total,
-        &adam_out,
+        &format!("reference mode (Adam), median of {} runs", references.len()),
+        *adam_total,
+        adam_out,
         &report(&adam_out.hand_params),
     );
-    println!("speed-up: {:.0}x", adam_total / lm_total);
+    let each: Vec<String> = ratios.iter().map(|r| format!("{r:.0}x")).collect();
+    println!(
+        "speed-up: {:.0}x (the median of each reference run against the cams runs beside it: {})",
+        median(ratios.clone()),
+        each.join(", ")
+    );
 }
 
 fn print_row(label: &str, total: f64, out: &Synthesis, report: &Report) {
