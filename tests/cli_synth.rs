@@ -3,7 +3,8 @@
 //! `cams eval` agrees with the scores it prints; bad models and arguments exit 2 with a
 //! one-line error that says how to train; `cams train` and `cams heldout` run the loop from
 //! a small dataset to weights that `cams synth --model` loads; the shipped examples' wrists
-//! move without one-frame jumps and do not back off before they head in.
+//! move without one-frame jumps and do not back off before they head in, and their
+//! fingers set off without twitches.
 
 mod support;
 
@@ -389,6 +390,27 @@ fn hand_trans(params: &serde_json::Value) -> Vec<glam::DVec3> {
         .collect()
 }
 
+/// Per finger joint (MANO's joints 1 to 15), how far it turns from each frame to the
+/// next, radians.
+fn finger_joint_turns(params: &serde_json::Value) -> Vec<Vec<f64>> {
+    let frames: Vec<Vec<f64>> = params["hand_pose"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p.as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect())
+        .collect();
+    (1..16)
+        .map(|joint| {
+            let rotation =
+                |pose: &[f64]| glam::DQuat::from_scaled_axis(glam::DVec3::from_slice(&pose[3 * joint..3 * joint + 3]));
+            frames
+                .windows(2)
+                .map(|w| rotation(&w[0]).angle_between(rotation(&w[1])))
+                .collect()
+        })
+        .collect()
+}
+
 /// Per frame step of the wrist, metres.
 fn wrist_steps(params: &serde_json::Value) -> Vec<f64> {
     hand_trans(params).windows(2).map(|w| w[0].distance(w[1])).collect()
@@ -435,12 +457,35 @@ fn the_shipped_examples_move_without_jumps_or_backing_off() {
                     -along * 1e3
                 );
             }
-            let steps = wrist_steps(&params);
             let median = |s: &[f64]| {
                 let mut v = s.to_vec();
                 v.sort_by(f64::total_cmp);
                 v[v.len() / 2]
             };
+            // Nor does a finger twitch as it sets off (a held target that let go again
+            // once jerked single joints by 5-9 degrees in a frame, 18 times their
+            // neighbouring steps): over the first ten steps, no finger joint turns more
+            // than 6 times the median of up to three steps on either side (and 0.5
+            // degrees).
+            for (joint, turns) in finger_joint_turns(&params).iter().enumerate() {
+                for (i, turn) in turns.iter().enumerate().take(10) {
+                    let around: Vec<f64> = turns[i.saturating_sub(3)..i]
+                        .iter()
+                        .chain(turns.iter().skip(i + 1).take(3))
+                        .copied()
+                        .collect();
+                    let usual = median(&around).max(0.5f64.to_radians());
+                    assert!(
+                        *turn <= 6.0 * usual,
+                        "{name}: joint {} turns {:.1} degrees from frame {i} to {}, against {:.1} around",
+                        joint + 1,
+                        turn.to_degrees(),
+                        i + 1,
+                        usual.to_degrees()
+                    );
+                }
+            }
+            let steps = wrist_steps(&params);
             for (i, step) in steps.iter().enumerate() {
                 // Against the median of up to three steps on either side (and 1 mm, below
                 // which nothing is a jump).

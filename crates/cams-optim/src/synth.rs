@@ -98,10 +98,14 @@ pub struct SynthSettings {
     /// plan's own approach is kept, only started where the hand is, and a plan that
     /// starts there is followed as it is. Where a plan's first frames wander back, the
     /// shifted targets would too (the wrist went back 2-6 mm before it reached, 13-26 mm
-    /// on the kettle's samples): over this share each finger's target instead stays where
-    /// it had come farthest on its way in (from the initial tip toward the plan's tip at
-    /// this point) until the plan passes it again. 0: no shift. The reference mode uses
-    /// the same targets (the same residuals), as it does those of `handover_blend`.
+    /// on the kettle's samples). So over this share a tip's target never falls back along
+    /// its way in (from the initial tip toward the plan's at this point) from the farthest
+    /// it has come, and the finger's directions are weighed in as the shift fades (from 0:
+    /// the plan's early directions, followed with the tips held, reshaped the hand and
+    /// took the wrist back). Every target stays continuous (one held whole and let go
+    /// again jerked single finger joints by 5-9 degrees in a frame). 0: no shift. The
+    /// reference mode uses the same targets (the same residuals), as it does those of
+    /// `handover_blend` and `appear_blend`.
     pub start_blend: f64,
     /// The last share of a stage (clamped to 0..1) over which stage 1's targets blend
     /// (smoothstep) into the next stage's first ones: a plan's stages are predicted
@@ -116,6 +120,11 @@ pub struct SynthSettings {
     /// frame (6 to 7 times the neighbouring steps, two of the scissors example's first
     /// four samples). 0: no blend.
     pub handover_blend: f64,
+    /// The share of a stage (clamped to 0..1) over which stage 1's target for a finger
+    /// that comes near a part within the stage (its near flag turning on) is weighed in,
+    /// from 0 to 1 (smoothstep): at once, it pulled the finger over in a frame (the
+    /// kettle example's second sample's thumb, 7 times its neighbouring steps). 0: at once.
+    pub appear_blend: f64,
 }
 
 impl Default for SynthSettings {
@@ -142,6 +151,7 @@ impl Default for SynthSettings {
             aligned_start: true,
             start_blend: 0.65,
             handover_blend: 0.35,
+            appear_blend: 0.15,
         }
     }
 }
@@ -505,6 +515,7 @@ impl<'a> Scene<'a> {
         // Outside [0, 1] (or NaN) a blend would run past its stage, or mean nothing.
         let share = |x: f64| if x > 0.0 { x.min(1.0) } else { 0.0 };
         let (start_blend, handover) = (share(settings.start_blend), share(settings.handover_blend));
+        let appear_share = share(settings.appear_blend);
         let smoothstep = |s: f64| s * s * (3.0 - 2.0 * s);
         // A finger's target in its part's frame: (tip, unit directions).
         type Target = (DVec3, [DVec3; 4]);
@@ -552,14 +563,14 @@ impl<'a> Scene<'a> {
         let lasts: Vec<_> = (0..ends.len()).map(|k| plan.sample(k, 1.0)).collect();
         // Per part and finger over the start blend, the tip's way in: from the initial
         // hand's tip toward the plan's at the blend's end. A plan that wanders back over
-        // its first frames would take the hand back with it; instead the finger's target
-        // stays where it had come farthest along the way until the plan passes it again,
-        // which leaves a plan that heads straight in as it is.
+        // its first frames would take the hand back with it; instead the tip's target
+        // never falls back along the way from the farthest it has come (sideways it moves
+        // as the plan does: the target stays continuous), which leaves a plan that heads
+        // straight in as it is.
         struct Way {
             start: DVec3,
             unit: DVec3,
             farthest: f64,
-            held: Target,
         }
         let at_blend_end = (!ends.is_empty() && start_blend > 0.0).then(|| plan.sample(0, start_blend));
         let mut ways: Vec<[Option<Way>; 5]> = (0..self.surfaces.len())
@@ -567,21 +578,26 @@ impl<'a> Scene<'a> {
                 std::array::from_fn(|fi| {
                     let sample = at_blend_end.as_ref()?;
                     let end = plan_target(0, start_blend, p, fi, &sample[p][fi])?.0;
-                    let held = initial_target(p, fi);
+                    let start = initial_target(p, fi).0;
                     Some(Way {
-                        start: held.0,
-                        unit: (end - held.0).try_normalize()?,
+                        start,
+                        unit: (end - start).try_normalize()?,
                         farthest: 0.0,
-                        held,
                     })
                 })
             })
             .collect();
+        // Per part and finger, where in which stage its current run of targets began
+        // (`None`: no target on the last frame): one that appears within a stage, as its
+        // near flag turns on, is weighed in over the handover's share from there instead
+        // of pulling the finger over at once.
+        let mut since: Vec<[Option<(usize, f64)>; 5]> = vec![[None; 5]; self.surfaces.len()];
         (0..self.num_frames())
             .map(|f| {
                 let (stage, t) = stage_of_frame(ends, f);
                 let sample = plan.sample(stage, t);
                 let mut targets = Vec::new();
+                let mut present = vec![[false; 5]; self.surfaces.len()];
                 for (p, fingers) in sample.iter().enumerate() {
                     for (fi, state) in fingers.iter().enumerate() {
                         let handing_over = stage + 1 < ends.len() && t > 1.0 - handover;
@@ -590,19 +606,18 @@ impl<'a> Scene<'a> {
                         } else {
                             None
                         };
-                        let (target, weight) = match here {
+                        let (target, tip_weight, direction_weight) = match here {
                             Some(mut target) => {
+                                let mut direction_weight = 1.0;
                                 if stage == 0 && t < start_blend {
                                     let at_start = plan_target(0, 0.0, p, fi, &firsts[0][p][fi]).unwrap_or(target);
                                     let keep = 1.0 - smoothstep(t / start_blend);
                                     shift(&mut target, &initial_target(p, fi), &at_start, keep);
+                                    direction_weight = 1.0 - keep;
                                     if let Some(way) = &mut ways[p][fi] {
                                         let along = (target.0 - way.start).dot(way.unit);
-                                        if along >= way.farthest {
-                                            (way.farthest, way.held) = (along, target);
-                                        } else {
-                                            target = way.held;
-                                        }
+                                        way.farthest = way.farthest.max(along);
+                                        target.0 += (way.farthest - along) * way.unit;
                                     }
                                 }
                                 if handing_over
@@ -613,7 +628,7 @@ impl<'a> Scene<'a> {
                                 {
                                     shift(&mut target, &next, &here, smoothstep((t - (1.0 - handover)) / handover));
                                 }
-                                (target, 1.0)
+                                (target, 1.0, direction_weight)
                             }
                             // A finger near only from the next stage on takes that stage's
                             // first target over the handover, its weight rising from 0 to
@@ -625,19 +640,39 @@ impl<'a> Scene<'a> {
                                     .flatten();
                                 let weight = smoothstep((t - (1.0 - handover)) / handover);
                                 match next {
-                                    Some(next) if weight > 0.0 => (next, weight),
+                                    // (Already weighed in: no second fade for appearing.)
+                                    Some(next) if weight > 0.0 => {
+                                        since[p][fi] = Some((usize::MAX, 0.0));
+                                        (next, weight, weight)
+                                    }
                                     _ => continue,
                                 }
                             }
                             None => continue,
+                        };
+                        present[p][fi] = true;
+                        let began = *since[p][fi].get_or_insert((stage, if f == 0 { -1.0 } else { t }));
+                        let fade = if began.0 == stage && t - began.1 < appear_share {
+                            // (`appear_share > 0` here.)
+                            smoothstep((t - began.1) / appear_share)
+                        } else {
+                            1.0
                         };
                         let pose = &self.world_from_part[f][p];
                         targets.push(FingerTarget {
                             finger: Finger::ALL[fi],
                             tip: pose.transform_point(target.0),
                             directions: target.1.map(|d| pose.transform_vector(d)),
-                            weight,
+                            tip_weight: tip_weight * fade,
+                            direction_weight: direction_weight * fade,
                         });
+                    }
+                }
+                for (since, present) in since.iter_mut().zip(&present) {
+                    for (run, &here) in since.iter_mut().zip(present) {
+                        if !here {
+                            *run = None;
+                        }
                     }
                 }
                 targets
@@ -1077,11 +1112,12 @@ fn aligned_start(hand: &Hand, initial: &Vars, targets: &[Vec<FingerTarget>]) -> 
             let (tip, joints) = &keypoints[t.finger.index()];
             from.push(*tip);
             to.push(t.tip);
+            weights.push(t.tip_weight);
             for ((p, length), direction) in joints.iter().zip(t.directions) {
                 from.push(*p);
                 to.push(t.tip + direction * *length);
             }
-            weights.resize(from.len(), t.weight);
+            weights.resize(from.len(), t.direction_weight);
         }
         let fit = (!from.is_empty())
             .then(|| {

@@ -15,9 +15,11 @@ pub struct FingerTarget {
     pub tip: DVec3,
     /// Target unit directions tip -> DIP, PIP, MCP, wrist.
     pub directions: [DVec3; 4],
-    /// Scales the finger's tip and direction costs: 1 for a plan's own target, less for
-    /// one fading in (in `0..=1`).
-    pub weight: f64,
+    /// Scales the finger's tip cost: 1 for a plan's own target, less for one fading in
+    /// (in `0..=1`).
+    pub tip_weight: f64,
+    /// Scales the finger's direction costs likewise.
+    pub direction_weight: f64,
 }
 
 /// Stage 1's cost weights (the reference's).
@@ -92,7 +94,7 @@ impl Objective for Stage1<'_> {
             };
             for t in targets {
                 // (A weight of 1 leaves the factors as they are, to the bit.)
-                let (w_tip, w_dir) = (w_tip * t.weight.sqrt(), w_dir * t.weight.sqrt());
+                let (w_tip, w_dir) = (w_tip * t.tip_weight.sqrt(), w_dir * t.direction_weight.sqrt());
                 let tip = frame.vertex(tips[t.finger.index()] as usize, &mut j_tip);
                 scaled.clone_from(&j_tip);
                 scaled.derivatives_mut().iter_mut().for_each(|d| *d *= w_tip);

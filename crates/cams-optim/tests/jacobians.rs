@@ -116,7 +116,8 @@ fn stage1_jacobians_match_finite_differences() {
         tip: DVec3::new(0.02 * k, 0.05, 0.1),
         directions: [DVec3::X, DVec3::Y, DVec3::Z, DVec3::new(1.0, 1.0, 0.0).normalize()],
         // Fading-in weights too (a plan's own targets have 1).
-        weight: 1.0 / (1.0 + k),
+        tip_weight: 1.0 / (1.0 + k),
+        direction_weight: 1.0 / (2.0 + k),
     };
     let objective = Stage1 {
         hand: &hand,
@@ -213,7 +214,8 @@ fn normal_sink_sums_the_rows() {
                 finger: Finger::Index,
                 tip: DVec3::new(0.0, 0.05, 0.1),
                 directions: [DVec3::X; 4],
-                weight: 1.0,
+                tip_weight: 1.0,
+                direction_weight: 1.0,
             }],
             vec![],
         ],

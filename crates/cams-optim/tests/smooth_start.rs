@@ -61,9 +61,12 @@ fn a_plan_made_for_another_start_is_joined_smoothly() {
         plan: &demo.plan,
     };
     let grasp = task.trajectory.stage_end_frames[0];
+    // (Fingers that come near later are weighed in at once, for the start blend's
+    // effect alone.)
     let run = |start_blend: f64| {
         let settings = SynthSettings {
             start_blend,
+            appear_blend: 0.0,
             ..SynthSettings::default()
         };
         let out = synthesize(input, &settings, &mut Silent).unwrap();
@@ -134,39 +137,43 @@ fn a_plan_that_wanders_back_at_first_is_not_followed_back() {
             }
         }
     }
-    let settings = SynthSettings::default();
     let ends = &task.trajectory.stage_end_frames;
     let time = |f: usize| stage_of_frame(ends, f).1;
-    // The start blend's frames from the bump's start, and the first frame after it
-    // (where the plan is followed as it is).
-    let window: Vec<usize> = (1..=ends[0])
-        .filter(|&f| time(f) >= from)
-        .take_while(|&f| time(f) < settings.start_blend)
-        .collect();
-    let after = window.last().unwrap() + 1;
+    // The start blend ends on a frame (the first at or past the default's share), so that
+    // the way in of each finger, from its tip on the initial hand toward the plan's at
+    // the blend's end, can be read off the targets.
+    let after = (1..=ends[0])
+        .find(|&f| time(f) >= SynthSettings::default().start_blend)
+        .unwrap();
+    let settings = SynthSettings {
+        start_blend: time(after),
+        ..SynthSettings::default()
+    };
+    // The blend's frames from the bump's start.
+    let window: Vec<usize> = (1..after).filter(|&f| time(f) >= from).collect();
+    let tips = hand.model().tip_vertices();
+    let initial = hand.pose(&task.initial_hand);
     // Per finger target (the finger and which of its targets, one per part it is near, in
-    // part order), the most its tip backs off along its way in over the window (toward the
-    // first frame after it), metres. The laptop does not move in its first stage.
-    let backing = |start_blend: f64| -> Vec<((Finger, usize), f64)> {
+    // part order), the most its tip falls back along its way in over the window, metres,
+    // and the direction weights there. The laptop does not move in its first stage.
+    type Backing = Vec<((Finger, usize), f64, Vec<(f64, f64)>)>;
+    let backing = |start_blend: f64| -> Backing {
         let settings = SynthSettings {
             start_blend,
             ..settings.clone()
         };
         let targets = stage1_targets(&hand, &task, &plan, &settings);
-        let tips = |f: usize, finger: Finger| -> Vec<DVec3> {
-            targets[f]
-                .iter()
-                .filter(|t| t.finger == finger)
-                .map(|t| t.tip)
-                .collect()
+        let of = |f: usize, finger: Finger| -> Vec<FingerTarget> {
+            targets[f].iter().filter(|t| t.finger == finger).copied().collect()
         };
         let mut out = Vec::new();
         for finger in Finger::ALL {
-            let last = tips(after, finger);
+            let start = initial.vertex(tips[finger.index()] as usize);
+            let last = of(after, finger);
             for (k, end) in last.iter().enumerate() {
-                let series: Vec<DVec3> = window
+                let series: Vec<FingerTarget> = window
                     .iter()
-                    .map(|&f| tips(f, finger))
+                    .map(|&f| of(f, finger))
                     .filter(|t| t.len() == last.len())
                     .map(|t| t[k])
                     .collect();
@@ -176,31 +183,49 @@ fn a_plan_that_wanders_back_at_first_is_not_followed_back() {
                     "{} is near the same parts all along",
                     finger.name()
                 );
-                let way = (*end - series[0]).normalize();
+                let way = (end.tip - start).normalize();
                 let (mut farthest, mut back) = (f64::NEG_INFINITY, 0.0f64);
-                for tip in &series {
-                    let along = (*tip - series[0]).dot(way);
+                for t in &series {
+                    let along = (t.tip - start).dot(way);
                     farthest = farthest.max(along);
                     back = back.max(farthest - along);
                 }
-                out.push(((finger, k), back));
+                out.push((
+                    (finger, k),
+                    back,
+                    series.iter().map(|t| (t.tip_weight, t.direction_weight)).collect(),
+                ));
             }
         }
         out
     };
     let followed = backing(0.0);
     let shifted = backing(settings.start_blend);
-    println!("backing off along the way in, m: plan {followed:?}, shifted {shifted:?}");
-    assert!(!shifted.is_empty(), "the plan has fingers near the laptop in the blend");
-    // The case wanders: the plan's own targets back off by centimetres.
-    assert!(
-        followed.iter().any(|(_, b)| *b > 0.01),
-        "the plan must back off: {followed:?}"
+    let backs = |b: &Backing| -> Vec<((Finger, usize), f64)> { b.iter().map(|(key, back, _)| (*key, *back)).collect() };
+    println!(
+        "falling back along the way in, m: plan {:?}, shifted {:?}",
+        backs(&followed),
+        backs(&shifted)
     );
-    // Each shifted target stays where it had come farthest (measured along a way a little
-    // off the one it is held on: up to half a millimetre).
-    for ((finger, k), back) in &shifted {
-        assert!(*back < 5e-4, "{} ({k}): back by {:.2} mm", finger.name(), back * 1e3);
+    assert!(!shifted.is_empty(), "the plan has fingers near the laptop in the blend");
+    // The case wanders: the plan's own targets fall back by centimetres.
+    assert!(
+        followed.iter().any(|(_, b, _)| *b > 0.01),
+        "the plan must fall back: {:?}",
+        backs(&followed)
+    );
+    for ((finger, k), back, direction_weights) in &shifted {
+        // The shifted tip never falls back along its way (to rounding).
+        assert!(*back < 1e-9, "{} ({k}): back by {:.2} mm", finger.name(), back * 1e3);
+        // Its directions are weighed in as the shift fades out (relative to its tip, which
+        // is weighed in too where the finger has only just come near).
+        for (f, (tip, direction)) in window.iter().zip(direction_weights) {
+            let s = time(*f) / settings.start_blend;
+            assert!(
+                (direction - tip * s * s * (3.0 - 2.0 * s)).abs() < 1e-12,
+                "frame {f}: {direction} for a tip's {tip}"
+            );
+        }
     }
 }
 
@@ -223,7 +248,7 @@ fn a_finger_near_only_in_the_next_stage_fades_in_over_the_handover() {
     let opening = &targets[grasp + 1];
     assert!(!opening.is_empty(), "fingers are near the lid once it opens");
     for (f, frame) in targets.iter().enumerate().take(grasp + 1) {
-        let weights: Vec<f64> = frame.iter().map(|t| t.weight).collect();
+        let weights: Vec<f64> = frame.iter().map(|t| t.tip_weight).collect();
         if time(f) <= 1.0 - settings.handover_blend {
             assert!(weights.is_empty(), "frame {f}: no finger is near before the handover");
         } else {
@@ -233,14 +258,19 @@ fn a_finger_near_only_in_the_next_stage_fades_in_over_the_handover() {
             assert_eq!(frame.len(), opening.len(), "frame {f}");
             for (t, next) in frame.iter().zip(opening) {
                 assert_eq!(t.finger, next.finger);
-                assert!((t.weight - expected).abs() < 1e-12, "frame {f}: weight {}", t.weight);
+                assert!(
+                    (t.tip_weight - expected).abs() < 1e-12,
+                    "frame {f}: weight {}",
+                    t.tip_weight
+                );
+                assert_eq!(t.direction_weight, t.tip_weight);
             }
         }
     }
     // Full weight by the stage's end, at the next stage's first targets (the laptop is
     // still until then; the opening stage's first frame is a thirtieth of a second on).
     for (t, next) in targets[grasp].iter().zip(opening) {
-        assert_eq!(t.weight, 1.0);
+        assert_eq!((t.tip_weight, t.direction_weight), (1.0, 1.0));
         assert!(
             t.tip.distance(next.tip) < 0.005,
             "{}: {} m",
@@ -248,5 +278,47 @@ fn a_finger_near_only_in_the_next_stage_fades_in_over_the_handover() {
             t.tip.distance(next.tip)
         );
     }
-    assert!(opening.iter().all(|t| t.weight == 1.0));
+    assert!(opening.iter().all(|t| (t.tip_weight, t.direction_weight) == (1.0, 1.0)));
+}
+
+#[test]
+fn a_finger_that_comes_near_within_a_stage_is_weighed_in() {
+    let hand = Hand::open();
+    let task = sample_task(&hand, Category::Laptop, 0, 0);
+    let demo = demonstrate_task(&hand, &task).unwrap();
+    let settings = SynthSettings::default();
+    let targets = stage1_targets(&hand, &task, &demo.plan, &settings);
+    let ends = &task.trajectory.stage_end_frames;
+    let time = |f: usize| stage_of_frame(ends, f).1;
+    // The approach's fingers come near one by one (the index finger first, then the
+    // thumb), part by part: each target that comes in is weighed in from the frame it
+    // does (a finger's targets, one per part it is near, do not say which part; so each
+    // weight is checked against the frames where the finger gained a target).
+    let smooth = |s: f64| s * s * (3.0 - 2.0 * s);
+    let mut checked = 0;
+    for finger in Finger::ALL {
+        let of = |f: usize| -> Vec<f64> {
+            targets[f]
+                .iter()
+                .filter(|t| t.finger == finger)
+                .map(|t| t.tip_weight)
+                .collect()
+        };
+        let gains: Vec<usize> = (1..=ends[0]).filter(|&f| of(f).len() > of(f - 1).len()).collect();
+        for f in 1..=ends[0] {
+            for weight in of(f) {
+                let explained = gains.iter().filter(|&&g| g <= f).any(|&g| {
+                    let s = ((time(f) - time(g)) / settings.appear_blend).min(1.0);
+                    (weight - smooth(s)).abs() < 1e-12
+                });
+                assert!(explained, "{} on frame {f}: weight {weight}", finger.name());
+            }
+        }
+        // Where a target comes in, it starts from nothing.
+        for &g in &gains {
+            assert!(of(g).contains(&0.0), "{} on frame {g}: {:?}", finger.name(), of(g));
+            checked += 1;
+        }
+    }
+    assert!(checked >= 2, "fingers that come near in the approach: {checked}");
 }

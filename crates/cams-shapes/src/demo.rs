@@ -396,7 +396,8 @@ fn solve_grasp(
                     finger: c.finger,
                     tip: tip_goal(c),
                     directions: [DVec3::ZERO; 4],
-                    weight: 1.0,
+                    tip_weight: 1.0,
+                    direction_weight: 1.0,
                 })
                 .collect(),
         ],
@@ -476,6 +477,7 @@ fn demonstration_settings() -> SynthSettings {
         aligned_start: false,
         start_blend: 0.0,
         handover_blend: 0.0,
+        appear_blend: 0.0,
         ..SynthSettings::default()
     }
 }
