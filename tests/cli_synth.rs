@@ -446,7 +446,7 @@ fn the_shipped_examples_move_without_jumps_or_backing_off() {
             let params = json(&text);
             let name = format!("{category} sample {sample}");
             // Nor does it back off before it heads in (a sampled plan's first frames may
-            // wander back: the wrist followed by 2-13 mm on these, 26 on the kettle's).
+            // wander back: the wrist followed by up to 26 mm on these).
             let trans = hand_trans(&params);
             let way = (trans[15] - trans[0]).normalize();
             for (f, t) in trans.iter().enumerate().take(11) {

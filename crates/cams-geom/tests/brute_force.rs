@@ -190,7 +190,7 @@ fn batched_queries_equal_single_ones() {
         let object = cams_shapes::generate(category, seed, &cams_shapes::Overrides::default());
         meshes.extend(object.parts.into_iter().map(|part| (part.mesh, seed)));
     }
-    for (mesh, seed) in &meshes {
+    for (m, (mesh, seed)) in meshes.iter().enumerate() {
         let bvh = MeshBvh::new(mesh);
         let mut rng = Rng::new(*seed);
         let points: Vec<DVec3> = (0..3000)
@@ -237,7 +237,8 @@ fn batched_queries_equal_single_ones() {
             seeds.reverse();
             bvh.closest_points_tracked(&points, radius, &mut scratch, &mut seeds, &mut tracked);
             assert_eq!(tracked, out);
-            let other = MeshBvh::new(&meshes[0].0);
+            // (The next mesh's: another tree, larger or smaller.)
+            let other = MeshBvh::new(&meshes[(m + 1) % meshes.len()].0);
             let mut foreign = vec![Seed::NONE; points.len()];
             other.closest_points_tracked(&points, f64::INFINITY, &mut scratch, &mut foreign, &mut expected);
             bvh.closest_points_tracked(&points, radius, &mut scratch, &mut foreign, &mut tracked);

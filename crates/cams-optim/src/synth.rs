@@ -97,13 +97,14 @@ pub struct SynthSettings {
     /// offset from the plan's start, the shift fading out (smoothstep) by this point: the
     /// plan's own approach is kept, only started where the hand is, and a plan that
     /// starts there is followed as it is. Where a plan's first frames wander back, the
-    /// shifted targets would too (the wrist went back 2-6 mm before it reached, 13-26 mm
-    /// on the kettle's samples). So over this share a tip's target never falls back along
+    /// shifted targets would too (the wrist went back before it reached, by 2-26 mm in 19
+    /// of the examples' first 20 samples). So over this share a tip's target never falls back along
     /// its way in (from the initial tip toward the plan's at this point) from the farthest
     /// it has come, and the finger's directions are weighed in as the shift fades (from 0:
     /// the plan's early directions, followed with the tips held, reshaped the hand and
-    /// took the wrist back). Every target stays continuous (one held whole and let go
-    /// again jerked single finger joints by 5-9 degrees in a frame). 0: no shift. The
+    /// took the wrist back). Every target stays continuous while it lasts (one held whole
+    /// and let go again jerked single finger joints by 5-9 degrees in a frame; one whose
+    /// finger is no longer near goes at once, which pulls nothing). 0: no shift. The
     /// reference mode uses the same targets (the same residuals), as it does those of
     /// `handover_blend` and `appear_blend`.
     pub start_blend: f64,
@@ -503,9 +504,10 @@ impl<'a> Scene<'a> {
 
     /// Stage 1's targets: per frame, each near finger's tip and directions from the plan,
     /// relative to the matched contacts, blended between the stage's two ends; early in
-    /// the first stage shifted to start at the initial hand, and late in a stage blended
-    /// into the next one's first (see [`SynthSettings::start_blend`] and
-    /// [`SynthSettings::handover_blend`]).
+    /// the first stage shifted to start at the initial hand, late in a stage blended into
+    /// the next one's first, and weighed in where a finger comes near (see
+    /// [`SynthSettings::start_blend`], [`SynthSettings::handover_blend`] and
+    /// [`SynthSettings::appear_blend`]; the weights are [`FingerTarget`]'s).
     pub fn stage1_targets(&self, matched: &MatchedContacts, settings: &SynthSettings) -> Vec<Vec<FingerTarget>> {
         let plan = self.input.plan;
         let hand = self.input.hand;
@@ -564,12 +566,14 @@ impl<'a> Scene<'a> {
         // Per part and finger over the start blend, the tip's way in: from the initial
         // hand's tip toward the plan's at the blend's end. A plan that wanders back over
         // its first frames would take the hand back with it; instead the tip's target
-        // never falls back along the way from the farthest it has come (sideways it moves
-        // as the plan does: the target stays continuous), which leaves a plan that heads
+        // never falls back along the way from the farthest it has come, up to the way's
+        // end (sideways it moves as the plan does, and where the blend ends the plan is at
+        // the way's end: the target stays continuous), which leaves a plan that heads
         // straight in as it is.
         struct Way {
             start: DVec3,
             unit: DVec3,
+            length: f64,
             farthest: f64,
         }
         let at_blend_end = (!ends.is_empty() && start_blend > 0.0).then(|| plan.sample(0, start_blend));
@@ -582,16 +586,25 @@ impl<'a> Scene<'a> {
                     Some(Way {
                         start,
                         unit: (end - start).try_normalize()?,
+                        length: end.distance(start),
                         farthest: 0.0,
                     })
                 })
             })
             .collect();
-        // Per part and finger, where in which stage its current run of targets began
-        // (`None`: no target on the last frame): one that appears within a stage, as its
-        // near flag turns on, is weighed in over the handover's share from there instead
-        // of pulling the finger over at once.
-        let mut since: Vec<[Option<(usize, f64)>; 5]> = vec![[None; 5]; self.surfaces.len()];
+        // Per part and finger, the run of frames its targets have had without a break: a
+        // target that appears within a stage (its near flag turning on) is weighed in over
+        // `appear_blend`'s share of that stage, counted in frames so that a fade carries on
+        // into the next stage; one that comes from the handover stays the next stage's
+        // first target to the stage's end, weighed in by the handover.
+        #[derive(Clone, Copy)]
+        enum Run {
+            /// From the plan's own targets since frame `first`, faded in over `frames`.
+            Plan { first: usize, frames: f64 },
+            /// The next stage's first target, over the handover.
+            Handover,
+        }
+        let mut runs: Vec<[Option<Run>; 5]> = vec![[None; 5]; self.surfaces.len()];
         (0..self.num_frames())
             .map(|f| {
                 let (stage, t) = stage_of_frame(ends, f);
@@ -601,7 +614,8 @@ impl<'a> Scene<'a> {
                 for (p, fingers) in sample.iter().enumerate() {
                     for (fi, state) in fingers.iter().enumerate() {
                         let handing_over = stage + 1 < ends.len() && t > 1.0 - handover;
-                        let here = if state.near > 0.5 {
+                        let run = runs[p][fi];
+                        let here = if state.near > 0.5 && !matches!(run, Some(Run::Handover)) {
                             plan_target(stage, t, p, fi, state)
                         } else {
                             None
@@ -616,8 +630,8 @@ impl<'a> Scene<'a> {
                                     direction_weight = 1.0 - keep;
                                     if let Some(way) = &mut ways[p][fi] {
                                         let along = (target.0 - way.start).dot(way.unit);
-                                        way.farthest = way.farthest.max(along);
-                                        target.0 += (way.farthest - along) * way.unit;
+                                        way.farthest = way.farthest.max(along.min(way.length));
+                                        target.0 += (way.farthest - along).max(0.0) * way.unit;
                                     }
                                 }
                                 if handing_over
@@ -628,21 +642,36 @@ impl<'a> Scene<'a> {
                                 {
                                     shift(&mut target, &next, &here, smoothstep((t - (1.0 - handover)) / handover));
                                 }
-                                (target, 1.0, direction_weight)
+                                let run = *runs[p][fi].get_or_insert(Run::Plan {
+                                    first: f,
+                                    // (From frame 0 a target is the initial hand's own.)
+                                    frames: if f == 0 {
+                                        0.0
+                                    } else {
+                                        appear_share * stage_frames(ends, stage) as f64
+                                    },
+                                });
+                                let fade = match run {
+                                    Run::Plan { first, frames } if ((f - first) as f64) < frames => {
+                                        smoothstep((f - first) as f64 / frames)
+                                    }
+                                    _ => 1.0,
+                                };
+                                (target, fade, direction_weight * fade)
                             }
                             // A finger near only from the next stage on takes that stage's
                             // first target over the handover, its weight rising from 0 to
-                            // 1, instead of all at once where the stage starts.
-                            None if handing_over => {
+                            // 1, instead of all at once where the stage starts (one whose
+                            // own target goes within the handover goes: it pulls nothing).
+                            None if handing_over && !matches!(run, Some(Run::Plan { .. })) => {
                                 let first = &firsts[stage + 1][p][fi];
                                 let next = (first.near > 0.5)
                                     .then(|| plan_target(stage + 1, 0.0, p, fi, first))
                                     .flatten();
                                 let weight = smoothstep((t - (1.0 - handover)) / handover);
                                 match next {
-                                    // (Already weighed in: no second fade for appearing.)
                                     Some(next) if weight > 0.0 => {
-                                        since[p][fi] = Some((usize::MAX, 0.0));
+                                        runs[p][fi] = Some(Run::Handover);
                                         (next, weight, weight)
                                     }
                                     _ => continue,
@@ -651,27 +680,24 @@ impl<'a> Scene<'a> {
                             None => continue,
                         };
                         present[p][fi] = true;
-                        let began = *since[p][fi].get_or_insert((stage, if f == 0 { -1.0 } else { t }));
-                        let fade = if began.0 == stage && t - began.1 < appear_share {
-                            // (`appear_share > 0` here.)
-                            smoothstep((t - began.1) / appear_share)
-                        } else {
-                            1.0
-                        };
                         let pose = &self.world_from_part[f][p];
                         targets.push(FingerTarget {
                             finger: Finger::ALL[fi],
                             tip: pose.transform_point(target.0),
                             directions: target.1.map(|d| pose.transform_vector(d)),
-                            tip_weight: tip_weight * fade,
-                            direction_weight: direction_weight * fade,
+                            tip_weight,
+                            direction_weight,
                         });
                     }
                 }
-                for (since, present) in since.iter_mut().zip(&present) {
-                    for (run, &here) in since.iter_mut().zip(present) {
-                        if !here {
-                            *run = None;
+                for (runs, present) in runs.iter_mut().zip(&present) {
+                    for (run, &here) in runs.iter_mut().zip(present) {
+                        match run {
+                            // A handover run ends with its stage: the finger's own target
+                            // (the same, by then fully weighed) takes over.
+                            Some(Run::Handover) if t >= 1.0 => *run = Some(Run::Plan { first: f, frames: 0.0 }),
+                            _ if !here => *run = None,
+                            _ => {}
                         }
                     }
                 }
@@ -967,6 +993,12 @@ type ContactSamples = [(Vec<u32>, f64); 5];
 /// Per frame, the (part, finger, patch) of every finger the plan puts in contact.
 type ContactSchedule<'m> = Vec<Vec<(usize, usize, &'m ContactPatch)>>;
 
+/// Frames in stage `stage` (from the last one's end frame to its own).
+fn stage_frames(stage_end_frames: &[usize], stage: usize) -> usize {
+    let start = stage.checked_sub(1).map_or(0, |s| stage_end_frames[s]);
+    stage_end_frames[stage] - start
+}
+
 /// Whether some point of the world box `(lo, hi)` may lie within `margin` of the
 /// part-frame box `bounds`: the box's bounding sphere, moved into the part's frame (rigid
 /// motions keep it a sphere), meets the grown box. Tighter than world boxes where the part
@@ -1112,17 +1144,24 @@ fn aligned_start(hand: &Hand, initial: &Vars, targets: &[Vec<FingerTarget>]) -> 
             let (tip, joints) = &keypoints[t.finger.index()];
             from.push(*tip);
             to.push(t.tip);
-            weights.push(t.tip_weight);
+            weights.push(t.tip_weight.max(0.0));
             for ((p, length), direction) in joints.iter().zip(t.directions) {
                 from.push(*p);
                 to.push(t.tip + direction * *length);
             }
-            weights.resize(from.len(), t.direction_weight);
+            weights.resize(from.len(), t.direction_weight.max(0.0));
         }
-        let fit = (!from.is_empty())
+        // The prior's strength from the points as the fit weighs them (targets fading in
+        // count for less); none at all when every weight is zero.
+        let total: f64 = weights.iter().sum();
+        let fit = (total > 0.0)
             .then(|| {
-                let mean = from.iter().sum::<DVec3>() / from.len() as f64;
-                let spread: f64 = from.iter().map(|p| (*p - mean).length_squared()).sum();
+                let mean = from.iter().zip(&weights).map(|(p, w)| *p * *w).sum::<DVec3>() / total;
+                let spread: f64 = from
+                    .iter()
+                    .zip(&weights)
+                    .map(|(p, w)| (*p - mean).length_squared() * w)
+                    .sum();
                 Rigid::fit_points(&from, &to, &weights, Some((last_rotation, 1e-2 * spread)))
             })
             .flatten();

@@ -15,10 +15,11 @@ pub struct FingerTarget {
     pub tip: DVec3,
     /// Target unit directions tip -> DIP, PIP, MCP, wrist.
     pub directions: [DVec3; 4],
-    /// Scales the finger's tip cost: 1 for a plan's own target, less for one fading in
-    /// (in `0..=1`).
+    /// Scales the finger's tip cost (`0..=1`; below 0 counts as 0): 1 for a plan's own
+    /// target, less for one being weighed in.
     pub tip_weight: f64,
-    /// Scales the finger's direction costs likewise.
+    /// Scales the finger's direction costs likewise (also below 1 over the start blend,
+    /// as the shift toward the initial hand fades).
     pub direction_weight: f64,
 }
 
@@ -93,8 +94,12 @@ impl Objective for Stage1<'_> {
                 None => posed.insert(PosedFrame::new(self.hand, &x[f])),
             };
             for t in targets {
-                // (A weight of 1 leaves the factors as they are, to the bit.)
-                let (w_tip, w_dir) = (w_tip * t.tip_weight.sqrt(), w_dir * t.direction_weight.sqrt());
+                // (A weight of 1 leaves the factors as they are, to the bit; below 0, or
+                // NaN, counts as 0.)
+                let (w_tip, w_dir) = (
+                    w_tip * t.tip_weight.max(0.0).sqrt(),
+                    w_dir * t.direction_weight.max(0.0).sqrt(),
+                );
                 let tip = frame.vertex(tips[t.finger.index()] as usize, &mut j_tip);
                 scaled.clone_from(&j_tip);
                 scaled.derivatives_mut().iter_mut().for_each(|d| *d *= w_tip);

@@ -24,6 +24,22 @@ fn approach_steps(hand: &Hand, params: &[HandParams], grasp_frame: usize) -> Vec
     wrists.windows(2).map(|w| w[0].distance(w[1])).collect()
 }
 
+/// `plan` with every tip offset of its first stage scaled by `scale(bump)` between the
+/// times `from` and `to`, `bump` rising from 0 to 1 and back (a sine's half wave).
+fn bumped(plan: &CamsPlan, (from, to): (f64, f64), scale: impl Fn(f64) -> f64) -> CamsPlan {
+    let mut plan = plan.clone();
+    let approach = &mut plan.stages[0];
+    for (time, parts) in approach.times.iter().zip(&mut approach.states) {
+        if (from..to).contains(time) {
+            let factor = scale((std::f64::consts::PI * (time - from) / (to - from)).sin());
+            for state in parts.iter_mut().flatten() {
+                state.end.tip_offset *= factor;
+            }
+        }
+    }
+    plan
+}
+
 /// Stage 1's targets for the task's initial hand following `plan`.
 fn stage1_targets(hand: &Hand, task: &Task, plan: &CamsPlan, settings: &SynthSettings) -> Vec<Vec<FingerTarget>> {
     let input = SynthInput {
@@ -126,17 +142,8 @@ fn a_plan_that_wanders_back_at_first_is_not_followed_back() {
     // the start blend (its thumb and index finger are near both parts from about a third
     // of the approach on): up to 60 % farther at 0.45 of the stage, back to the plan by
     // 0.55. A plan that backs off before it heads in.
-    let (from, to) = (0.35, 0.55);
-    let mut plan = demo.plan.clone();
-    let approach = &mut plan.stages[0];
-    for (time, parts) in approach.times.iter().zip(&mut approach.states) {
-        if (from..to).contains(time) {
-            let bump = 0.6 * (std::f64::consts::PI * (time - from) / (to - from)).sin();
-            for state in parts.iter_mut().flatten() {
-                state.end.tip_offset *= 1.0 + bump;
-            }
-        }
-    }
+    let from = 0.35;
+    let plan = bumped(&demo.plan, (from, 0.55), |bump| 1.0 + 0.6 * bump);
     let ends = &task.trajectory.stage_end_frames;
     let time = |f: usize| stage_of_frame(ends, f).1;
     // The start blend ends on a frame (the first at or past the default's share), so that
@@ -235,13 +242,27 @@ fn a_finger_near_only_in_the_next_stage_fades_in_over_the_handover() {
     let task = sample_task(&hand, Category::Laptop, 0, 0);
     let demo = demonstrate_task(&hand, &task).unwrap();
     // The demonstration's plan with its fingers far from everything over the approach:
-    // each is near a part only from the opening stage on.
-    let mut plan = demo.plan.clone();
-    for state in plan.stages[0].states.iter_mut().flatten().flatten() {
-        state.near = 0.0;
+    // each is near a part only from the opening stage on, or only from 0.8 of the
+    // approach on (inside the handover, which it then stays with to the stage's end).
+    for until in [f64::INFINITY, 0.8] {
+        let mut plan = demo.plan.clone();
+        let approach = &mut plan.stages[0];
+        for (time, parts) in approach.times.iter().zip(&mut approach.states) {
+            if *time < until {
+                for state in parts.iter_mut().flatten() {
+                    state.near = 0.0;
+                }
+            }
+        }
+        check_handover_fade(&hand, &task, &plan);
     }
+}
+
+/// Checks that every finger on the frames of `plan`'s first handover is the next stage's,
+/// weighed in by the handover's smoothstep, and at full weight by the stage's end.
+fn check_handover_fade(hand: &Hand, task: &Task, plan: &CamsPlan) {
     let settings = SynthSettings::default();
-    let targets = stage1_targets(&hand, &task, &plan, &settings);
+    let targets = stage1_targets(hand, task, plan, &settings);
     let ends = &task.trajectory.stage_end_frames;
     let grasp = ends[0];
     let time = |f: usize| stage_of_frame(ends, f).1;
@@ -321,4 +342,68 @@ fn a_finger_that_comes_near_within_a_stage_is_weighed_in() {
         }
     }
     assert!(checked >= 2, "fingers that come near in the approach: {checked}");
+}
+
+#[test]
+fn a_plan_that_overshoots_its_way_in_is_let_go_without_a_jump() {
+    let hand = Hand::open();
+    let task = sample_task(&hand, Category::Laptop, 0, 0);
+    let demo = demonstrate_task(&hand, &task).unwrap();
+    // The tips pulled in toward their contacts in the middle of the start blend (to 40 %
+    // of their offset at 0.475 of the approach), past the plan's tips at the blend's end,
+    // and back out: a hold with no end to the way kept them there, and let go of them
+    // in one frame where the blend ends.
+    let plan = bumped(&demo.plan, (0.35, 0.6), |bump| 1.0 - 0.6 * bump);
+    let ends = &task.trajectory.stage_end_frames;
+    let settings = SynthSettings::default();
+    let steps = |start_blend: f64| -> Vec<f64> {
+        let targets = stage1_targets(
+            &hand,
+            &task,
+            &plan,
+            &SynthSettings {
+                start_blend,
+                ..settings.clone()
+            },
+        );
+        // The largest step of any finger's tip target from each frame of the approach to
+        // the next (where it has the same number of targets on both).
+        (1..ends[0])
+            .map(|f| {
+                Finger::ALL
+                    .iter()
+                    .flat_map(|&finger| {
+                        let of = |f: usize| -> Vec<DVec3> {
+                            targets[f]
+                                .iter()
+                                .filter(|t| t.finger == finger)
+                                .map(|t| t.tip)
+                                .collect()
+                        };
+                        let (a, b) = (of(f), of(f + 1));
+                        let same = a.len() == b.len();
+                        a.into_iter().zip(b).filter(move |_| same).map(|(a, b)| a.distance(b))
+                    })
+                    .fold(0.0, f64::max)
+            })
+            .collect()
+    };
+    let (shifted, followed) = (steps(settings.start_blend), steps(0.0));
+    // Into the first frame past the blend, where the shifted targets are the plan's own
+    // again (`steps[i]` is from frame i + 1 to i + 2).
+    let after = (1..=ends[0])
+        .find(|&f| stage_of_frame(ends, f).1 >= settings.start_blend)
+        .unwrap();
+    let (step, planned) = (shifted[after - 2], followed[after - 2]);
+    println!(
+        "tip target step into frame {after}: {:.1} mm shifted, {:.1} mm as planned",
+        step * 1e3,
+        planned * 1e3
+    );
+    assert!(
+        step < planned + 0.002,
+        "a jump into frame {after}: {:.1} mm against the plan's {:.1} mm",
+        step * 1e3,
+        planned * 1e3
+    );
 }
