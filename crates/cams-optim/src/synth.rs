@@ -103,8 +103,9 @@ pub struct SynthSettings {
     /// it has come, and the finger's directions are weighed in as the shift fades (from 0:
     /// the plan's early directions, followed with the tips held, reshaped the hand and
     /// took the wrist back). Every target stays continuous while it lasts (one held whole
-    /// and let go again jerked single finger joints by 5-9 degrees in a frame; one whose
-    /// finger is no longer near goes at once, which pulls nothing). 0: no shift. The
+    /// and let go again jerked single finger joints by 5-9 degrees in a frame); one whose
+    /// finger is no longer near goes at once within a stage, and over the handover where
+    /// a stage ends (see `handover_blend`). 0: no shift. The
     /// reference mode uses the same targets (the same residuals), as it does those of
     /// `handover_blend` and `appear_blend`.
     pub start_blend: f64,
@@ -119,7 +120,11 @@ pub struct SynthSettings {
     /// stage's first target over the same share, its weight rising from 0 to 1 (by the
     /// same smoothstep): appearing at once, it pulled the hand along by about 1 cm in a
     /// frame (6 to 7 times the neighbouring steps, two of the scissors example's first
-    /// four samples). 0: no blend.
+    /// four samples). Likewise a finger no longer near a part at the next stage's start
+    /// is let go over the share, its weight falling from 1 to 0: dropped at once where the
+    /// stage ends, it left fingers held by another part's target too (the laptop's lid's
+    /// after its base's) to jerk onto that one (fingertips sliding 6-7 mm and the hand
+    /// turning 5-10 times its neighbouring steps in a frame). 0: no blend.
     pub handover_blend: f64,
     /// The share of a stage (clamped to 0..1) over which stage 1's target for a finger
     /// that comes near a part within the stage (its near flag turning on) is weighed in,
@@ -651,12 +656,19 @@ impl<'a> Scene<'a> {
                                         appear_share * stage_frames(ends, stage) as f64
                                     },
                                 });
-                                let fade = match run {
+                                let mut fade = match run {
                                     Run::Plan { first, frames } if ((f - first) as f64) < frames => {
                                         smoothstep((f - first) as f64 / frames)
                                     }
                                     _ => 1.0,
                                 };
+                                // A finger no longer near at the next stage's start is let go
+                                // over the handover: where it is held by another target too
+                                // (the next part's), dropping this one at once would jerk it
+                                // from their compromise onto the other.
+                                if handing_over && firsts[stage + 1][p][fi].near <= 0.5 {
+                                    fade *= 1.0 - smoothstep((t - (1.0 - handover)) / handover);
+                                }
                                 (target, fade, direction_weight * fade)
                             }
                             // A finger near only from the next stage on takes that stage's

@@ -407,3 +407,56 @@ fn a_plan_that_overshoots_its_way_in_is_let_go_without_a_jump() {
         planned * 1e3
     );
 }
+
+#[test]
+fn a_finger_no_longer_near_in_the_next_stage_is_let_go_over_the_handover() {
+    let hand = Hand::open();
+    let task = sample_task(&hand, Category::Laptop, 0, 0);
+    let demo = demonstrate_task(&hand, &task).unwrap();
+    // The demonstration's plan with every finger far from the base (part 0) once the lid
+    // opens: the thumb and index finger, near both parts over the approach's end, then
+    // have the lid's target alone, which dropping the base's at once jerked them onto.
+    let mut plan = demo.plan.clone();
+    for parts in &mut plan.stages[1].states {
+        for state in &mut parts[0] {
+            state.near = 0.0;
+        }
+    }
+    let settings = SynthSettings::default();
+    let targets = stage1_targets(&hand, &task, &plan, &settings);
+    let ends = &task.trajectory.stage_end_frames;
+    let (grasp, time) = (ends[0], |f: usize| stage_of_frame(ends, f).1);
+    let weights = |f: usize, finger: Finger| -> Vec<f64> {
+        targets[f]
+            .iter()
+            .filter(|t| t.finger == finger)
+            .map(|t| t.tip_weight)
+            .collect()
+    };
+    let mut let_go = 0;
+    for finger in Finger::ALL {
+        if weights(grasp, finger).len() != 2 {
+            continue;
+        }
+        for f in (1..=grasp).filter(|&f| time(f) > 1.0 - settings.handover_blend) {
+            // The base's target (first, in part order) weighed out, the lid's kept.
+            let s = (time(f) - (1.0 - settings.handover_blend)) / settings.handover_blend;
+            let w = weights(f, finger);
+            assert!(
+                (w[0] - (1.0 - s * s * (3.0 - 2.0 * s))).abs() < 1e-12,
+                "{} on frame {f}: {w:?}",
+                finger.name()
+            );
+            assert_eq!(w[1], 1.0, "{} on frame {f}", finger.name());
+        }
+        assert_eq!(weights(grasp, finger)[0], 0.0);
+        assert_eq!(
+            weights(grasp + 1, finger),
+            vec![1.0],
+            "{}: the lid's alone",
+            finger.name()
+        );
+        let_go += 1;
+    }
+    assert!(let_go >= 2, "fingers near both parts at the approach's end: {let_go}");
+}
