@@ -40,6 +40,11 @@ fn bumped(plan: &CamsPlan, (from, to): (f64, f64), scale: impl Fn(f64) -> f64) -
     plan
 }
 
+/// A frame's targets of one finger (one per part it is near, in part order).
+fn of_finger(frame: &[FingerTarget], finger: Finger) -> impl Iterator<Item = &FingerTarget> {
+    frame.iter().filter(move |t| t.finger == finger)
+}
+
 /// Stage 1's targets for the task's initial hand following `plan`.
 fn stage1_targets(hand: &Hand, task: &Task, plan: &CamsPlan, settings: &SynthSettings) -> Vec<Vec<FingerTarget>> {
     let input = SynthInput {
@@ -170,9 +175,7 @@ fn a_plan_that_wanders_back_at_first_is_not_followed_back() {
             ..settings.clone()
         };
         let targets = stage1_targets(&hand, &task, &plan, &settings);
-        let of = |f: usize, finger: Finger| -> Vec<FingerTarget> {
-            targets[f].iter().filter(|t| t.finger == finger).copied().collect()
-        };
+        let of = |f: usize, finger: Finger| -> Vec<FingerTarget> { of_finger(&targets[f], finger).copied().collect() };
         let mut out = Vec::new();
         for finger in Finger::ALL {
             let start = initial.vertex(tips[finger.index()] as usize);
@@ -318,13 +321,7 @@ fn a_finger_that_comes_near_within_a_stage_is_weighed_in() {
     let smooth = |s: f64| s * s * (3.0 - 2.0 * s);
     let mut checked = 0;
     for finger in Finger::ALL {
-        let of = |f: usize| -> Vec<f64> {
-            targets[f]
-                .iter()
-                .filter(|t| t.finger == finger)
-                .map(|t| t.tip_weight)
-                .collect()
-        };
+        let of = |f: usize| -> Vec<f64> { of_finger(&targets[f], finger).map(|t| t.tip_weight).collect() };
         let gains: Vec<usize> = (1..=ends[0]).filter(|&f| of(f).len() > of(f - 1).len()).collect();
         for f in 1..=ends[0] {
             for weight in of(f) {
@@ -373,13 +370,7 @@ fn a_plan_that_overshoots_its_way_in_is_let_go_without_a_jump() {
                 Finger::ALL
                     .iter()
                     .flat_map(|&finger| {
-                        let of = |f: usize| -> Vec<DVec3> {
-                            targets[f]
-                                .iter()
-                                .filter(|t| t.finger == finger)
-                                .map(|t| t.tip)
-                                .collect()
-                        };
+                        let of = |f: usize| -> Vec<DVec3> { of_finger(&targets[f], finger).map(|t| t.tip).collect() };
                         let (a, b) = (of(f), of(f + 1));
                         let same = a.len() == b.len();
                         a.into_iter().zip(b).filter(move |_| same).map(|(a, b)| a.distance(b))
@@ -426,13 +417,8 @@ fn a_finger_no_longer_near_in_the_next_stage_is_let_go_over_the_handover() {
     let targets = stage1_targets(&hand, &task, &plan, &settings);
     let ends = &task.trajectory.stage_end_frames;
     let (grasp, time) = (ends[0], |f: usize| stage_of_frame(ends, f).1);
-    let weights = |f: usize, finger: Finger| -> Vec<f64> {
-        targets[f]
-            .iter()
-            .filter(|t| t.finger == finger)
-            .map(|t| t.tip_weight)
-            .collect()
-    };
+    let weights =
+        |f: usize, finger: Finger| -> Vec<f64> { of_finger(&targets[f], finger).map(|t| t.tip_weight).collect() };
     let mut let_go = 0;
     for finger in Finger::ALL {
         if weights(grasp, finger).len() != 2 {
