@@ -8,6 +8,11 @@
 //! per point, in the points' (random) order. The `hand_patch` group is what the
 //! synthesizer asks per frame: a hand's 778 vertices over one spot of the part, within
 //! 2 cm of its surface, queried again and again.
+//!
+//! Criterion measures each row in turn, a minute or more apart on a busy machine; the
+//! ratios to parry3d are therefore also measured paired (under `cargo bench` only): cams
+//! and parry3d take turns over the same points, round after round, and the median of the
+//! rounds' ratios is printed with their range, so that a slow minute weighs on both alike.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -23,6 +28,8 @@ const POINTS: usize = 100_000;
 /// MANO's vertex count.
 const HAND_POINTS: usize = 778;
 const BRUTE_POINTS: usize = 200;
+/// Rounds of the paired comparison (each: one pass of each side, the order alternating).
+const PAIRED_ROUNDS: usize = 9;
 
 /// Points within 2 cm of the surface over a 10 cm wide spot of it, like a grasping hand.
 fn hand_patch(mesh: &cams_core::mesh::TriMesh, rng: &mut common::Rng) -> Vec<DVec3> {
@@ -177,6 +184,12 @@ fn queries(c: &mut Criterion) {
     });
     g.finish();
 
+    // `cargo bench` passes `--bench`; `cargo test --benches` runs each row once and skips
+    // the paired rounds.
+    if std::env::args().any(|a| a == "--bench") {
+        paired(&bvh, &parry_mesh, &points, &parry_points);
+    }
+
     let mut g = c.benchmark_group("brute_force_subset");
     g.sample_size(10);
     g.throughput(Throughput::Elements(BRUTE_POINTS as u64));
@@ -188,6 +201,103 @@ fn queries(c: &mut Criterion) {
         })
     });
     g.finish();
+}
+
+/// Seconds for one pass of `f`.
+fn seconds(f: &mut dyn FnMut()) -> f64 {
+    let start = std::time::Instant::now();
+    f();
+    start.elapsed().as_secs_f64()
+}
+
+/// The median of `values` (sorted in place).
+fn median(values: &mut [f64]) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values[values.len() / 2]
+}
+
+/// cams-geom and parry3d taking turns over the same points: per query kind, the median
+/// rate of each and the median and range of the rounds' ratios.
+fn paired(
+    bvh: &MeshBvh,
+    parry_mesh: &parry3d::shape::TriMesh,
+    points: &[DVec3],
+    parry_points: &[parry3d::math::Vector],
+) {
+    type Pass<'a> = Box<dyn FnMut() + 'a>;
+    let kinds: Vec<(&str, Pass, Pass)> = vec![
+        (
+            "closest_point vs project_local_point(solid false)",
+            Box::new(|| {
+                points.iter().for_each(|p| {
+                    black_box(bvh.closest_point(*p));
+                })
+            }),
+            Box::new(|| {
+                parry_points.iter().for_each(|p| {
+                    black_box(parry_mesh.project_local_point(*p, false));
+                })
+            }),
+        ),
+        (
+            "signed_distance vs project_local_point(solid true)",
+            Box::new(|| {
+                points.iter().for_each(|p| {
+                    black_box(bvh.signed_distance(*p));
+                })
+            }),
+            Box::new(|| {
+                parry_points.iter().for_each(|p| {
+                    black_box(parry_mesh.project_local_point(*p, true));
+                })
+            }),
+        ),
+        (
+            "contains_point vs contains_local_point",
+            Box::new(|| {
+                points.iter().for_each(|p| {
+                    black_box(bvh.contains_point(*p));
+                })
+            }),
+            Box::new(|| {
+                parry_points.iter().for_each(|p| {
+                    black_box(parry_mesh.contains_local_point(*p));
+                })
+            }),
+        ),
+    ];
+    println!(
+        "paired: cams-geom and parry3d taking turns over the same {} points, {PAIRED_ROUNDS} rounds \
+         (M queries/s, medians; the ratio is the median of the rounds' ratios, with their range)",
+        points.len()
+    );
+    let million = points.len() as f64 / 1e6;
+    for (name, mut cams, mut parry) in kinds {
+        // One untimed pass each: the seed grid's cells are found on first use.
+        cams();
+        parry();
+        let (mut cams_s, mut parry_s, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+        for round in 0..PAIRED_ROUNDS {
+            let (c, p) = if round % 2 == 0 {
+                let c = seconds(&mut cams);
+                (c, seconds(&mut parry))
+            } else {
+                let p = seconds(&mut parry);
+                (seconds(&mut cams), p)
+            };
+            cams_s.push(c);
+            parry_s.push(p);
+            ratios.push(p / c);
+        }
+        let ratio = median(&mut ratios);
+        println!(
+            "  {name}: {:.3} vs {:.3}, {ratio:.2}x ({:.2}-{:.2}x)",
+            million / median(&mut cams_s),
+            million / median(&mut parry_s),
+            ratios[0],
+            ratios[PAIRED_ROUNDS - 1],
+        );
+    }
 }
 
 // criterion_group! defines an undocumented public function.
