@@ -591,14 +591,7 @@ impl<'a> Evaluator<'a> {
         let poses: Vec<Vec<Rigid>> = states.iter().map(|s| object.part_poses(s)).collect();
         let n = states.len().min(hand_vertices.len());
         // The table is where the object's lowest point is at frame 0.
-        let table_height = poses.first().map_or(0.0, |first| {
-            object
-                .parts
-                .iter()
-                .zip(first)
-                .flat_map(|(p, pose)| p.mesh.vertices.iter().map(|v| pose.transform_point(*v).y))
-                .fold(f64::INFINITY, f64::min)
-        });
+        let table_height = states.first().map_or(0.0, |first| object.lowest_point_y(first));
         let mut scratch = FrameScratch::default();
         let mut frames = Vec::with_capacity(n);
         let mut all_contacts = Vec::with_capacity(n);

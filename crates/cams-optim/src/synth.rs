@@ -74,6 +74,13 @@ pub struct SynthSettings {
     pub contact_tangential: f64,
     /// Hand vertices outside a part but within this of it get a one-sided guard, metres.
     pub guard_m: f64,
+    /// Keep the hand above the table: stage 2 guards the plane through the object's lowest
+    /// point at frame 0 (the table `cams-eval` scores against) as it guards a part's
+    /// surface, every hand vertex under it or within `guard_m` above it getting a
+    /// one-sided target on it with the penetration term's weight. Without it a plan that
+    /// reaches under the object took the hand through the table (the shipped scissors and
+    /// pliers examples: 13-51 % of the hand's vertices, up to 12 cm deep).
+    pub table: bool,
     /// Contact vertices per in-contact finger: this many of its distal segment's vertices,
     /// spread evenly over it (the first of their farthest-point order from the tip), each
     /// weighted by the share of the segment it stands for, so the term keeps its weight;
@@ -153,6 +160,7 @@ impl Default for SynthSettings {
             contact_falloff_m: 0.002,
             contact_tangential: 0.3,
             guard_m: 0.002,
+            table: true,
             contact_samples: Some(34),
             aligned_start: true,
             start_blend: 0.65,
@@ -369,6 +377,8 @@ pub struct Scene<'a> {
     part_from_world: Vec<Vec<DAffine3>>,
     /// Each part's world bounding box per frame.
     world_bounds: Vec<Vec<(DVec3, DVec3)>>,
+    /// The table's height: the object's lowest point at frame 0 (world y).
+    table_height: f64,
 }
 
 /// The reference implementation's stage-1 schedule.
@@ -476,12 +486,14 @@ impl<'a> Scene<'a> {
                     .collect()
             })
             .collect();
+        let table_height = input.object.lowest_point_y(&input.states[0]);
         Ok(Self {
             surfaces,
             regions: HandRegions::new(input.hand),
             world_from_part,
             part_from_world,
             world_bounds,
+            table_height,
             input,
         })
     }
@@ -986,6 +998,38 @@ impl<'a> Scene<'a> {
                 }
                 for part in &part_targets {
                     targets.extend_from_slice(part);
+                }
+                if settings.table && self.table_height.is_finite() {
+                    // Only the clusters whose box comes within the guard of the table.
+                    let level = self.table_height + settings.guard_m;
+                    let first = targets.len();
+                    let mut table = |members: &[u32]| {
+                        for &i in members {
+                            let v = vertex(i as usize);
+                            if v.y < level {
+                                targets.push(PlaneTarget {
+                                    vertex: i,
+                                    point: DVec3::new(v.x, self.table_height, v.z),
+                                    normal: DVec3::Y,
+                                    sqrt_weight: sqrt_penetration,
+                                    kind: PlaneKind::Penetration,
+                                });
+                            }
+                        }
+                    };
+                    match hand.skin_groups() {
+                        Some(groups) => {
+                            for g in (0..groups.len()).filter(|&g| group_boxes[g].0.y < level) {
+                                for c in groups.clusters(g) {
+                                    if posed.cluster_box(groups, c).0.y < level {
+                                        table(groups.cluster_members(c));
+                                    }
+                                }
+                            }
+                            targets[first..].sort_unstable_by_key(|t| t.vertex);
+                        }
+                        None => table(&all_vertices),
+                    }
                 }
                 if !targets.is_empty() {
                     posed_hands[f] = Some(posed);

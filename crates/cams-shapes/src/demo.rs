@@ -151,8 +151,10 @@ const SCISSORS: &[GraspStyle] = &[
             contact(Thumb, 1, [0.1, 0.5, 0.65], [0.0, 0.0, -1.0]),
             contact(Middle, 0, [0.1, 0.5, 0.35], [0.0, 0.0, 1.0]),
         ],
-        fingers_dir: [0.0, 0.0, -1.0],
-        palm_dir: [-1.0, 0.0, 0.0],
+        // Started edge-on (fingers along -z, palm toward -x), a hand kept above the table
+        // seldom got its thumb into the upper loop (2 of 8 tries).
+        fingers_dir: [-1.0, 0.0, 0.0],
+        palm_dir: [0.0, 0.0, -1.0],
     },
     GraspStyle {
         name: "thumb in one loop, index and middle in the other",
@@ -168,16 +170,21 @@ const SCISSORS: &[GraspStyle] = &[
 ];
 
 /// Pliers lie flat like scissors (upper handle toward +z); the fingers pinch each handle
-/// from both sides, so the hand can both spread and squeeze them.
+/// from both sides, so the hand can both spread and squeeze them. The handles are a few
+/// millimetres thick and lie on the table, so the fingers take them by the upper edges of
+/// their sides (normals tilted up by about 27 degrees): at mid-height, with the hand
+/// kept above the table, three in four demonstrations failed Art. Even so, a grasp often
+/// closes on a handle with another finger than the style names (the demonstrations are
+/// accepted by their physics, Pen, Mov and Art, not by which fingers touch).
 const PLIERS: &[GraspStyle] = &[
     GraspStyle {
         name: "thumb and index on the upper handle, middle and ring on the lower",
         ride_part: 0,
         contacts: &[
-            contact(Thumb, 1, [0.1, 0.5, 1.0], [0.0, 0.0, 1.0]),
-            contact(Index, 1, [0.1, 0.5, 0.75], [0.0, 0.0, -1.0]),
-            contact(Middle, 0, [0.1, 0.5, 0.25], [0.0, 0.0, 1.0]),
-            contact(Ring, 0, [0.1, 0.5, 0.0], [0.0, 0.0, -1.0]),
+            contact(Thumb, 1, [0.1, 0.7, 1.0], [0.0, 0.5, 1.0]),
+            contact(Index, 1, [0.1, 0.7, 0.75], [0.0, 0.5, -1.0]),
+            contact(Middle, 0, [0.1, 0.7, 0.25], [0.0, 0.5, 1.0]),
+            contact(Ring, 0, [0.1, 0.7, 0.0], [0.0, 0.5, -1.0]),
         ],
         fingers_dir: [0.0, 0.0, -1.0],
         palm_dir: [-1.0, 0.0, 0.0],
@@ -186,10 +193,10 @@ const PLIERS: &[GraspStyle] = &[
         name: "both handles pinched near the pivot",
         ride_part: 0,
         contacts: &[
-            contact(Thumb, 1, [0.25, 0.5, 1.0], [0.0, 0.0, 1.0]),
-            contact(Index, 1, [0.25, 0.5, 0.75], [0.0, 0.0, -1.0]),
-            contact(Middle, 0, [0.25, 0.5, 0.25], [0.0, 0.0, 1.0]),
-            contact(Ring, 0, [0.25, 0.5, 0.0], [0.0, 0.0, -1.0]),
+            contact(Thumb, 1, [0.25, 0.7, 1.0], [0.0, 0.5, 1.0]),
+            contact(Index, 1, [0.25, 0.7, 0.75], [0.0, 0.5, -1.0]),
+            contact(Middle, 0, [0.25, 0.7, 0.25], [0.0, 0.5, 1.0]),
+            contact(Ring, 0, [0.25, 0.7, 0.0], [0.0, 0.5, -1.0]),
         ],
         fingers_dir: [0.0, 0.0, -1.0],
         palm_dir: [-1.0, 0.0, 0.0],
@@ -198,10 +205,10 @@ const PLIERS: &[GraspStyle] = &[
         name: "upper handle pinched at its end, lower one further in",
         ride_part: 0,
         contacts: &[
-            contact(Thumb, 1, [0.08, 0.5, 1.0], [0.0, 0.0, 1.0]),
-            contact(Index, 1, [0.08, 0.5, 0.75], [0.0, 0.0, -1.0]),
-            contact(Middle, 0, [0.2, 0.5, 0.25], [0.0, 0.0, 1.0]),
-            contact(Ring, 0, [0.2, 0.5, 0.0], [0.0, 0.0, -1.0]),
+            contact(Thumb, 1, [0.08, 0.7, 1.0], [0.0, 0.5, 1.0]),
+            contact(Index, 1, [0.08, 0.7, 0.75], [0.0, 0.5, -1.0]),
+            contact(Middle, 0, [0.2, 0.7, 0.25], [0.0, 0.5, 1.0]),
+            contact(Ring, 0, [0.2, 0.7, 0.0], [0.0, 0.5, -1.0]),
         ],
         fingers_dir: [0.0, 0.0, -1.0],
         palm_dir: [-1.0, 0.0, 0.0],
@@ -478,13 +485,15 @@ fn demonstration_settings() -> SynthSettings {
         start_blend: 0.0,
         handover_blend: 0.0,
         appear_blend: 0.0,
+        // Demonstrations stay above the table, as synthesized motions do.
+        table: true,
         ..SynthSettings::default()
     }
 }
 
 /// A demonstration of `style` on an object motion, its contacts moved by `jitter` (NPCS
 /// offsets, one per contact of the style; missing entries are zero). The hand approaches through a
-/// pre-grasp 4 cm back from the contacts with the fingers a little open, grasps at the
+/// pre-grasp 4 cm back from the contacts (no lower than the table allows) with the fingers a little open, grasps at the
 /// first stage's end and then moves with the style's ride part; that scripted motion's
 /// plan (with fingers on other parts held at their own contacts) is then synthesized, so
 /// the demonstration touches, does not penetrate and is smooth.
@@ -513,17 +522,28 @@ pub fn demonstrate(
     let grasp = solve_grasp(hand, object, &surfaces, &states[grasp_frame], style, &contacts)?;
     let grasp_vars = vars_from_params(frames, &grasp);
     let start_vars = vars_from_params(frames, initial_hand);
-    // The pre-grasp: back off along the mean contact normal, fingers opened a third.
+    // The pre-grasp: back off along the mean contact normal, fingers opened a third, but
+    // no lower than the grasp's clearance above the table allows (a laptop's front edge
+    // is taken from below: backing off along its normal took the scripted hand under the
+    // table).
     let poses_at_grasp = object.part_poses(&states[grasp_frame]);
     let normal = contacts
         .iter()
         .map(|c| poses_at_grasp[c.part].transform_vector(c.normal))
         .sum::<DVec3>()
         .normalize_or_zero();
+    let table = object.lowest_point_y(&states[0]);
+    let lowest = hand
+        .pose(&grasp)
+        .vertices()
+        .iter()
+        .map(|v| v.y)
+        .fold(f64::INFINITY, f64::min);
+    let back_off = pre_grasp_offset(normal, lowest - table);
     let mut pre = grasp_vars;
     for (i, v) in pre.iter_mut().enumerate() {
         if (3..6).contains(&i) {
-            *v += normal[i - 3] * 0.04;
+            *v += back_off[i - 3];
         } else if i >= 6 {
             *v *= 0.66;
         }
@@ -606,6 +626,15 @@ pub fn demonstrate(
         plan,
         surfaces,
     })
+}
+
+/// The wrist's offset from the grasp to the pre-grasp: 4 cm along the mean contact normal
+/// `normal` (unit), but down by at most `clearance`, the grasped hand's height above the
+/// table, metres (none when it is below).
+fn pre_grasp_offset(normal: DVec3, clearance: f64) -> DVec3 {
+    let mut offset = normal * 0.04;
+    offset.y = offset.y.max(-clearance.max(0.0));
+    offset
 }
 
 /// Frames per second of generated demonstrations.
@@ -728,6 +757,8 @@ pub struct Acceptance {
     pub min_contact_movement: f64,
     /// Art at least this (0.95).
     pub min_articulation: f64,
+    /// Hand vertices more than 5 mm under the table at most this, percent (0.5, as Pen).
+    pub max_table_penetration_percent: f64,
 }
 
 impl Default for Acceptance {
@@ -736,6 +767,7 @@ impl Default for Acceptance {
             max_penetration_percent: 0.5,
             min_contact_movement: 0.95,
             min_articulation: 0.95,
+            max_table_penetration_percent: 0.5,
         }
     }
 }
@@ -777,6 +809,9 @@ pub fn score(hand: &Hand, task: &Task, demo: &Demonstration, acceptance: &Accept
     if report.articulation < acceptance.min_articulation {
         reasons.push(format!("Art {:.3}", report.articulation));
     }
+    if report.table_penetration_percent > acceptance.max_table_penetration_percent {
+        reasons.push(format!("under the table {:.3} %", report.table_penetration_percent));
+    }
     if !within_limits {
         reasons.push("a joint beyond its limit".to_string());
     }
@@ -784,5 +819,26 @@ pub fn score(hand: &Hand, task: &Task, demo: &Demonstration, acceptance: &Accept
         report,
         within_limits,
         rejection: (!reasons.is_empty()).then(|| reasons.join(", ")),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_pre_grasp_backs_off_along_the_normal_but_not_through_the_table() {
+        // Taken from below and in front (a laptop's front edge), 1 cm above the table: the
+        // back-off keeps its direction sideways and goes down only those 1 cm.
+        let normal = DVec3::new(0.0, -0.6, 1.0).normalize();
+        let offset = pre_grasp_offset(normal, 0.01);
+        assert!((offset.y + 0.01).abs() < 1e-15, "{offset:?}");
+        assert_eq!((offset.x, offset.z), ((normal * 0.04).x, (normal * 0.04).z));
+        // High above the table (a bucket's handle, hooked from below) or backing off
+        // upward: along the normal as it is.
+        assert_eq!(pre_grasp_offset(DVec3::NEG_Y, 0.3), DVec3::NEG_Y * 0.04);
+        assert_eq!(pre_grasp_offset(DVec3::Y, 0.0), DVec3::Y * 0.04);
+        // A grasp already under the table goes no lower.
+        assert_eq!(pre_grasp_offset(DVec3::NEG_Y, -0.002).y, 0.0);
     }
 }

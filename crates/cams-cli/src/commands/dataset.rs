@@ -141,6 +141,9 @@ pub(super) fn rejection_kinds(report: &cams_eval::Report, within_limits: bool, a
     if report.articulation < a.min_articulation {
         kinds.push("articulation");
     }
+    if report.table_penetration_percent > a.max_table_penetration_percent {
+        kinds.push("table");
+    }
     if !within_limits {
         kinds.push("joint_limits");
     }

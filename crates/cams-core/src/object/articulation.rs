@@ -298,6 +298,19 @@ impl ArticulatedObject {
         poses
     }
 
+    /// The height (world y) of the object's lowest vertex in `state`: at the first frame, the
+    /// table it rests on (`+inf` for an object without vertices).
+    ///
+    /// # Panics
+    /// As [`Self::part_poses`].
+    pub fn lowest_point_y(&self, state: &ObjectState) -> f64 {
+        self.parts
+            .iter()
+            .zip(self.part_poses(state))
+            .flat_map(|(part, pose)| part.mesh.vertices.iter().map(move |v| pose.transform_point(*v).y))
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Whether every joint value of a state is within its limits (with `tolerance`).
     pub fn within_limits(&self, state: &ObjectState, tolerance: f64) -> Result<(), (usize, f64)> {
         for (i, (j, v)) in self.joints.iter().zip(&state.joint_values).enumerate() {
