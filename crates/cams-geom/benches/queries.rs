@@ -216,6 +216,18 @@ fn median(values: &mut [f64]) -> f64 {
     values[values.len() / 2]
 }
 
+/// One pass of a query over every point.
+type Pass<'a> = Box<dyn FnMut() + 'a>;
+
+/// The pass that asks `query` of every point, its answers kept from being optimized away.
+fn each<'a, P: Copy, R>(points: &'a [P], query: impl Fn(P) -> R + 'a) -> Pass<'a> {
+    Box::new(move || {
+        for p in points {
+            black_box(query(*p));
+        }
+    })
+}
+
 /// cams-geom and parry3d taking turns over the same points: per query kind, the median
 /// rate of each and the median and range of the rounds' ratios.
 fn paired(
@@ -224,46 +236,21 @@ fn paired(
     points: &[DVec3],
     parry_points: &[parry3d::math::Vector],
 ) {
-    type Pass<'a> = Box<dyn FnMut() + 'a>;
     let kinds: Vec<(&str, Pass, Pass)> = vec![
         (
             "closest_point vs project_local_point(solid false)",
-            Box::new(|| {
-                points.iter().for_each(|p| {
-                    black_box(bvh.closest_point(*p));
-                })
-            }),
-            Box::new(|| {
-                parry_points.iter().for_each(|p| {
-                    black_box(parry_mesh.project_local_point(*p, false));
-                })
-            }),
+            each(points, |p| bvh.closest_point(p)),
+            each(parry_points, |p| parry_mesh.project_local_point(p, false)),
         ),
         (
             "signed_distance vs project_local_point(solid true)",
-            Box::new(|| {
-                points.iter().for_each(|p| {
-                    black_box(bvh.signed_distance(*p));
-                })
-            }),
-            Box::new(|| {
-                parry_points.iter().for_each(|p| {
-                    black_box(parry_mesh.project_local_point(*p, true));
-                })
-            }),
+            each(points, |p| bvh.signed_distance(p)),
+            each(parry_points, |p| parry_mesh.project_local_point(p, true)),
         ),
         (
             "contains_point vs contains_local_point",
-            Box::new(|| {
-                points.iter().for_each(|p| {
-                    black_box(bvh.contains_point(*p));
-                })
-            }),
-            Box::new(|| {
-                parry_points.iter().for_each(|p| {
-                    black_box(parry_mesh.contains_local_point(*p));
-                })
-            }),
+            each(points, |p| bvh.contains_point(p)),
+            each(parry_points, |p| parry_mesh.contains_local_point(p)),
         ),
     ];
     println!(
