@@ -214,9 +214,11 @@ impl BlockBanded {
 /// where it is used.
 ///
 /// A variable that no diagonal block couples with another (a finger no residual of the
-/// motion touches: only its smoothness terms) is its own scalar band system: the
-/// factorization reorders the coupled variables first and runs the dense kernels over
-/// only as many slots as they need (10, 14, 18, 22 or 26: the six global variables and
+/// motion touches: only its smoothness terms) is its own scalar band system, and so is a
+/// variable up to the first frame that couples it (fill runs forward only: until then
+/// its rows of every factor are diagonal). The factorization orders the variables by the
+/// frame they join, and runs each block row's dense kernels over only as many slots as
+/// the variables joined so far need (10, 14, 18, 22 or 26: the six global variables and
 /// whole fingers of four), the others as scalar recurrences. Everything it keeps is in
 /// that slot order.
 #[derive(Clone, Debug)]
@@ -227,11 +229,14 @@ pub struct BandedCholesky {
     sub1: Blocks,
     /// The diagonal of `H(f, f - 2)`.
     scale2: Vec<Vars>,
-    /// `order[slot]`: the variable in that slot (the coupled ones first, each group in
-    /// variable order).
+    /// `order[slot]`: the variable in that slot (by the frame it joins, ties in variable
+    /// order).
     order: [usize; NUM_VARS],
-    /// The dense kernels' width of the last factorization (one of [`WIDTHS`]).
-    width: usize,
+    /// Per block row, the dense kernels' width of the last factorization (one of
+    /// [`WIDTHS`], 0 for a row whose factors are diagonal). The widths grow along the
+    /// rows; a narrower row's `L(f, f)^{-T}` is zero out to the widest, but for its
+    /// diagonal.
+    widths: Vec<usize>,
     /// Whether uncoupled variables are split off (see [`Self::set_split_uncoupled`]).
     split_uncoupled: bool,
 }
@@ -247,7 +252,7 @@ impl BandedCholesky {
             sub1: Blocks::zeros(n),
             scale2: vec![ZERO_VARS; n],
             order: std::array::from_fn(|v| v),
-            width: NUM_VARS,
+            widths: vec![NUM_VARS; n],
             split_uncoupled: true,
         }
     }
@@ -279,192 +284,213 @@ impl BandedCholesky {
         let n = h.len();
         assert_eq!(n, self.inv_t.len(), "the factorization's size");
         assert!(pinned.is_empty() || pinned.len() == n, "one pin mask per block row");
-        let coupled = if self.split_uncoupled {
-            coupled_variables(h)
+        // Without the split every variable is coupled from the first row: the identity
+        // order at the full width.
+        let joins = if self.split_uncoupled {
+            first_couplings(h)
         } else {
-            [true; NUM_VARS]
+            [0; NUM_VARS]
         };
-        let count = coupled.iter().filter(|&&c| c).count();
-        self.width = WIDTHS.into_iter().find(|&w| count <= w).unwrap_or(NUM_VARS);
-        // At the full width every slot is dense: no reordering.
-        let coupled_first = |v: &usize| coupled[*v] || self.width == NUM_VARS;
-        let (first, rest): (Vec<usize>, Vec<usize>) = (0..NUM_VARS).partition(coupled_first);
-        for (slot, v) in first.into_iter().chain(rest).enumerate() {
-            self.order[slot] = v;
+        let mut order: [usize; NUM_VARS] = std::array::from_fn(|v| v);
+        order.sort_by_key(|&v| joins[v]);
+        self.order = order;
+        let coupled = joins.iter().filter(|&&f| f < n).count();
+        let mut rows = Rows {
+            h,
+            lambda,
+            pinned,
+            coupled,
+            widest: kernel_width(coupled),
+            permuted: order.iter().enumerate().any(|(slot, &v)| slot != v),
+            sub1_ts: [ZERO_BLOCK; 2],
+            diagonal: true,
+            d: ZERO_BLOCK,
+            m: ZERO_BLOCK,
+        };
+        let mut joined = 0;
+        for f in 0..n {
+            while joined < NUM_VARS && joins[order[joined]] <= f {
+                joined += 1;
+            }
+            let width = kernel_width(joined);
+            match width {
+                10 => self.factor_row::<10>(f, &mut rows),
+                14 => self.factor_row::<14>(f, &mut rows),
+                18 => self.factor_row::<18>(f, &mut rows),
+                22 => self.factor_row::<22>(f, &mut rows),
+                _ => self.factor_row::<NUM_VARS>(f, &mut rows),
+            }?;
+            self.widths[f] = if rows.diagonal { 0 } else { width };
         }
-        match self.width {
-            10 => self.factor_rows::<10>(h, lambda, pinned, count),
-            14 => self.factor_rows::<14>(h, lambda, pinned, count),
-            18 => self.factor_rows::<18>(h, lambda, pinned, count),
-            22 => self.factor_rows::<22>(h, lambda, pinned, count),
-            _ => self.factor_rows::<NUM_VARS>(h, lambda, pinned, count),
-        }
+        Ok(())
     }
 
-    /// [`Self::factor_damped`] with the dense kernels over the first `N` slots (the
-    /// `coupled` coupled variables first among them) and scalar recurrences for the rest.
-    fn factor_rows<const N: usize>(
-        &mut self,
-        h: &BlockBanded,
-        lambda: f64,
-        pinned: &[[bool; NUM_VARS]],
-        coupled: usize,
-    ) -> Result<(), NotPositiveDefinite> {
-        let n = h.len();
-        let order = self.order;
+    /// Block row `f` of [`Self::factor_damped`], with the dense kernels over the first
+    /// `N` slots (the variables joined by this row among them) and scalar recurrences for
+    /// the rest. The rows of `L(f, f)^{-T}` from `N` to the widest width are zero but for
+    /// their diagonal entries (later, wider rows read them whole); of `L(f, f - 1)` the
+    /// leading `N x N` part and the diagonal are written, all that anything reads.
+    fn factor_row<const N: usize>(&mut self, f: usize, rows: &mut Rows<'_>) -> Result<(), NotPositiveDefinite> {
+        let (h, order, coupled) = (rows.h, self.order, rows.coupled);
         // `L(f, f-1)^T` and `L(f-1, f-2)^T` (transposed so that products are axpys), in
         // two buffers that take turns.
-        let mut sub1_ts = [ZERO_BLOCK; 2];
+        let [even, odd] = &mut rows.sub1_ts;
+        let (sub1_t, prev_sub1_t) = if f.is_multiple_of(2) {
+            (even, &*odd)
+        } else {
+            (odd, &*even)
+        };
+        // The row's diagonal block in slot order, worked on in place (the entries the
+        // kernels never write, off the diagonal beyond the dense width, stay zero).
+        let (d, m) = (&mut rows.d, &mut rows.m);
+        let source = &h.diag[f];
+        if N == NUM_VARS && !rows.permuted {
+            // The slots are the variables: the lower triangle (all the kernels read).
+            for i in 0..NUM_VARS {
+                d[i][..=i].copy_from_slice(source.row(i));
+            }
+        } else {
+            // The lower triangle among the coupled slots (which keep their variables'
+            // order), zero in the other dense rows, and every diagonal entry.
+            for i in 0..N {
+                for j in 0..i {
+                    d[i][j] = if i < coupled { source[(order[i], order[j])] } else { 0.0 };
+                }
+            }
+            for i in 0..NUM_VARS {
+                d[i][i] = source[(order[i], order[i])];
+            }
+        }
+        if rows.lambda != 0.0 {
+            for s in 0..NUM_VARS {
+                d[s][s] += rows.lambda * d[s][s].max(1e-6);
+            }
+        }
+        let (mut c1, mut c2) = (h.sub1[f], h.sub2[f]);
+        if !rows.pinned.is_empty() {
+            pin_in_row(rows.pinned, f, &order, d, &mut c1, &mut c2);
+        }
+        if rows.permuted {
+            c1 = order.map(|v| c1[v]);
+            c2 = order.map(|v| c2[v]);
+        }
+        let (c1, c2) = (&c1, &c2);
+        self.scale2[f] = *c2;
         // While every block so far is diagonal, so is every factor: O(d) per row, not
         // O(d^3) (a motion's frames before any contact carry smoothness terms only).
-        let mut diagonal = true;
-        // The row's diagonal block in slot order, worked on in place (made once: the
-        // entries the kernels never write, off the diagonal beyond the dense width, stay
-        // zero).
-        let (mut d, mut m) = (ZERO_BLOCK, ZERO_BLOCK);
-        for f in 0..n {
-            let [even, odd] = &mut sub1_ts;
-            let (sub1_t, prev_sub1_t) = if f % 2 == 0 { (even, &*odd) } else { (odd, &*even) };
-            let source = &h.diag[f];
-            if N == NUM_VARS {
-                // At the full width the slots are the variables: the lower triangle (all
-                // the kernels read).
-                for i in 0..NUM_VARS {
-                    d[i][..=i].copy_from_slice(source.row(i));
-                }
-            } else {
-                // The lower triangle among the coupled slots (which keep their variables'
-                // order), zero in the other dense rows, and every diagonal entry.
-                for i in 0..N {
-                    for j in 0..i {
-                        d[i][j] = if i < coupled { source[(order[i], order[j])] } else { 0.0 };
-                    }
-                }
-                for i in 0..NUM_VARS {
-                    d[i][i] = source[(order[i], order[i])];
-                }
-            }
-            if lambda != 0.0 {
-                for s in 0..NUM_VARS {
-                    d[s][s] += lambda * d[s][s].max(1e-6);
-                }
-            }
-            let (mut c1, mut c2) = (h.sub1[f], h.sub2[f]);
-            if !pinned.is_empty() {
-                pin_in_row(pinned, f, &order, &mut d, &mut c1, &mut c2);
-            }
-            if N < NUM_VARS {
-                c1 = order.map(|v| c1[v]);
-                c2 = order.map(|v| c2[v]);
-            }
-            let (c1, c2) = (&c1, &c2);
-            self.scale2[f] = *c2;
-            if diagonal && is_diagonal(&d) {
-                self.scalar_slots(f, 0, &d, c1, c2, prev_sub1_t)?;
-                *sub1_t = self.sub1[f];
-                continue;
-            }
-            diagonal = false;
-            let has2 = f >= 2 && c2[..N].iter().any(|&c| c != 0.0);
-            // The uncoupled slots first: scalar recurrences, their rows of both factors
-            // diagonal.
-            self.scalar_slots(f, N, &d, c1, c2, prev_sub1_t)?;
-            if f >= 1 {
-                let u1 = &self.inv_t[f - 1];
-                let l1 = &mut self.sub1[f];
-                if has2 {
-                    // M = diag(c1) - L(f,f-2) L(f-1,f-2)^T, then L(f,f-1) = M L(f-1,f-1)^{-T}.
-                    let u2 = &self.inv_t[f - 2];
-                    // Rows up to N, each written whole (the others are not read).
-                    // Rows are summed where they are kept (a row-sized temporary costs a
-                    // copy call per row).
-                    for i in 0..N {
-                        let row = &mut m[i];
-                        *row = ZERO_VARS;
-                        // U = L(f-2,f-2)^{-T} is upper triangular: its zeros add nothing
-                        // (sums from +0.0 stay the same to the bit).
-                        for k in i..N {
-                            axpy_to::<N>(u2[i][k], &prev_sub1_t[k], row);
-                        }
-                        for r in row.iter_mut() {
-                            *r *= -c2[i];
-                        }
-                        row[i] += c1[i];
-                    }
-                    for i in 0..N {
-                        let row = &mut l1[i];
-                        *row = ZERO_VARS;
-                        // Row k of the upper triangular U1 is zero before column k: the
-                        // axpys skip whole segments of zeros (fixed lengths, unrolled).
-                        let (m, mut k) = (&m[i], 0);
-                        while k < SEGMENT.min(N) {
-                            axpy_between::<0, N>(m[k], &u1[k], row);
-                            k += 1;
-                        }
-                        while k < (2 * SEGMENT).min(N) {
-                            axpy_between::<SEGMENT, N>(m[k], &u1[k], row);
-                            k += 1;
-                        }
-                        while k < (3 * SEGMENT).min(N) {
-                            axpy_between::<{ 2 * SEGMENT }, N>(m[k], &u1[k], row);
-                            k += 1;
-                        }
-                        while k < N {
-                            axpy_between::<{ 3 * SEGMENT }, N>(m[k], &u1[k], row);
-                            k += 1;
-                        }
-                    }
-                } else {
-                    // No second neighbour: L(f,f-1) = diag(c1) L(f-1,f-1)^{-T}, upper triangular.
-                    for i in 0..N {
-                        l1[i] = ZERO_VARS;
-                        for j in i..N {
-                            l1[i][j] = c1[i] * u1[i][j];
-                        }
-                    }
-                }
-                transpose_slots::<N>(l1, sub1_t);
-                // d -= L(f,f-1) L(f,f-1)^T (lower triangle). Without a second neighbour
-                // L(f,f-1) is upper triangular: row i starts at column i.
+        if rows.diagonal && is_diagonal(d) {
+            self.scalar_slots(f, 0, d, c1, c2, prev_sub1_t)?;
+            *sub1_t = self.sub1[f];
+            return Ok(());
+        }
+        rows.diagonal = false;
+        let has2 = f >= 2 && c2[..N].iter().any(|&c| c != 0.0);
+        // The slots yet to join first: scalar recurrences, their rows of both factors
+        // diagonal.
+        for i in N..rows.widest {
+            self.inv_t[f][i] = ZERO_VARS;
+        }
+        self.scalar_slots(f, N, d, c1, c2, prev_sub1_t)?;
+        if f >= 1 {
+            let u1 = &self.inv_t[f - 1];
+            let l1 = &mut self.sub1[f];
+            if has2 {
+                // M = diag(c1) - L(f,f-2) L(f-1,f-2)^T, then L(f,f-1) = M L(f-1,f-1)^{-T}.
+                let u2 = &self.inv_t[f - 2];
+                // Rows up to N (the others are not read), each summed in registers and
+                // stored entry by entry (a whole-row copy is a call).
                 for i in 0..N {
                     let mut row = ZERO_VARS;
-                    // Only columns up to i are needed (the lower triangle): axpys over
-                    // the segments that reach them.
-                    let ks = (if has2 { 0 } else { i })..N;
-                    match i / SEGMENT {
-                        0 => ks.for_each(|k| axpy_to::<SEGMENT>(l1[i][k], &sub1_t[k], &mut row)),
-                        1 => ks.for_each(|k| axpy_to::<{ 2 * SEGMENT }>(l1[i][k], &sub1_t[k], &mut row)),
-                        2 => ks.for_each(|k| axpy_to::<{ 3 * SEGMENT }>(l1[i][k], &sub1_t[k], &mut row)),
-                        _ => ks.for_each(|k| axpy_to::<N>(l1[i][k], &sub1_t[k], &mut row)),
+                    // U = L(f-2,f-2)^{-T} is upper triangular: its zeros add nothing
+                    // (sums from +0.0 stay the same to the bit).
+                    for k in i..N {
+                        axpy_to::<N>(u2[i][k], &prev_sub1_t[k], &mut row);
                     }
-                    for j in 0..=i {
-                        d[i][j] -= row[j];
+                    for j in 0..N {
+                        m[i][j] = row[j] * -c2[i];
                     }
+                    m[i][i] += c1[i];
                 }
-            }
-            if has2 {
-                // d -= L(f,f-2) L(f,f-2)^T = diag(c2) U U^T diag(c2), U = L(f-2,f-2)^{-T}.
-                let u2 = &self.inv_t[f - 2];
                 for i in 0..N {
-                    // Both rows are zero before column i: whole chunks of four before it
-                    // are left out (`dot` sums chunk-wise, so the sum is the same), at a
-                    // start fixed per chunk so that each dot is unrolled.
-                    let (d, c2i, ui) = (&mut d[i], c2[i], &u2[i]);
-                    let js = 0..=i;
-                    match i / 4 {
-                        0 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<0, N>(ui, &u2[j])),
-                        1 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<4, N>(ui, &u2[j])),
-                        2 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<8, N>(ui, &u2[j])),
-                        3 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<12, N>(ui, &u2[j])),
-                        4 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<16, N>(ui, &u2[j])),
-                        5 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<20, N>(ui, &u2[j])),
-                        _ => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<24, N>(ui, &u2[j])),
+                    let mut row = ZERO_VARS;
+                    // Row k of the upper triangular U1 is zero before column k: the
+                    // axpys skip whole segments of zeros (fixed lengths, unrolled).
+                    let (m, mut k) = (&m[i], 0);
+                    while k < SEGMENT.min(N) {
+                        axpy_between::<0, N>(m[k], &u1[k], &mut row);
+                        k += 1;
+                    }
+                    while k < (2 * SEGMENT).min(N) {
+                        axpy_between::<SEGMENT, N>(m[k], &u1[k], &mut row);
+                        k += 1;
+                    }
+                    while k < (3 * SEGMENT).min(N) {
+                        axpy_between::<{ 2 * SEGMENT }, N>(m[k], &u1[k], &mut row);
+                        k += 1;
+                    }
+                    while k < N {
+                        axpy_between::<{ 3 * SEGMENT }, N>(m[k], &u1[k], &mut row);
+                        k += 1;
+                    }
+                    for j in 0..N {
+                        l1[i][j] = row[j];
+                        sub1_t[j][i] = row[j];
+                    }
+                }
+            } else {
+                // No second neighbour: L(f,f-1) = diag(c1) L(f-1,f-1)^{-T}, upper triangular.
+                for i in 0..N {
+                    for j in 0..N {
+                        let v = if j < i { 0.0 } else { c1[i] * u1[i][j] };
+                        l1[i][j] = v;
+                        sub1_t[j][i] = v;
                     }
                 }
             }
-            cholesky_in_place::<N>(&mut d).map_err(|()| NotPositiveDefinite { block: f })?;
-            inverse_transpose_lower::<N>(&d, &mut self.inv_t[f]);
+            // The scalar slots' entries of L(f,f-1)^T (the dense ones written above).
+            for i in N..NUM_VARS {
+                sub1_t[i][i] = l1[i][i];
+            }
+            // d -= L(f,f-1) L(f,f-1)^T (lower triangle). Without a second neighbour
+            // L(f,f-1) is upper triangular: row i starts at column i.
+            for i in 0..N {
+                let mut row = ZERO_VARS;
+                // Only columns up to i are needed (the lower triangle): axpys over
+                // the segments that reach them.
+                let ks = (if has2 { 0 } else { i })..N;
+                match i / SEGMENT {
+                    0 => ks.for_each(|k| axpy_to::<SEGMENT>(l1[i][k], &sub1_t[k], &mut row)),
+                    1 => ks.for_each(|k| axpy_to::<{ 2 * SEGMENT }>(l1[i][k], &sub1_t[k], &mut row)),
+                    2 => ks.for_each(|k| axpy_to::<{ 3 * SEGMENT }>(l1[i][k], &sub1_t[k], &mut row)),
+                    _ => ks.for_each(|k| axpy_to::<N>(l1[i][k], &sub1_t[k], &mut row)),
+                }
+                for j in 0..=i {
+                    d[i][j] -= row[j];
+                }
+            }
         }
+        if has2 {
+            // d -= L(f,f-2) L(f,f-2)^T = diag(c2) U U^T diag(c2), U = L(f-2,f-2)^{-T}.
+            let u2 = &self.inv_t[f - 2];
+            for i in 0..N {
+                // Both rows are zero before column i: whole chunks of four before it
+                // are left out (`dot` sums chunk-wise, so the sum is the same), at a
+                // start fixed per chunk so that each dot is unrolled.
+                let (d, c2i, ui) = (&mut d[i], c2[i], &u2[i]);
+                let js = 0..=i;
+                match i / 4 {
+                    0 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<0, N>(ui, &u2[j])),
+                    1 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<4, N>(ui, &u2[j])),
+                    2 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<8, N>(ui, &u2[j])),
+                    3 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<12, N>(ui, &u2[j])),
+                    4 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<16, N>(ui, &u2[j])),
+                    5 => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<20, N>(ui, &u2[j])),
+                    _ => js.for_each(|j| d[j] -= c2i * c2[j] * dot_between::<24, N>(ui, &u2[j])),
+                }
+            }
+        }
+        cholesky_in_place::<N>(d).map_err(|()| NotPositiveDefinite { block: f })?;
+        inverse_transpose_lower::<N>(d, &mut self.inv_t[f]);
         Ok(())
     }
 
@@ -523,12 +549,27 @@ impl BandedCholesky {
                 *bf = order.map(|v| bf[v]);
             }
         }
-        match self.width {
-            10 => self.solve_slots::<10>(b),
-            14 => self.solve_slots::<14>(b),
-            18 => self.solve_slots::<18>(b),
-            22 => self.solve_slots::<22>(b),
-            _ => self.solve_slots::<NUM_VARS>(b),
+        // Each row at its factors' width: `L(f+1, f)` and `L(f+2, f)` are diagonal
+        // beyond row f's width too (fill runs forward only).
+        for f in 0..n {
+            match self.widths[f] {
+                0 => self.forward_row::<0>(f, b),
+                10 => self.forward_row::<10>(f, b),
+                14 => self.forward_row::<14>(f, b),
+                18 => self.forward_row::<18>(f, b),
+                22 => self.forward_row::<22>(f, b),
+                _ => self.forward_row::<NUM_VARS>(f, b),
+            }
+        }
+        for f in (0..n).rev() {
+            match self.widths[f] {
+                0 => self.backward_row::<0>(f, b),
+                10 => self.backward_row::<10>(f, b),
+                14 => self.backward_row::<14>(f, b),
+                18 => self.backward_row::<18>(f, b),
+                22 => self.backward_row::<22>(f, b),
+                _ => self.backward_row::<NUM_VARS>(f, b),
+            }
         }
         if permuted {
             for bf in b.iter_mut() {
@@ -540,97 +581,126 @@ impl BandedCholesky {
         }
     }
 
-    /// [`Self::solve_in_place`] in slot order: the block recurrences over the first `N`
-    /// slots, the scalar ones (their rows diagonal) over the rest.
-    fn solve_slots<const N: usize>(&self, b: &mut [Vars]) {
+    /// Row `f` of the forward substitution of [`Self::solve_in_place`] (in slot order):
+    /// `y(f) = L(f,f)^{-1} (b(f) - L(f,f-1) y(f-1) - L(f,f-2) y(f-2))`, the block
+    /// recurrences over the first `N` slots, the scalar ones (their rows diagonal) over
+    /// the rest.
+    fn forward_row<const N: usize>(&self, f: usize, b: &mut [Vars]) {
+        let mut r = b[f];
+        let (l1, u) = (&self.sub1[f], &self.inv_t[f]);
+        if f >= 1 {
+            for i in 0..N {
+                r[i] -= dot_between::<0, N>(&l1[i], &b[f - 1]);
+            }
+            for i in N..NUM_VARS {
+                r[i] -= l1[i][i] * b[f - 1][i];
+            }
+        }
+        if f >= 2 {
+            let u2 = &self.inv_t[f - 2];
+            for i in 0..NUM_VARS {
+                let c = self.scale2[f][i];
+                if c != 0.0 {
+                    r[i] -= c * if i < N {
+                        dot_upper::<N>(i, &u2[i], &b[f - 2])
+                    } else {
+                        u2[i][i] * b[f - 2][i]
+                    };
+                }
+            }
+        }
+        // L^{-1} r = U^T r for U = L^{-T}.
+        let mut y = ZERO_VARS;
+        for k in 0..N {
+            axpy_upper::<N>(k, r[k], &u[k], &mut y);
+        }
+        for k in N..NUM_VARS {
+            y[k] = r[k] * u[k][k];
+        }
+        b[f] = y;
+    }
+
+    /// Row `f` of the backward substitution of [`Self::solve_in_place`]:
+    /// `x(f) = L(f,f)^{-T} (y(f) - L(f+1,f)^T x(f+1) - L(f+2,f)^T x(f+2))`, as
+    /// [`Self::forward_row`].
+    fn backward_row<const N: usize>(&self, f: usize, b: &mut [Vars]) {
         let n = b.len();
-        // Forward: y(f) = L(f,f)^{-1} (b(f) - L(f,f-1) y(f-1) - L(f,f-2) y(f-2)).
-        for f in 0..n {
-            let mut r = b[f];
-            let (l1, u) = (&self.sub1[f], &self.inv_t[f]);
-            if f >= 1 {
-                for i in 0..N {
-                    r[i] -= dot_between::<0, N>(&l1[i], &b[f - 1]);
-                }
-                for i in N..NUM_VARS {
-                    r[i] -= l1[i][i] * b[f - 1][i];
-                }
-            }
-            if f >= 2 {
-                let u2 = &self.inv_t[f - 2];
-                for i in 0..NUM_VARS {
-                    let c = self.scale2[f][i];
-                    if c != 0.0 {
-                        r[i] -= c * if i < N {
-                            dot_upper::<N>(i, &u2[i], &b[f - 2])
-                        } else {
-                            u2[i][i] * b[f - 2][i]
-                        };
-                    }
-                }
-            }
-            // L^{-1} r = U^T r for U = L^{-T}.
-            let mut y = ZERO_VARS;
+        let mut r = b[f];
+        if f + 1 < n {
+            let l1 = &self.sub1[f + 1];
             for k in 0..N {
-                axpy_upper::<N>(k, r[k], &u[k], &mut y);
+                axpy_to::<N>(-b[f + 1][k], &l1[k], &mut r);
             }
             for k in N..NUM_VARS {
-                y[k] = r[k] * u[k][k];
+                r[k] -= b[f + 1][k] * l1[k][k];
             }
-            b[f] = y;
         }
-        // Backward: x(f) = L(f,f)^{-T} (y(f) - L(f+1,f)^T x(f+1) - L(f+2,f)^T x(f+2)).
-        for f in (0..n).rev() {
-            let mut r = b[f];
-            if f + 1 < n {
-                let l1 = &self.sub1[f + 1];
-                for k in 0..N {
-                    axpy_to::<N>(-b[f + 1][k], &l1[k], &mut r);
-                }
-                for k in N..NUM_VARS {
-                    r[k] -= b[f + 1][k] * l1[k][k];
-                }
-            }
-            let u = &self.inv_t[f];
-            if f + 2 < n {
-                // L(f+2,f)^T x = U^T diag(c2) x, U = L(f,f)^{-T}.
-                for (k, xk) in b[f + 2].iter().enumerate() {
-                    let c = self.scale2[f + 2][k] * xk;
-                    if c != 0.0 {
-                        if k < N {
-                            axpy_upper::<N>(k, -c, &u[k], &mut r);
-                        } else {
-                            r[k] -= c * u[k][k];
-                        }
+        let u = &self.inv_t[f];
+        if f + 2 < n {
+            // L(f+2,f)^T x = U^T diag(c2) x, U = L(f,f)^{-T}.
+            for (k, xk) in b[f + 2].iter().enumerate() {
+                let c = self.scale2[f + 2][k] * xk;
+                if c != 0.0 {
+                    if k < N {
+                        axpy_upper::<N>(k, -c, &u[k], &mut r);
+                    } else {
+                        r[k] -= c * u[k][k];
                     }
                 }
             }
-            b[f] = std::array::from_fn(|i| {
-                if i < N {
-                    dot_upper::<N>(i, &u[i], &r)
-                } else {
-                    u[i][i] * r[i]
-                }
-            });
         }
+        b[f] = std::array::from_fn(|i| {
+            if i < N {
+                dot_upper::<N>(i, &u[i], &r)
+            } else {
+                u[i][i] * r[i]
+            }
+        });
     }
 }
 
-/// Which variables some diagonal block of `h` couples with another (a nonzero off its
-/// diagonal; read before pins, which only take couplings away).
-fn coupled_variables(h: &BlockBanded) -> [bool; NUM_VARS] {
-    let mut coupled = [false; NUM_VARS];
-    for d in &h.diag {
+/// Per variable, the first block row whose diagonal block couples it with another (a
+/// nonzero off the diagonal; read before pins, which only take couplings away), or
+/// `usize::MAX`.
+fn first_couplings(h: &BlockBanded) -> [usize; NUM_VARS] {
+    let mut first = [usize::MAX; NUM_VARS];
+    for (f, d) in h.diag.iter().enumerate() {
         for i in 1..NUM_VARS {
             for (j, value) in d.row(i)[..i].iter().enumerate() {
                 if *value != 0.0 {
-                    coupled[i] = true;
-                    coupled[j] = true;
+                    first[i] = first[i].min(f);
+                    first[j] = first[j].min(f);
                 }
             }
         }
     }
-    coupled
+    first
+}
+
+/// The narrowest dense kernels for `count` coupled slots (one of [`WIDTHS`]).
+fn kernel_width(count: usize) -> usize {
+    WIDTHS.into_iter().find(|&w| count <= w).unwrap_or(NUM_VARS)
+}
+
+/// What [`BandedCholesky::factor_row`] reads, and what it carries from row to row.
+struct Rows<'a> {
+    h: &'a BlockBanded,
+    lambda: f64,
+    pinned: &'a [[bool; NUM_VARS]],
+    /// Variables coupled in some row (the leading slots).
+    coupled: usize,
+    /// The last row's width, the widest.
+    widest: usize,
+    /// Whether the slot order is not the variables'.
+    permuted: bool,
+    /// `L(f, f-1)^T` and `L(f-1, f-2)^T`, taking turns.
+    sub1_ts: [Block; 2],
+    /// Whether every row so far was diagonal.
+    diagonal: bool,
+    /// The row's diagonal block, factored in place.
+    d: Block,
+    /// `H(f, f-1) - L(f, f-2) L(f-1, f-2)^T`.
+    m: Block,
 }
 
 /// Applies the pins of block row `f` (and of its two predecessors' couplings) to the
@@ -706,19 +776,6 @@ fn axpy_upper<const N: usize>(k: usize, a: f64, x: &Vars, out: &mut Vars) {
 fn axpy_to<const TO: usize>(a: f64, x: &Vars, out: &mut Vars) {
     for (o, v) in out[..TO].iter_mut().zip(&x[..TO]) {
         *o += a * v;
-    }
-}
-
-/// The transpose of `m`'s leading `N x N` part and of its diagonal beyond (the entries
-/// that [`BandedCholesky::factor_damped`] reads back) into `out`.
-fn transpose_slots<const N: usize>(m: &Block, out: &mut Block) {
-    for i in 0..N {
-        for j in 0..N {
-            out[j][i] = m[i][j];
-        }
-    }
-    for i in N..NUM_VARS {
-        out[i][i] = m[i][i];
     }
 }
 
@@ -805,23 +862,23 @@ fn inverse_transpose_lower<const N: usize>(l: &Block, out: &mut Block) {
     // inv[i] = (e_i - sum_{k<i} L[i][k] inv[k]) / L[i][i], where inv[k] is zero after
     // column k, so its axpys stop at the end of k's segment.
     for i in 0..N {
-        let (done, rest) = out.split_at_mut(i);
-        let row = &mut rest[0];
-        *row = ZERO_VARS;
-        for (k, inv_k) in done.iter().enumerate() {
+        let mut row = ZERO_VARS;
+        for (k, inv_k) in out[..i].iter().enumerate() {
             let a = -l[i][k];
             match k / SEGMENT {
-                0 => axpy_to::<SEGMENT>(a, inv_k, row),
-                1 => axpy_to::<{ 2 * SEGMENT }>(a, inv_k, row),
-                2 => axpy_to::<{ 3 * SEGMENT }>(a, inv_k, row),
-                _ => axpy_to::<N>(a, inv_k, row),
+                0 => axpy_to::<SEGMENT>(a, inv_k, &mut row),
+                1 => axpy_to::<{ 2 * SEGMENT }>(a, inv_k, &mut row),
+                2 => axpy_to::<{ 3 * SEGMENT }>(a, inv_k, &mut row),
+                _ => axpy_to::<N>(a, inv_k, &mut row),
             }
         }
         row[i] += 1.0;
         let s = 1.0 / l[i][i];
-        for v in &mut row[..=i] {
-            *v *= s;
+        // Entry by entry (a whole-row copy is a call); zero from column N.
+        for j in 0..N {
+            out[i][j] = if j <= i { row[j] * s } else { 0.0 };
         }
+        out[i][N..].fill(0.0);
     }
     for i in 0..N {
         for j in 0..i {
@@ -963,6 +1020,46 @@ mod tests {
             h.solve(&vec![[1.0; NUM_VARS]; 5]).unwrap_err(),
             NotPositiveDefinite { block: 3 }
         );
+    }
+
+    #[test]
+    fn variables_joining_late_factor_as_the_dense_ones() {
+        // Variables coupled from different rows on (each row's kernels as wide as the
+        // variables joined so far), not in variable order, some never.
+        let joins: [(usize, Vec<usize>); 5] = [
+            (3, (0..6).collect()),
+            (9, vec![14, 15, 16, 17]),
+            (10, vec![7]),
+            (21, vec![20, 21, 8, 9]),
+            (33, (22..NUM_VARS).chain([6, 10]).collect()),
+        ];
+        let mut wide = BandedCholesky::new(40);
+        for second in [false, true] {
+            let mut h = random_band(40, 7, second);
+            for f in 0..40 {
+                let joined: Vec<usize> = joins
+                    .iter()
+                    .filter(|(at, _)| *at <= f)
+                    .flat_map(|(_, v)| v.clone())
+                    .collect();
+                h.diag[f] = decoupled(h.clone(), &joined).diag[f];
+            }
+            let (b, solved) = solves_back(&h, &format!("second = {second}"));
+            // The same solution as the full-width kernels' (up to rounding), and from a
+            // factorization last used at the full width (nothing stale).
+            let mut dense = BandedCholesky::new(40);
+            dense.set_split_uncoupled(false);
+            dense.factor(&h).unwrap();
+            let mut y = b.clone();
+            dense.solve_in_place(&mut y);
+            let err = max_difference(&y, &solved);
+            assert!(err < 1e-9, "second = {second}: {err} from the dense solve");
+            wide.factor(&random_band(40, 8, second)).unwrap();
+            wide.factor(&h).unwrap();
+            let mut y = b.clone();
+            wide.solve_in_place(&mut y);
+            assert_eq!(y, solved, "second = {second}: reuse");
+        }
     }
 
     #[test]
