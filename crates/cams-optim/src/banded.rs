@@ -663,13 +663,29 @@ impl BandedCholesky {
 /// nonzero off the diagonal; read before pins, which only take couplings away), or
 /// `usize::MAX`.
 fn first_couplings(h: &BlockBanded) -> [usize; NUM_VARS] {
+    const _: () = assert!(NUM_VARS <= 32);
     let mut first = [usize::MAX; NUM_VARS];
+    // Bit v: variable v has joined. Once it has, only its entries with variables yet to
+    // join are looked at.
+    let mut joined = 0u32;
     for (f, d) in h.diag.iter().enumerate() {
         for i in 1..NUM_VARS {
-            for (j, value) in d.row(i)[..i].iter().enumerate() {
-                if *value != 0.0 {
-                    first[i] = first[i].min(f);
-                    first[j] = first[j].min(f);
+            let row = &d.row(i)[..i];
+            if joined & (1 << i) == 0 {
+                // (-0.0 is zero too.)
+                if row.iter().fold(0, |bits, v| bits | (v.to_bits() << 1)) == 0 {
+                    continue;
+                }
+                joined |= 1 << i;
+                first[i] = f;
+            }
+            let mut waiting: u32 = !joined & ((1 << i) - 1);
+            while waiting != 0 {
+                let j = waiting.trailing_zeros() as usize;
+                waiting &= waiting - 1;
+                if row[j] != 0.0 {
+                    joined |= 1 << j;
+                    first[j] = f;
                 }
             }
         }

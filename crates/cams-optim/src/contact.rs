@@ -278,9 +278,12 @@ impl ContactPatch {
         let bvh = match trees.0.iter().find(|(triangles, _)| *triangles == patch) {
             Some((_, bvh)) => Arc::clone(bvh),
             None => {
+                // At the cheapest build, as the part's own: a patch is asked a few
+                // thousand questions, which a better tree answers faster by less than
+                // its build costs more (Balanced: about twice the build).
                 let bvh = Arc::new(MeshBvh::with_quality(
                     &surface.mesh.submesh(&patch),
-                    BuildQuality::Balanced,
+                    BuildQuality::Fast,
                 ));
                 trees.0.push((patch.clone(), Arc::clone(&bvh)));
                 bvh
