@@ -649,7 +649,10 @@ impl MeshBvh {
     }
 
     pub(crate) fn contains_impl(&self, p: DVec3, stack: &mut [Entry]) -> bool {
-        if !p.is_finite() || self.root == refs::EMPTY {
+        // Outside the triangles' box no winding number reaches 1/2 (a closed shell's is 0
+        // beyond its hull, a bounded open surface's under 1/2): no ray needed. The
+        // synthesizer's guard asks mostly such points (near the box, far from the surface).
+        if !p.is_finite() || self.root == refs::EMPTY || p.cmplt(self.lo).any() || p.cmpgt(self.hi).any() {
             return false;
         }
         // Closed shells: one ray's crossings, unless it passes too near an edge (the
