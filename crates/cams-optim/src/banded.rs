@@ -244,6 +244,21 @@ pub struct BandedCholesky {
 /// The dense kernels' widths: the global variables and 1 to 5 fingers' worth of slots.
 const WIDTHS: [usize; 5] = [10, 14, 18, 22, NUM_VARS];
 
+/// `$this.$method::<N>(args)` with `N` the kernel width `$width`: 0 (a diagonal row's)
+/// or one of [`WIDTHS`].
+macro_rules! at_width {
+    ($width:expr, $this:ident . $method:ident ($($arg:expr),*)) => {
+        match $width {
+            0 => $this.$method::<0>($($arg),*),
+            10 => $this.$method::<10>($($arg),*),
+            14 => $this.$method::<14>($($arg),*),
+            18 => $this.$method::<18>($($arg),*),
+            22 => $this.$method::<22>($($arg),*),
+            _ => $this.$method::<NUM_VARS>($($arg),*),
+        }
+    };
+}
+
 impl BandedCholesky {
     /// Buffers for matrices of `n` block rows.
     pub fn new(n: usize) -> Self {
@@ -313,13 +328,7 @@ impl BandedCholesky {
                 joined += 1;
             }
             let width = kernel_width(joined);
-            match width {
-                10 => self.factor_row::<10>(f, &mut rows),
-                14 => self.factor_row::<14>(f, &mut rows),
-                18 => self.factor_row::<18>(f, &mut rows),
-                22 => self.factor_row::<22>(f, &mut rows),
-                _ => self.factor_row::<NUM_VARS>(f, &mut rows),
-            }?;
+            at_width!(width, self.factor_row(f, &mut rows))?;
             self.widths[f] = if rows.diagonal { 0 } else { width };
         }
         Ok(())
@@ -552,24 +561,10 @@ impl BandedCholesky {
         // Each row at its factors' width: `L(f+1, f)` and `L(f+2, f)` are diagonal
         // beyond row f's width too (fill runs forward only).
         for f in 0..n {
-            match self.widths[f] {
-                0 => self.forward_row::<0>(f, b),
-                10 => self.forward_row::<10>(f, b),
-                14 => self.forward_row::<14>(f, b),
-                18 => self.forward_row::<18>(f, b),
-                22 => self.forward_row::<22>(f, b),
-                _ => self.forward_row::<NUM_VARS>(f, b),
-            }
+            at_width!(self.widths[f], self.forward_row(f, b));
         }
         for f in (0..n).rev() {
-            match self.widths[f] {
-                0 => self.backward_row::<0>(f, b),
-                10 => self.backward_row::<10>(f, b),
-                14 => self.backward_row::<14>(f, b),
-                18 => self.backward_row::<18>(f, b),
-                22 => self.backward_row::<22>(f, b),
-                _ => self.backward_row::<NUM_VARS>(f, b),
-            }
+            at_width!(self.widths[f], self.backward_row(f, b));
         }
         if permuted {
             for bf in b.iter_mut() {
