@@ -357,17 +357,9 @@ fn screen(mesh: &TriMesh, weld: &[u32]) -> (Vec<Tri>, usize, EdgeRuns) {
         .map(|(_, v)| (v[1] - v[0]).cross(v[2] - v[0]).normalize())
         .collect();
     for ((_, v), (n, t)) in kept.iter().zip(face_n.iter().zip(wt)) {
-        let angle = |c: usize| {
+        for c in 0..3 {
             let (e1, e2) = (v[(c + 1) % 3] - v[c], v[(c + 2) % 3] - v[c]);
-            e1.cross(e2).length().atan2(e1.dot(e2))
-        };
-        // The third angle from the other two (a triangle's sum to pi): one arctangent
-        // less, a third of the screening's time.
-        let (a0, a1) = (angle(0), angle(1));
-        for (c, angle) in [a0, a1, (std::f64::consts::PI - a0 - a1).max(0.0)]
-            .into_iter()
-            .enumerate()
-        {
+            let angle = e1.cross(e2).length().atan2(e1.dot(e2));
             vertex_n[t[c] as usize] += angle * *n;
         }
     }
