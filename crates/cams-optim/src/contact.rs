@@ -281,10 +281,7 @@ impl ContactPatch {
                 // At the cheapest build, as the part's own: a patch is asked a few
                 // thousand questions, which a better tree answers faster by less than
                 // its build costs more (Balanced: about twice the build).
-                let bvh = Arc::new(MeshBvh::with_quality(
-                    &surface.mesh.submesh(&patch),
-                    BuildQuality::Fast,
-                ));
+                let bvh = Arc::new(MeshBvh::with_quality(&surface.mesh.submesh(&patch), BuildQuality::Fast));
                 trees.0.push((patch.clone(), Arc::clone(&bvh)));
                 bvh
             }
