@@ -359,8 +359,8 @@ impl BandedCholesky {
                 d[i][..=i].copy_from_slice(source.row(i));
             }
         } else {
-            // The lower triangle among the coupled slots (which keep their variables'
-            // order), zero in the other dense rows, and every diagonal entry.
+            // The lower triangle among the coupled slots (in the order they join), zero in
+            // the other dense rows, and every diagonal entry.
             for i in 0..N {
                 for j in 0..i {
                     d[i][j] = if i < coupled { source[(order[i], order[j])] } else { 0.0 };
@@ -395,7 +395,8 @@ impl BandedCholesky {
         rows.diagonal = false;
         let has2 = f >= 2 && c2[..N].iter().any(|&c| c != 0.0);
         // The slots yet to join first: scalar recurrences, their rows of both factors
-        // diagonal.
+        // diagonal (those of L(f,f)^{-T} cleared out to the widest width, which later
+        // rows read whole).
         for i in N..rows.widest {
             self.inv_t[f][i] = ZERO_VARS;
         }
