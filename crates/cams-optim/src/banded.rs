@@ -1034,6 +1034,20 @@ mod tests {
         );
     }
 
+    /// `h` with each set of variables coupled (in the diagonal blocks) only from its
+    /// frame on, as [`decoupled`] leaves them before.
+    fn joining(mut h: BlockBanded, joins: &[(usize, Vec<usize>)]) -> BlockBanded {
+        for f in 0..h.len() {
+            let joined: Vec<usize> = joins
+                .iter()
+                .filter(|(at, _)| *at <= f)
+                .flat_map(|(_, v)| v.clone())
+                .collect();
+            h.diag[f] = decoupled(h.clone(), &joined).diag[f];
+        }
+        h
+    }
+
     #[test]
     fn variables_joining_late_factor_as_the_dense_ones() {
         // Variables coupled from different rows on (each row's kernels as wide as the
@@ -1047,15 +1061,7 @@ mod tests {
         ];
         let mut wide = BandedCholesky::new(40);
         for second in [false, true] {
-            let mut h = random_band(40, 7, second);
-            for f in 0..40 {
-                let joined: Vec<usize> = joins
-                    .iter()
-                    .filter(|(at, _)| *at <= f)
-                    .flat_map(|(_, v)| v.clone())
-                    .collect();
-                h.diag[f] = decoupled(h.clone(), &joined).diag[f];
-            }
+            let h = joining(random_band(40, 7, second), &joins);
             let (b, solved) = solves_back(&h, &format!("second = {second}"));
             // The same solution as the full-width kernels' (up to rounding), and from a
             // factorization last used at the full width (nothing stale).
@@ -1139,9 +1145,16 @@ mod tests {
 
     #[test]
     fn damping_and_pins_on_the_fly_equal_a_modified_copy() {
+        let joins = [
+            (1, (0..6).collect()),
+            (3, vec![11, 9, 10]),
+            (5, (18..NUM_VARS).collect()),
+        ];
         for h in [
             random_band(8, 11, true),
             decoupled(random_band(8, 12, true), &(0..14).collect::<Vec<_>>()),
+            // Variables joining at three rows, pins among them and before.
+            joining(random_band(8, 13, true), &joins),
         ] {
             damped_and_pinned_as_a_copy(h);
         }
