@@ -168,104 +168,110 @@ fn extracted_plan_has_the_styles_fingers() {
     }
 }
 
-#[test]
-fn contact_stage_pushes_a_sunken_hand_out() {
+/// The laptop (seed 0) case, its scene, default settings, matched contacts and stage 1's
+/// motion, for a test of stage 2 from a disturbed stage 1.
+fn with_laptop_stage1(test: impl FnOnce(&Case, &Scene, &SynthSettings, &MatchedContacts, Vec<HandParams>)) {
     let case = Case::new(Category::Laptop, 0);
     let scene = Scene::new(case.input()).unwrap();
     let settings = SynthSettings::default();
     let matched = MatchedContacts::new(&case.plan, scene.surfaces(), settings.patch_angle_rad, &mut Silent);
     let (stage1, _) = fit_plan(&scene, &matched, &settings);
-    // Push the hand 1 cm into the lid against the index finger's contact normal from the
-    // grasp on, easing in over the frames before it (a motion, not a jump).
-    let grasp = case.trajectory.stage_end_frames[0];
-    let normal = matched.patches[0][1][Finger::Index.index()]
-        .as_ref()
-        .expect("the index finger touches the lid")
-        .normal;
-    let sunk: Vec<HandParams> = stage1
-        .iter()
-        .enumerate()
-        .map(|(f, p)| {
-            let mut p = *p;
-            let depth = 0.01 * ((f as f64 - (grasp as f64 - 10.0)) / 10.0).clamp(0.0, 1.0);
-            let lid = case.object.part_poses(&case.trajectory.states[f])[1];
-            p.wrist -= lid.transform_vector(normal) * depth;
-            p
-        })
-        .collect();
-    let before = case.report(&sunk);
-    // The lid is thinner than 1 cm, so no vertex is 1 cm deep; the fingers cut through it.
-    assert!(
-        before.max_penetration_m > 0.003,
-        "the test must start deep: {} m",
-        before.max_penetration_m
-    );
-    let (after, _) = contact_stage(&scene, &matched, &sunk, &settings);
-    let report = case.report(&after);
-    println!(
-        "max depth {:.2} mm before, {:.2} mm after",
-        before.max_penetration_m * 1e3,
-        report.max_penetration_m * 1e3
-    );
-    assert!(
-        report.max_penetration_m <= 0.002,
-        "deepest vertex {} m",
-        report.max_penetration_m
-    );
+    test(&case, &scene, &settings, &matched, stage1);
+}
+
+#[test]
+fn contact_stage_pushes_a_sunken_hand_out() {
+    with_laptop_stage1(|case, scene, settings, matched, stage1| {
+        // Push the hand 1 cm into the lid against the index finger's contact normal from the
+        // grasp on, easing in over the frames before it (a motion, not a jump).
+        let grasp = case.trajectory.stage_end_frames[0];
+        let normal = matched.patches[0][1][Finger::Index.index()]
+            .as_ref()
+            .expect("the index finger touches the lid")
+            .normal;
+        let sunk: Vec<HandParams> = stage1
+            .iter()
+            .enumerate()
+            .map(|(f, p)| {
+                let mut p = *p;
+                let depth = 0.01 * ((f as f64 - (grasp as f64 - 10.0)) / 10.0).clamp(0.0, 1.0);
+                let lid = case.object.part_poses(&case.trajectory.states[f])[1];
+                p.wrist -= lid.transform_vector(normal) * depth;
+                p
+            })
+            .collect();
+        let before = case.report(&sunk);
+        // The lid is thinner than 1 cm, so no vertex is 1 cm deep; the fingers cut through it.
+        assert!(
+            before.max_penetration_m > 0.003,
+            "the test must start deep: {} m",
+            before.max_penetration_m
+        );
+        let (after, _) = contact_stage(scene, matched, &sunk, settings);
+        let report = case.report(&after);
+        println!(
+            "max depth {:.2} mm before, {:.2} mm after",
+            before.max_penetration_m * 1e3,
+            report.max_penetration_m * 1e3
+        );
+        assert!(
+            report.max_penetration_m <= 0.002,
+            "deepest vertex {} m",
+            report.max_penetration_m
+        );
+    });
 }
 
 #[test]
 fn contact_stage_lifts_a_hand_out_of_the_table() {
-    let case = Case::new(Category::Laptop, 0);
-    let scene = Scene::new(case.input()).unwrap();
-    let settings = SynthSettings::default();
-    let matched = MatchedContacts::new(&case.plan, scene.surfaces(), settings.patch_angle_rad, &mut Silent);
-    let (stage1, _) = fit_plan(&scene, &matched, &settings);
-    // The table: the object's lowest point at frame 0, as cams-eval has it.
-    let table = case.object.lowest_point_y(&case.trajectory.states[0]);
-    // Sink the hand's lowest point 1 cm under the table over frames 8-20 of the approach
-    // (easing in and out), while it is still in front of the laptop.
-    let sunk: Vec<HandParams> = stage1
-        .iter()
-        .enumerate()
-        .map(|(f, p)| {
-            let mut p = *p;
-            let ease = (std::f64::consts::PI * (f as f64 - 8.0) / 12.0).sin().max(0.0) * f64::from(u8::from(f <= 20));
-            let lowest = case
-                .hand
-                .pose(&p)
-                .vertices()
-                .iter()
-                .map(|v| v.y)
-                .fold(f64::INFINITY, f64::min);
-            p.wrist.y -= (lowest - table + 0.01).max(0.0) * ease;
-            p
-        })
-        .collect();
-    let before = case.report(&sunk);
-    assert!(
-        before.max_table_depth_m > 0.0095,
-        "the test must start under the table: {} m",
-        before.max_table_depth_m
-    );
-    let depth = |table: bool| {
-        let settings = SynthSettings {
-            table,
-            ..settings.clone()
+    with_laptop_stage1(|case, scene, settings, matched, stage1| {
+        // The table: the object's lowest point at frame 0, as cams-eval has it.
+        let table = case.object.lowest_point_y(&case.trajectory.states[0]);
+        // Sink the hand's lowest point 1 cm under the table over frames 8-20 of the approach
+        // (easing in and out), while it is still in front of the laptop.
+        let sunk: Vec<HandParams> = stage1
+            .iter()
+            .enumerate()
+            .map(|(f, p)| {
+                let mut p = *p;
+                let ease =
+                    (std::f64::consts::PI * (f as f64 - 8.0) / 12.0).sin().max(0.0) * f64::from(u8::from(f <= 20));
+                let lowest = case
+                    .hand
+                    .pose(&p)
+                    .vertices()
+                    .iter()
+                    .map(|v| v.y)
+                    .fold(f64::INFINITY, f64::min);
+                p.wrist.y -= (lowest - table + 0.01).max(0.0) * ease;
+                p
+            })
+            .collect();
+        let before = case.report(&sunk);
+        assert!(
+            before.max_table_depth_m > 0.0095,
+            "the test must start under the table: {} m",
+            before.max_table_depth_m
+        );
+        let depth = |table: bool| {
+            let settings = SynthSettings {
+                table,
+                ..settings.clone()
+            };
+            case.report(&contact_stage(scene, matched, &sunk, &settings).0)
+                .max_table_depth_m
         };
-        case.report(&contact_stage(&scene, &matched, &sunk, &settings).0)
-            .max_table_depth_m
-    };
-    let (with, without) = (depth(true), depth(false));
-    println!(
-        "deepest under the table: {:.2} mm before, {:.2} mm after, {:.2} mm without the table term",
-        before.max_table_depth_m * 1e3,
-        with * 1e3,
-        without * 1e3
-    );
-    assert!(with <= 0.002, "deepest vertex {with} m under the table");
-    // The term is what lifts it: without it, the hand stays under.
-    assert!(without > 0.005, "without the table term {without} m");
+        let (with, without) = (depth(true), depth(false));
+        println!(
+            "deepest under the table: {:.2} mm before, {:.2} mm after, {:.2} mm without the table term",
+            before.max_table_depth_m * 1e3,
+            with * 1e3,
+            without * 1e3
+        );
+        assert!(with <= 0.002, "deepest vertex {with} m under the table");
+        // The term is what lifts it: without it, the hand stays under.
+        assert!(without > 0.005, "without the table term {without} m");
+    });
 }
 
 #[test]
