@@ -780,7 +780,7 @@ impl<'a> Scene<'a> {
     }
 
     /// [`Self::stage2_targets`] with the plan's contacts already sampled; `posed_hands` gets,
-    /// per frame, the posed hand where it has targets (for [`Stage2::posed`]).
+    /// per frame but the first, the hand posed at `x` (for [`Stage2::posed`]).
     fn stage2_targets_in(
         &self,
         schedule: &ContactSchedule<'_>,
@@ -809,7 +809,9 @@ impl<'a> Scene<'a> {
             Some(_) => Vec::new(),
             None => (0..hand.num_vertices() as u32).collect(),
         };
-        posed_hands.clear();
+        // Each frame's hand is reposed in place where an earlier round left one (kilobytes
+        // of joint frames neither built nor moved again); a kept hand is only read at the
+        // very parameters it was posed at (see `Stage2::posed_at`).
         posed_hands.resize_with(self.num_frames(), || None);
         (0..self.num_frames())
             .map(|f| {
@@ -817,7 +819,14 @@ impl<'a> Scene<'a> {
                 if f == 0 {
                     return targets;
                 }
-                let posed = hand.pose(&params_from_vars(hand.anatomical_frames(), &x[f]));
+                let params = params_from_vars(hand.anatomical_frames(), &x[f]);
+                let posed: &PosedHand<'a> = match &mut posed_hands[f] {
+                    Some(posed) => {
+                        posed.repose(&params);
+                        posed
+                    }
+                    slot @ None => slot.insert(hand.pose(&params)),
+                };
                 // Most of the hand is nowhere near a part: skin a vertex only when a
                 // contact finger owns it or its group's box meets a part. The cache is
                 // shared by all frames, each entry stamped with the frame that skinned it
@@ -1030,9 +1039,6 @@ impl<'a> Scene<'a> {
                         }
                         None => table(&all_vertices),
                     }
-                }
-                if !targets.is_empty() {
-                    posed_hands[f] = Some(posed);
                 }
                 targets
             })
