@@ -31,10 +31,6 @@ impl Blocks {
     fn zeros(n: usize) -> Self {
         Blocks(vec![0.0; n * BLOCK_LEN])
     }
-
-    fn len(&self) -> usize {
-        self.0.len() / BLOCK_LEN
-    }
 }
 
 impl std::ops::Index<usize> for Blocks {
@@ -207,11 +203,62 @@ impl BlockBanded {
     }
 }
 
+/// Where a [`Chain`] reads its matrix: the block rows of a [`BlockBanded`] from the first
+/// frame on, or from the last frame back (`reversed`), `len` of them, with the pins.
+#[derive(Clone, Copy)]
+struct Band<'a> {
+    h: &'a BlockBanded,
+    pinned: &'a [[bool; NUM_VARS]],
+    len: usize,
+    reversed: bool,
+}
+
+impl<'a> Band<'a> {
+    /// The frame of row `r`.
+    #[inline]
+    fn frame(&self, r: usize) -> usize {
+        if self.reversed { self.h.len() - 1 - r } else { r }
+    }
+
+    /// `H(r, r)`.
+    #[inline]
+    fn diag(&self, r: usize) -> &'a SymBlock {
+        &self.h.diag[self.frame(r)]
+    }
+
+    /// The diagonal of `H(r, r - 1)` (zero for the first row).
+    #[inline]
+    fn sub1(&self, r: usize) -> Vars {
+        match r {
+            0 => ZERO_VARS,
+            _ if self.reversed => self.h.sub1[self.frame(r) + 1],
+            _ => self.h.sub1[r],
+        }
+    }
+
+    /// The diagonal of `H(r, r - 2)` (zero for the first two rows).
+    #[inline]
+    fn sub2(&self, r: usize) -> Vars {
+        match r {
+            0 | 1 => ZERO_VARS,
+            _ if self.reversed => self.h.sub2[self.frame(r) + 2],
+            _ => self.h.sub2[r],
+        }
+    }
+
+    fn has_pins(&self) -> bool {
+        !self.pinned.is_empty()
+    }
+
+    /// The pins of row `r` (there must be pins).
+    #[inline]
+    fn pins(&self, r: usize) -> &'a [bool; NUM_VARS] {
+        &self.pinned[self.frame(r)]
+    }
+}
+
 /// The block Cholesky factorization `H = L L^T` of a [`BlockBanded`], with its buffers,
-/// reusable for many matrices of one size. It keeps, per block row, `L(f, f)^{-T}`
-/// (upper triangular: products with it have no dependency chains, unlike substitution)
-/// and `L(f, f - 1)`; `L(f, f - 2)` is `diag(H(f, f - 2)) L(f-2, f-2)^{-T}`, formed
-/// where it is used.
+/// reusable for many matrices of one size.
 ///
 /// A variable that no diagonal block couples with another (a finger no residual of the
 /// motion touches: only its smoothness terms) is its own scalar band system, and so is a
@@ -219,30 +266,94 @@ impl BlockBanded {
 /// its rows of every factor are diagonal). The factorization orders the variables by the
 /// frame they join, and runs each block row's dense kernels over only as many slots as
 /// the variables joined so far need (10, 14, 18, 22 or 26: the six global variables and
-/// whole fingers of four), the others as scalar recurrences. Everything it keeps is in
-/// that slot order.
+/// whole fingers of four), the others as scalar recurrences.
+///
+/// Fill runs forward, so a variable coupled only early on (a finger that brushes a part
+/// for two frames) would keep its rows dense to the last frame. Where that costs more
+/// than a junction, the factorization is twisted: the frames before a pair of separator
+/// frames are factored forward, those after it from the last frame back (where that
+/// variable joins only at its last coupling), and the separator's two frames last, as a
+/// dense system of their 52 variables with both chains' contributions (its Schur
+/// complement).
 #[derive(Clone, Debug)]
 pub struct BandedCholesky {
+    /// The chains' factors.
+    factors: Factors,
+    /// The frames from the first on: all of them, or those before the separator.
+    head: Chain,
+    /// Twisted: the frames after the separator, from the last one back.
+    tail: Chain,
+    /// Twisted: the separator's system.
+    junction: Box<Junction>,
+    /// The first separator frame of the last factorization, if it was twisted.
+    twist: Option<usize>,
+    /// Whether uncoupled variables are split off (see [`Self::set_split_uncoupled`]).
+    split_uncoupled: bool,
+}
+
+/// The factors' rows, shared by the chains of a factorization (each its own rows): per
+/// row, `L(f, f)^{-T}` (upper triangular: products with it have no dependency chains,
+/// unlike substitution) and `L(f, f - 1)`; `L(f, f - 2)` is
+/// `diag(H(f, f - 2)) L(f-2, f-2)^{-T}`, formed where it is used. A twist's tail chain
+/// takes the rows after the separator's, which earlier factorizations already wrote (new
+/// rows for it would cost their pages' first touch).
+#[derive(Clone, Debug)]
+struct Factors {
     /// `L(f, f)^{-T}`, upper triangular.
     inv_t: Blocks,
     /// `L(f, f - 1)`, dense.
     sub1: Blocks,
     /// The diagonal of `H(f, f - 2)`.
     scale2: Vec<Vars>,
-    /// `order[slot]`: the variable in that slot (by the frame it joins, ties in variable
+    /// Per row, the dense kernels' width of the last factorization (one of [`WIDTHS`], 0
+    /// for a row whose factors are diagonal). The widths grow along a chain's rows; a
+    /// narrower row's `L(f, f)^{-T}` is zero out to the widest, but for its diagonal.
+    widths: Vec<usize>,
+}
+
+impl Factors {
+    fn new(n: usize) -> Self {
+        Self {
+            inv_t: Blocks::zeros(n),
+            sub1: Blocks::zeros(n),
+            scale2: vec![ZERO_VARS; n],
+            widths: vec![NUM_VARS; n],
+        }
+    }
+}
+
+/// One chain of block rows factored in order (a [`Band`]'s), its factors in rows
+/// `base..base + len` of the [`Factors`], the variables in slot order by the row they
+/// join. Everything it keeps is in slot order.
+#[derive(Clone, Debug)]
+struct Chain {
+    /// `order[slot]`: the variable in that slot (by the row it joins, ties in variable
     /// order).
     order: [usize; NUM_VARS],
-    /// Per block row, the dense kernels' width of the last factorization (one of
-    /// [`WIDTHS`], 0 for a row whose factors are diagonal). The widths grow along the
-    /// rows; a narrower row's `L(f, f)^{-T}` is zero out to the widest, but for its
-    /// diagonal.
-    widths: Vec<usize>,
-    /// Whether uncoupled variables are split off (see [`Self::set_split_uncoupled`]).
-    split_uncoupled: bool,
+    /// `slot_of[variable]`, the inverse of `order`.
+    slot_of: [usize; NUM_VARS],
+    /// The chain's first row in the factors.
+    base: usize,
+    /// Rows of the last factorization.
+    len: usize,
 }
 
 /// The dense kernels' widths: the global variables and 1 to 5 fingers' worth of slots.
 const WIDTHS: [usize; 5] = [10, 14, 18, 22, NUM_VARS];
+
+/// Unknowns of the twisted factorization's separator: two frames' variables.
+const SEPARATOR: usize = 2 * NUM_VARS;
+
+/// A twist's junction in units of the cost model's rows (a row of width `w` costs
+/// `w^3`): forming the chains' contributions and factoring the dense separator.
+const JUNCTION_COST: usize = 4 * NUM_VARS * NUM_VARS * NUM_VARS;
+
+/// A factorization is twisted only where the model puts it under this share of the
+/// plain one (a twist moves results in their last bits: not for a small gain).
+const TWIST_SHARE: f64 = 0.8;
+
+/// Frames needed for a twist: two rows in each chain beside the separator.
+const TWIST_MIN_FRAMES: usize = 6;
 
 /// `$this.$method::<N>(args)` with `N` the kernel width `$width`: 0 (a diagonal row's)
 /// or one of [`WIDTHS`].
@@ -263,19 +374,20 @@ impl BandedCholesky {
     /// Buffers for matrices of `n` block rows.
     pub fn new(n: usize) -> Self {
         Self {
-            inv_t: Blocks::zeros(n),
-            sub1: Blocks::zeros(n),
-            scale2: vec![ZERO_VARS; n],
-            order: std::array::from_fn(|v| v),
-            widths: vec![NUM_VARS; n],
+            factors: Factors::new(n),
+            head: Chain::new(),
+            tail: Chain::new(),
+            junction: Box::new(Junction::new(n)),
+            twist: None,
             split_uncoupled: true,
         }
     }
 
     /// Whether later factorizations split uncoupled variables off as scalar chains (the
-    /// default): the same solution up to rounding, at a fraction of the dense work where
-    /// fingers go untouched. Off, every variable goes through the full-width kernels: the
-    /// arithmetic, to the bit, of the factorizations before the split existed.
+    /// default) and twist where that pays: the same solution up to rounding, at a fraction
+    /// of the dense work where fingers go untouched. Off, every variable goes through the
+    /// full-width kernels, frame after frame: the arithmetic, to the bit, of the
+    /// factorizations before the split existed.
     pub fn set_split_uncoupled(&mut self, on: bool) {
         self.split_uncoupled = on;
     }
@@ -297,26 +409,139 @@ impl BandedCholesky {
         pinned: &[[bool; NUM_VARS]],
     ) -> Result<(), NotPositiveDefinite> {
         let n = h.len();
-        assert_eq!(n, self.inv_t.len(), "the factorization's size");
+        assert_eq!(n, self.factors.widths.len(), "the factorization's size");
         assert!(pinned.is_empty() || pinned.len() == n, "one pin mask per block row");
-        // Without the split every variable is coupled from the first row: the identity
-        // order at the full width.
-        let joins = if self.split_uncoupled {
-            first_couplings(h)
-        } else {
-            [0; NUM_VARS]
+        let forward = Band {
+            h,
+            pinned,
+            len: n,
+            reversed: false,
         };
+        self.twist = None;
+        if !self.split_uncoupled {
+            // Every variable coupled from the first row: the identity order at the full
+            // width.
+            return self.head.factor(&mut self.factors, 0, forward, lambda, &[0; NUM_VARS]);
+        }
+        let joins = first_couplings(forward, 0);
+        if n >= TWIST_MIN_FRAMES {
+            // The variables never coupled join neither way: left out of the backward scan.
+            let never = (0..NUM_VARS)
+                .filter(|&v| joins[v] == usize::MAX)
+                .fold(0, |m, v| m | 1 << v);
+            let backward = Band {
+                reversed: true,
+                ..forward
+            };
+            let joins_back = first_couplings(backward, never);
+            // Where every coupled variable is coupled on the last frame too, the tail
+            // chain would be as wide as the forward rows it replaces: no twist pays.
+            let ends_early = (0..NUM_VARS).any(|v| joins[v] != usize::MAX && joins_back[v] > 0);
+            if let Some(k) = ends_early.then(|| twist_at(&joins, &joins_back, n)).flatten() {
+                let factors = &mut self.factors;
+                self.head
+                    .factor(factors, 0, Band { len: k, ..forward }, lambda, &joins)?;
+                let tail = Band {
+                    len: n - k - 2,
+                    ..backward
+                };
+                self.tail.factor(factors, k + 2, tail, lambda, &joins_back)?;
+                self.junction
+                    .factor(h, lambda, pinned, k, factors, [&self.head, &self.tail])?;
+                self.twist = Some(k);
+                return Ok(());
+            }
+        }
+        self.head.factor(&mut self.factors, 0, forward, lambda, &joins)
+    }
+
+    /// Solves `H x = b` in place with the last factorization.
+    pub fn solve_in_place(&self, b: &mut [Vars]) {
+        let n = b.len();
+        assert_eq!(n, self.factors.widths.len(), "the factorization's size");
+        let factors = &self.factors;
+        let Some(k) = self.twist else {
+            self.head.to_slots(b);
+            self.head.forward(factors, b);
+            self.head.backward(factors, b);
+            self.head.to_variables(b);
+            return;
+        };
+        let (head, rest) = b.split_at_mut(k);
+        let (separator, after) = rest.split_at_mut(2);
+        // The tail chain's rows run from the last frame back.
+        let mut tail: Vec<Vars> = after.iter().rev().copied().collect();
+        self.head.to_slots(head);
+        self.head.forward(factors, head);
+        self.tail.to_slots(&mut tail);
+        self.tail.forward(factors, &mut tail);
+        self.junction.solve(separator, head, &mut tail);
+        self.head.backward(factors, head);
+        self.head.to_variables(head);
+        self.tail.backward(factors, &mut tail);
+        self.tail.to_variables(&mut tail);
+        for (x, t) in after.iter_mut().zip(tail.iter().rev()) {
+            *x = *t;
+        }
+    }
+}
+
+/// The first separator frame of the cheapest twist for variables joining at `joins`
+/// (forward) and `joins_back` (from the last frame back), if the cost model puts it
+/// under [`TWIST_SHARE`] of the plain factorization: a row costs its width cubed (none
+/// while no variable has joined), a twist its two chains' rows and [`JUNCTION_COST`].
+fn twist_at(joins: &[usize; NUM_VARS], joins_back: &[usize; NUM_VARS], n: usize) -> Option<usize> {
+    let cost = |joined: usize| if joined == 0 { 0 } else { kernel_width(joined).pow(3) };
+    // Forward rows 0..f, and backward rows from the last frame down to f.
+    let mut head = vec![0usize; n + 1];
+    for f in 0..n {
+        head[f + 1] = head[f] + cost(joins.iter().filter(|&&j| j <= f).count());
+    }
+    let mut tail = vec![0usize; n + 1];
+    for f in (0..n).rev() {
+        tail[f] = tail[f + 1] + cost(joins_back.iter().filter(|&&j| j <= n - 1 - f).count());
+    }
+    let (k, twisted) = (2..=n - 4)
+        .map(|k| (k, head[k] + tail[k + 2] + JUNCTION_COST))
+        .min_by_key(|&(_, c)| c)?;
+    ((twisted as f64) < TWIST_SHARE * head[n] as f64).then_some(k)
+}
+
+impl Chain {
+    fn new() -> Self {
+        Self {
+            order: std::array::from_fn(|v| v),
+            slot_of: std::array::from_fn(|v| v),
+            base: 0,
+            len: 0,
+        }
+    }
+
+    /// Factors the band's rows into `factors` from row `base` on, variable `v` joining at
+    /// row `joins[v]` (none at or past the band's end).
+    fn factor(
+        &mut self,
+        factors: &mut Factors,
+        base: usize,
+        band: Band<'_>,
+        lambda: f64,
+        joins: &[usize; NUM_VARS],
+    ) -> Result<(), NotPositiveDefinite> {
+        let n = band.len;
         let mut order: [usize; NUM_VARS] = std::array::from_fn(|v| v);
         order.sort_by_key(|&v| joins[v]);
         self.order = order;
+        for (slot, &v) in order.iter().enumerate() {
+            self.slot_of[v] = slot;
+        }
+        (self.base, self.len) = (base, n);
         let coupled = joins.iter().filter(|&&f| f < n).count();
         let mut rows = Rows {
-            h,
+            band,
             lambda,
-            pinned,
             coupled,
             widest: kernel_width(coupled),
-            permuted: order.iter().enumerate().any(|(slot, &v)| slot != v),
+            permuted: self.permuted(),
             sub1_ts: [ZERO_BLOCK; 2],
             diagonal: true,
             d: ZERO_BLOCK,
@@ -328,19 +553,25 @@ impl BandedCholesky {
                 joined += 1;
             }
             let width = kernel_width(joined);
-            at_width!(width, self.factor_row(f, &mut rows))?;
-            self.widths[f] = if rows.diagonal { 0 } else { width };
+            at_width!(width, self.factor_row(factors, f, &mut rows))
+                .map_err(|()| NotPositiveDefinite { block: band.frame(f) })?;
+            factors.widths[base + f] = if rows.diagonal { 0 } else { width };
         }
         Ok(())
     }
 
-    /// Block row `f` of [`Self::factor_damped`], with the dense kernels over the first
+    /// Whether the slot order is not the variables'.
+    fn permuted(&self) -> bool {
+        self.order.iter().enumerate().any(|(slot, &v)| slot != v)
+    }
+
+    /// Row `f` of [`Self::factor`], with the dense kernels over the first
     /// `N` slots (the variables joined by this row among them) and scalar recurrences for
     /// the rest. The rows of `L(f, f)^{-T}` from `N` to the widest width are zero but for
     /// their diagonal entries (later, wider rows read them whole); of `L(f, f - 1)` the
     /// leading `N x N` part and the diagonal are written, all that anything reads.
-    fn factor_row<const N: usize>(&mut self, f: usize, rows: &mut Rows<'_>) -> Result<(), NotPositiveDefinite> {
-        let (h, order, coupled) = (rows.h, self.order, rows.coupled);
+    fn factor_row<const N: usize>(&self, st: &mut Factors, f: usize, rows: &mut Rows<'_>) -> Result<(), ()> {
+        let (band, order, coupled) = (rows.band, self.order, rows.coupled);
         // `L(f, f-1)^T` and `L(f-1, f-2)^T` (transposed so that products are axpys), in
         // two buffers that take turns.
         let [even, odd] = &mut rows.sub1_ts;
@@ -352,7 +583,7 @@ impl BandedCholesky {
         // The row's diagonal block in slot order, worked on in place (the entries the
         // kernels never write, off the diagonal beyond the dense width, stay zero).
         let (d, m) = (&mut rows.d, &mut rows.m);
-        let source = &h.diag[f];
+        let source = band.diag(f);
         if N == NUM_VARS && !rows.permuted {
             // The slots are the variables: the lower triangle (all the kernels read).
             for i in 0..NUM_VARS {
@@ -375,21 +606,21 @@ impl BandedCholesky {
                 d[s][s] += rows.lambda * d[s][s].max(1e-6);
             }
         }
-        let (mut c1, mut c2) = (h.sub1[f], h.sub2[f]);
-        if !rows.pinned.is_empty() {
-            pin_in_row(rows.pinned, f, &order, d, &mut c1, &mut c2);
+        let (mut c1, mut c2) = (band.sub1(f), band.sub2(f));
+        if band.has_pins() {
+            pin_in_row(&band, f, &order, d, &mut c1, &mut c2);
         }
         if rows.permuted {
             c1 = order.map(|v| c1[v]);
             c2 = order.map(|v| c2[v]);
         }
         let (c1, c2) = (&c1, &c2);
-        self.scale2[f] = *c2;
+        st.scale2[self.base + f] = *c2;
         // While every block so far is diagonal, so is every factor: O(d) per row, not
         // O(d^3) (a motion's frames before any contact carry smoothness terms only).
         if rows.diagonal && is_diagonal(d) {
-            self.scalar_slots(f, 0, d, c1, c2, prev_sub1_t)?;
-            *sub1_t = self.sub1[f];
+            self.scalar_slots(st, f, 0, d, [c1, c2], prev_sub1_t)?;
+            *sub1_t = st.sub1[self.base + f];
             return Ok(());
         }
         rows.diagonal = false;
@@ -398,15 +629,15 @@ impl BandedCholesky {
         // diagonal (those of L(f,f)^{-T} cleared out to the widest width, which later
         // rows read whole).
         for i in N..rows.widest {
-            self.inv_t[f][i] = ZERO_VARS;
+            st.inv_t[self.base + f][i] = ZERO_VARS;
         }
-        self.scalar_slots(f, N, d, c1, c2, prev_sub1_t)?;
+        self.scalar_slots(st, f, N, d, [c1, c2], prev_sub1_t)?;
         if f >= 1 {
-            let u1 = &self.inv_t[f - 1];
-            let l1 = &mut self.sub1[f];
+            let u1 = &st.inv_t[self.base + f - 1];
+            let l1 = &mut st.sub1[self.base + f];
             if has2 {
                 // M = diag(c1) - L(f,f-2) L(f-1,f-2)^T, then L(f,f-1) = M L(f-1,f-1)^{-T}.
-                let u2 = &self.inv_t[f - 2];
+                let u2 = &st.inv_t[self.base + f - 2];
                 // Rows up to N (the others are not read), each summed in registers and
                 // stored entry by entry (a whole-row copy is a call).
                 for i in 0..N {
@@ -481,7 +712,7 @@ impl BandedCholesky {
         }
         if has2 {
             // d -= L(f,f-2) L(f,f-2)^T = diag(c2) U U^T diag(c2), U = L(f-2,f-2)^{-T}.
-            let u2 = &self.inv_t[f - 2];
+            let u2 = &st.inv_t[self.base + f - 2];
             for i in 0..N {
                 // Both rows are zero before column i: whole chunks of four before it
                 // are left out (`dot` sums chunk-wise, so the sum is the same), at a
@@ -499,8 +730,8 @@ impl BandedCholesky {
                 }
             }
         }
-        cholesky_in_place::<N>(d).map_err(|()| NotPositiveDefinite { block: f })?;
-        inverse_transpose_lower::<N>(d, &mut self.inv_t[f]);
+        cholesky_in_place::<N>(d)?;
+        inverse_transpose_lower::<N>(d, &mut st.inv_t[self.base + f]);
         Ok(())
     }
 
@@ -511,14 +742,14 @@ impl BandedCholesky {
     /// (zero off the diagonal), which the next rows read whole. Beyond the dense width
     /// nothing reads off the diagonal.
     fn scalar_slots(
-        &mut self,
+        &self,
+        st: &mut Factors,
         f: usize,
         from: usize,
         d: &Block,
-        c1: &Vars,
-        c2: &Vars,
+        [c1, c2]: [&Vars; 2],
         prev_sub1_t: &Block,
-    ) -> Result<(), NotPositiveDefinite> {
+    ) -> Result<(), ()> {
         for i in from..NUM_VARS {
             let mut d = d[i][i];
             let mut l1 = 0.0;
@@ -526,64 +757,35 @@ impl BandedCholesky {
                 // M = diag(c1) - L(f,f-2) L(f-1,f-2)^T, L(f,f-1) = M L(f-1,f-1)^{-T}.
                 let mut m = c1[i];
                 if f >= 2 {
-                    m -= c2[i] * self.inv_t[f - 2][i][i] * prev_sub1_t[i][i];
+                    m -= c2[i] * st.inv_t[self.base + f - 2][i][i] * prev_sub1_t[i][i];
                 }
-                l1 = m * self.inv_t[f - 1][i][i];
+                l1 = m * st.inv_t[self.base + f - 1][i][i];
                 d -= l1 * l1;
             }
             if f >= 2 {
-                let l2 = c2[i] * self.inv_t[f - 2][i][i];
+                let l2 = c2[i] * st.inv_t[self.base + f - 2][i][i];
                 d -= l2 * l2;
             }
             if d <= 0.0 || !d.is_finite() {
-                return Err(NotPositiveDefinite { block: f });
+                return Err(());
             }
             if from == 0 {
-                self.inv_t[f][i] = ZERO_VARS;
-                self.sub1[f][i] = ZERO_VARS;
+                st.inv_t[self.base + f][i] = ZERO_VARS;
+                st.sub1[self.base + f][i] = ZERO_VARS;
             }
-            self.inv_t[f][i][i] = 1.0 / d.sqrt();
-            self.sub1[f][i][i] = l1;
+            st.inv_t[self.base + f][i][i] = 1.0 / d.sqrt();
+            st.sub1[self.base + f][i][i] = l1;
         }
         Ok(())
     }
 
-    /// Solves `H x = b` in place with the last factorization.
-    pub fn solve_in_place(&self, b: &mut [Vars]) {
-        let n = b.len();
-        assert_eq!(n, self.inv_t.len(), "the factorization's size");
-        let order = self.order;
-        let permuted = order.iter().enumerate().any(|(slot, &v)| slot != v);
-        if permuted {
-            for bf in b.iter_mut() {
-                *bf = order.map(|v| bf[v]);
-            }
-        }
-        // Each row at its factors' width: `L(f+1, f)` and `L(f+2, f)` are diagonal
-        // beyond row f's width too (fill runs forward only).
-        for f in 0..n {
-            at_width!(self.widths[f], self.forward_row(f, b));
-        }
-        for f in (0..n).rev() {
-            at_width!(self.widths[f], self.backward_row(f, b));
-        }
-        if permuted {
-            for bf in b.iter_mut() {
-                let slots = *bf;
-                for (slot, &v) in order.iter().enumerate() {
-                    bf[v] = slots[slot];
-                }
-            }
-        }
-    }
-
-    /// Row `f` of the forward substitution of [`Self::solve_in_place`] (in slot order):
+    /// Row `f` of [`Self::forward`] (in slot order):
     /// `y(f) = L(f,f)^{-1} (b(f) - L(f,f-1) y(f-1) - L(f,f-2) y(f-2))`, the block
     /// recurrences over the first `N` slots, the scalar ones (their rows diagonal) over
     /// the rest.
-    fn forward_row<const N: usize>(&self, f: usize, b: &mut [Vars]) {
+    fn forward_row<const N: usize>(&self, st: &Factors, f: usize, b: &mut [Vars]) {
         let mut r = b[f];
-        let (l1, u) = (&self.sub1[f], &self.inv_t[f]);
+        let (l1, u) = (&st.sub1[self.base + f], &st.inv_t[self.base + f]);
         if f >= 1 {
             for i in 0..N {
                 r[i] -= dot_between::<0, N>(&l1[i], &b[f - 1]);
@@ -593,9 +795,9 @@ impl BandedCholesky {
             }
         }
         if f >= 2 {
-            let u2 = &self.inv_t[f - 2];
+            let u2 = &st.inv_t[self.base + f - 2];
             for i in 0..NUM_VARS {
-                let c = self.scale2[f][i];
+                let c = st.scale2[self.base + f][i];
                 if c != 0.0 {
                     r[i] -= c * if i < N {
                         dot_upper::<N>(i, &u2[i], &b[f - 2])
@@ -616,14 +818,14 @@ impl BandedCholesky {
         b[f] = y;
     }
 
-    /// Row `f` of the backward substitution of [`Self::solve_in_place`]:
+    /// Row `f` of [`Self::backward`]:
     /// `x(f) = L(f,f)^{-T} (y(f) - L(f+1,f)^T x(f+1) - L(f+2,f)^T x(f+2))`, as
     /// [`Self::forward_row`].
-    fn backward_row<const N: usize>(&self, f: usize, b: &mut [Vars]) {
+    fn backward_row<const N: usize>(&self, st: &Factors, f: usize, b: &mut [Vars]) {
         let n = b.len();
         let mut r = b[f];
         if f + 1 < n {
-            let l1 = &self.sub1[f + 1];
+            let l1 = &st.sub1[self.base + f + 1];
             for k in 0..N {
                 axpy_to::<N>(-b[f + 1][k], &l1[k], &mut r);
             }
@@ -631,11 +833,11 @@ impl BandedCholesky {
                 r[k] -= b[f + 1][k] * l1[k][k];
             }
         }
-        let u = &self.inv_t[f];
+        let u = &st.inv_t[self.base + f];
         if f + 2 < n {
             // L(f+2,f)^T x = U^T diag(c2) x, U = L(f,f)^{-T}.
             for (k, xk) in b[f + 2].iter().enumerate() {
-                let c = self.scale2[f + 2][k] * xk;
+                let c = st.scale2[self.base + f + 2][k] * xk;
                 if c != 0.0 {
                     if k < N {
                         axpy_upper::<N>(k, -c, &u[k], &mut r);
@@ -653,18 +855,268 @@ impl BandedCholesky {
             }
         });
     }
+
+    /// `b` (one entry per row) from variable order into slot order.
+    fn to_slots(&self, b: &mut [Vars]) {
+        if self.permuted() {
+            for bf in b.iter_mut() {
+                *bf = self.order.map(|v| bf[v]);
+            }
+        }
+    }
+
+    /// `b` from slot order back into variable order.
+    fn to_variables(&self, b: &mut [Vars]) {
+        if self.permuted() {
+            for bf in b.iter_mut() {
+                let slots = *bf;
+                for (slot, &v) in self.order.iter().enumerate() {
+                    bf[v] = slots[slot];
+                }
+            }
+        }
+    }
+
+    /// `b = L^{-1} b` (slot order), each row at its factors' width: `L(f+1, f)` and
+    /// `L(f+2, f)` are diagonal beyond row f's width too (fill runs forward only).
+    fn forward(&self, st: &Factors, b: &mut [Vars]) {
+        for f in 0..self.len {
+            at_width!(st.widths[self.base + f], self.forward_row(st, f, b));
+        }
+    }
+
+    /// `b = L^{-T} b` (slot order), as [`Self::forward`].
+    fn backward(&self, st: &Factors, b: &mut [Vars]) {
+        for f in (0..self.len).rev() {
+            at_width!(st.widths[self.base + f], self.backward_row(st, f, b));
+        }
+    }
+
+    /// The last two rows of `L^{-1} c` for a `c` that is zero but for variable `v` in the
+    /// last two rows (`last[0]` in the one before the last), in slot order; `scratch` has
+    /// a row per row of the chain, zero (as it is left).
+    fn forward_last_two(&self, st: &Factors, v: usize, last: [f64; 2], scratch: &mut [Vars]) -> [Vars; 2] {
+        let (p, s) = (self.len - 2, self.slot_of[v]);
+        let mut out = [ZERO_VARS; 2];
+        if s >= st.widths[self.base + p + 1] {
+            // A scalar slot in both rows (so also in the one before): its recurrence alone.
+            out[0][s] = last[0] * st.inv_t[self.base + p][s][s];
+            out[1][s] = (last[1] - st.sub1[self.base + p + 1][s][s] * out[0][s]) * st.inv_t[self.base + p + 1][s][s];
+            return out;
+        }
+        // The row before the last has no history: L(p, p)^{-1} (c e_s) = c U(p)^T e_s, row
+        // s of U(p) (upper triangular, its diagonal alone where s is a scalar slot).
+        let u = &st.inv_t[self.base + p];
+        if s < st.widths[self.base + p] {
+            for j in s..NUM_VARS {
+                out[0][j] = last[0] * u[s][j];
+            }
+        } else {
+            out[0][s] = last[0] * u[s][s];
+        }
+        scratch[p] = out[0];
+        scratch[p + 1][s] = last[1];
+        at_width!(st.widths[self.base + p + 1], self.forward_row(st, p + 1, scratch));
+        out[1] = scratch[p + 1];
+        scratch[p] = ZERO_VARS;
+        scratch[p + 1] = ZERO_VARS;
+        out
+    }
 }
 
-/// Per variable, the first block row whose diagonal block couples it with another (a
+/// The separator of a twisted factorization: frames `k` and `k + 1` (unknown `26 s + v`
+/// is variable `v` of frame `k + s`), between the head chain (frames before `k`) and the
+/// tail chain (frames after `k + 1`, from the last one back). With `C` a chain's coupling
+/// to the separator and `L_c` its factor, `Y = L_c^{-1} C` is nonzero only in the chain's
+/// last two rows (the separator couples only with those), and the separator's matrix is
+/// the Schur complement `S = H(sep, sep) - Y_head^T Y_head - Y_tail^T Y_tail`.
+#[derive(Clone, Debug)]
+struct Junction {
+    /// Per chain (head, tail) and separator unknown, `Y`'s column in the chain's last two
+    /// rows, in its slot order.
+    y: [[[Vars; 2]; SEPARATOR]; 2],
+    /// The lower Cholesky factor of `S`, row by row.
+    l: [[f64; SEPARATOR]; SEPARATOR],
+    /// A zero right-hand side for [`Chain::forward_last_two`].
+    scratch: Vec<Vars>,
+}
+
+impl Junction {
+    fn new(n: usize) -> Self {
+        Self {
+            y: [[[ZERO_VARS; 2]; SEPARATOR]; 2],
+            l: [[0.0; SEPARATOR]; SEPARATOR],
+            scratch: vec![ZERO_VARS; n],
+        }
+    }
+
+    /// Forms and factors the separator at frames `k`, `k + 1` of `h` (damped and pinned
+    /// as [`BandedCholesky::factor_damped`] says), `head` and `tail` factored.
+    fn factor(
+        &mut self,
+        h: &BlockBanded,
+        lambda: f64,
+        pinned: &[[bool; NUM_VARS]],
+        k: usize,
+        factors: &Factors,
+        chains: [&Chain; 2],
+    ) -> Result<(), NotPositiveDefinite> {
+        let pin = |f: usize, v: usize| !pinned.is_empty() && pinned[f][v];
+        // A coupling between variable v of frames f and g, unless either end is pinned.
+        let coupling = |value: f64, f: usize, g: usize, v: usize| if pin(f, v) || pin(g, v) { 0.0 } else { value };
+        let l = &mut self.l;
+        for s in 0..2 {
+            let (f, d) = (k + s, &h.diag[k + s]);
+            for a in 0..NUM_VARS {
+                let row = &mut l[NUM_VARS * s + a];
+                row.fill(0.0);
+                for b in 0..=a {
+                    row[NUM_VARS * s + b] = if pin(f, a) || pin(f, b) {
+                        if a == b { 1.0 } else { 0.0 }
+                    } else if a == b {
+                        d[(a, a)] + lambda * d[(a, a)].max(1e-6)
+                    } else {
+                        d[(a, b)]
+                    };
+                }
+            }
+        }
+        for v in 0..NUM_VARS {
+            l[NUM_VARS + v][v] = coupling(h.sub1[k + 1][v], k, k + 1, v);
+        }
+        // The chains' last two rows (the one before the last first) and what couples
+        // them to each separator frame's variable: the head's are frames k-2 and k-1,
+        // the tail's k+3 and k+2.
+        let last = |chain: usize, s: usize, v: usize| -> [f64; 2] {
+            match (chain, s) {
+                (0, 0) => [coupling(h.sub2[k][v], k, k - 2, v), coupling(h.sub1[k][v], k, k - 1, v)],
+                (0, _) => [0.0, coupling(h.sub2[k + 1][v], k + 1, k - 1, v)],
+                (_, 0) => [0.0, coupling(h.sub2[k + 2][v], k, k + 2, v)],
+                (_, _) => [
+                    coupling(h.sub2[k + 3][v], k + 1, k + 3, v),
+                    coupling(h.sub1[k + 2][v], k + 1, k + 2, v),
+                ],
+            }
+        };
+        for (c, chain) in chains.into_iter().enumerate() {
+            let y = &mut self.y[c];
+            for (j, column) in y.iter_mut().enumerate() {
+                let cs = last(c, j / NUM_VARS, j % NUM_VARS);
+                *column = if cs == [0.0; 2] {
+                    [ZERO_VARS; 2]
+                } else {
+                    chain.forward_last_two(factors, j % NUM_VARS, cs, &mut self.scratch)
+                };
+            }
+            // S -= Y^T Y row by row of the chain. A column whose variable is among the
+            // row's dense slots is nonzero only in those; any other only in its own slot,
+            // so it meets only the columns of its variable.
+            for r in 0..2 {
+                let width = factors.widths[chain.base + chain.len - 2 + r];
+                for v in (0..NUM_VARS).filter(|&v| chain.slot_of[v] >= width) {
+                    let slot = chain.slot_of[v];
+                    let (a, b) = (y[v][r][slot], y[NUM_VARS + v][r][slot]);
+                    l[v][v] -= a * a;
+                    l[NUM_VARS + v][v] -= b * a;
+                    l[NUM_VARS + v][NUM_VARS + v] -= b * b;
+                }
+                // The dense columns, but those zero in this row (the row before the last
+                // couples with one separator frame only).
+                let (mut dense, mut count) = ([0; SEPARATOR], 0);
+                for j in 0..SEPARATOR {
+                    let zero = r == 0 && last(c, j / NUM_VARS, j % NUM_VARS)[0] == 0.0;
+                    if chain.slot_of[j % NUM_VARS] < width && !zero {
+                        dense[count] = j;
+                        count += 1;
+                    }
+                }
+                let dense = &dense[..count];
+                for (at, &i) in dense.iter().enumerate() {
+                    for &j in &dense[..=at] {
+                        l[i][j] -= dot(&y[i][r][..width], &y[j][r][..width]);
+                    }
+                }
+            }
+        }
+        cholesky_dense(l).map_err(|row| NotPositiveDefinite {
+            block: k + row / NUM_VARS,
+        })
+    }
+
+    /// The separator's unknowns into `separator` (its right-hand side on entry), given
+    /// the chains' forward substitutions (slot order), whose last two rows it then
+    /// corrects for their backward substitutions: `x = S^{-1} (b - Y^T z)`, `z -= Y x`.
+    fn solve(&self, separator: &mut [Vars], head: &mut [Vars], tail: &mut [Vars]) {
+        let mut x = [0.0; SEPARATOR];
+        for (j, xj) in x.iter_mut().enumerate() {
+            *xj = separator[j / NUM_VARS][j % NUM_VARS];
+        }
+        for (y, z) in self.y.iter().zip([&*head, &*tail]) {
+            let rows = &z[z.len() - 2..];
+            for (xj, column) in x.iter_mut().zip(y) {
+                *xj -= dot(&column[0], &rows[0]) + dot(&column[1], &rows[1]);
+            }
+        }
+        // S = L L^T.
+        for i in 0..SEPARATOR {
+            x[i] = (x[i] - dot(&self.l[i][..i], &x[..i])) / self.l[i][i];
+        }
+        for i in (0..SEPARATOR).rev() {
+            let mut sum = x[i];
+            for (row, xj) in self.l[i + 1..].iter().zip(&x[i + 1..]) {
+                sum -= row[i] * xj;
+            }
+            x[i] = sum / self.l[i][i];
+        }
+        for (j, xj) in x.iter().enumerate() {
+            separator[j / NUM_VARS][j % NUM_VARS] = *xj;
+        }
+        for (y, z) in self.y.iter().zip([head, tail]) {
+            let at = z.len() - 2;
+            for (column, xj) in y.iter().zip(&x) {
+                for r in 0..2 {
+                    for (zi, yi) in z[at + r].iter_mut().zip(&column[r]) {
+                        *zi -= yi * xj;
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The lower Cholesky factor of a dense symmetric matrix (lower triangle read), in place;
+/// the failing row if it is not positive definite.
+fn cholesky_dense(m: &mut [[f64; SEPARATOR]; SEPARATOR]) -> Result<(), usize> {
+    for j in 0..SEPARATOR {
+        let d = m[j][j] - dot(&m[j][..j], &m[j][..j]);
+        if d <= 0.0 || !d.is_finite() {
+            return Err(j);
+        }
+        let d = d.sqrt();
+        m[j][j] = d;
+        let (upper, lower) = m.split_at_mut(j + 1);
+        let row_j = &upper[j];
+        for row_i in lower.iter_mut() {
+            row_i[j] = (row_i[j] - dot(&row_i[..j], &row_j[..j])) / d;
+        }
+    }
+    Ok(())
+}
+
+/// Per variable, the first row of `band` whose diagonal block couples it with another (a
 /// nonzero off the diagonal; read before pins, which only take couplings away), or
-/// `usize::MAX`.
-fn first_couplings(h: &BlockBanded) -> [usize; NUM_VARS] {
+/// `usize::MAX`; variables in the mask `skip` are not looked for.
+fn first_couplings(band: Band<'_>, skip: u32) -> [usize; NUM_VARS] {
     const _: () = assert!(NUM_VARS <= 32);
     let mut first = [usize::MAX; NUM_VARS];
-    // Bit v: variable v has joined. Once it has, only its entries with variables yet to
-    // join are looked at.
-    let mut joined = 0u32;
-    for (f, d) in h.diag.iter().enumerate() {
+    // Bit v: variable v has joined (or is skipped). Once it has, only its entries with
+    // variables yet to join are looked at.
+    let mut joined = skip;
+    for f in 0..band.len {
+        if joined == (1 << NUM_VARS) - 1 {
+            break;
+        }
+        let d = band.diag(f);
         for i in 1..NUM_VARS {
             let row = &d.row(i)[..i];
             if joined & (1 << i) == 0 {
@@ -694,11 +1146,10 @@ fn kernel_width(count: usize) -> usize {
     WIDTHS.into_iter().find(|&w| count <= w).unwrap_or(NUM_VARS)
 }
 
-/// What [`BandedCholesky::factor_row`] reads, and what it carries from row to row.
+/// What [`Chain::factor_row`] reads, and what it carries from row to row.
 struct Rows<'a> {
-    h: &'a BlockBanded,
+    band: Band<'a>,
     lambda: f64,
-    pinned: &'a [[bool; NUM_VARS]],
     /// Variables coupled in some row (the leading slots).
     coupled: usize,
     /// The last row's width, the widest.
@@ -715,19 +1166,13 @@ struct Rows<'a> {
     m: Block,
 }
 
-/// Applies the pins of block row `f` (and of its two predecessors' couplings) to the
-/// row's blocks, as [`BlockBanded::pin`] does to the matrix: `d` in slot order
+/// Applies the pins of the band's row `f` (and of its two predecessors' couplings) to
+/// the row's blocks, as [`BlockBanded::pin`] does to the matrix: `d` in slot order
 /// (`order[slot]` its variable), `c1` and `c2` by variable.
-fn pin_in_row(
-    pinned: &[[bool; NUM_VARS]],
-    f: usize,
-    order: &[usize; NUM_VARS],
-    d: &mut Block,
-    c1: &mut Vars,
-    c2: &mut Vars,
-) {
+fn pin_in_row(band: &Band<'_>, f: usize, order: &[usize; NUM_VARS], d: &mut Block, c1: &mut Vars, c2: &mut Vars) {
+    let pinned = |row: usize, v: usize| band.pins(row)[v];
     for (s, &v) in order.iter().enumerate() {
-        if pinned[f][v] {
+        if pinned(f, v) {
             d[s] = ZERO_VARS;
             for row in d.iter_mut() {
                 row[s] = 0.0;
@@ -736,10 +1181,10 @@ fn pin_in_row(
             c1[v] = 0.0;
             c2[v] = 0.0;
         }
-        if f >= 1 && pinned[f - 1][v] {
+        if f >= 1 && pinned(f - 1, v) {
             c1[v] = 0.0;
         }
-        if f >= 2 && pinned[f - 2][v] {
+        if f >= 2 && pinned(f - 2, v) {
             c2[v] = 0.0;
         }
     }
@@ -1080,6 +1525,102 @@ mod tests {
         }
     }
 
+    /// `h` with each set of variables coupled (in the diagonal blocks) only over its
+    /// frames, as [`decoupled`] leaves them elsewhere.
+    fn windowed(mut h: BlockBanded, windows: &[(std::ops::Range<usize>, Vec<usize>)]) -> BlockBanded {
+        for f in 0..h.len() {
+            let coupled: Vec<usize> = windows
+                .iter()
+                .filter(|(frames, _)| frames.contains(&f))
+                .flat_map(|(_, v)| v.clone())
+                .collect();
+            h.diag[f] = decoupled(h.clone(), &coupled).diag[f];
+        }
+        h
+    }
+
+    /// The stage-2 shape a twist is for: the global variables and two fingers coupled
+    /// from frame 5 on, a third finger only at frames 12 and 13, a fourth from frame 15.
+    fn brushed(n: usize, seed: u64) -> BlockBanded {
+        let base: Vec<usize> = (0..14).collect();
+        windowed(
+            random_band(n, seed, true),
+            &[
+                (5..n, base.clone()),
+                (12..14, base.iter().copied().chain(22..NUM_VARS).collect()),
+                (15..n, base.iter().copied().chain(18..22).collect()),
+            ],
+        )
+    }
+
+    #[test]
+    fn a_finger_coupled_briefly_twists_the_factorization() {
+        let mut factor = BandedCholesky::new(60);
+        let mut dense = BandedCholesky::new(60);
+        dense.set_split_uncoupled(false);
+        for seed in 0..3 {
+            let h = brushed(60, seed);
+            let (b, solved) = solves_back(&h, &format!("seed {seed}"));
+            factor.factor(&h).unwrap();
+            let k = factor.twist.expect("the brief coupling twists the factorization");
+            // The separator where the brief coupling is (frames 12 and 13 or nearby).
+            assert!((10..=14).contains(&k), "seed {seed}: separator at {k}");
+            let mut y = b.clone();
+            factor.solve_in_place(&mut y);
+            assert_eq!(y, solved, "seed {seed}: the same factorization as a fresh one");
+            dense.factor(&h).unwrap();
+            let mut z = b.clone();
+            dense.solve_in_place(&mut z);
+            let err = max_difference(&y, &z);
+            assert!(err < 1e-9, "seed {seed}: {err} from the dense solve");
+            // The same buffers then factor an untwisted matrix exactly as a fresh one.
+            let plain = random_band(60, seed + 10, true);
+            let (b, solved) = solves_back(&plain, &format!("plain, seed {seed}"));
+            factor.factor(&plain).unwrap();
+            assert_eq!(factor.twist, None);
+            let mut y = b;
+            factor.solve_in_place(&mut y);
+            assert_eq!(y, solved, "seed {seed}: untwisted after a twist");
+        }
+        // Without the split, never twisted.
+        dense.factor(&brushed(60, 0)).unwrap();
+        assert_eq!(dense.twist, None);
+    }
+
+    #[test]
+    fn a_twisted_factorization_damps_and_pins_as_a_copy() {
+        let h = brushed(60, 4);
+        let mut factor = BandedCholesky::new(60);
+        factor.factor(&h).unwrap();
+        let k = factor.twist.expect("a twist");
+        // Pins on the separator, on both chains' rows beside it and far from it.
+        let mut pinned = vec![[false; NUM_VARS]; 60];
+        pinned[0] = [true; NUM_VARS];
+        for (f, v) in [
+            (k, 3),
+            (k + 1, 3),
+            (k + 1, 24),
+            (k - 1, 24),
+            (k - 2, 0),
+            (k + 2, 7),
+            (k + 3, 13),
+            (30, 19),
+        ] {
+            pinned[f][v] = true;
+        }
+        damped_and_pinned_as_a_copy(h, &pinned, |factor| assert_eq!(factor.twist, Some(k)));
+    }
+
+    #[test]
+    fn an_indefinite_separator_is_reported_at_its_frame() {
+        let mut h = brushed(60, 5);
+        let mut factor = BandedCholesky::new(60);
+        factor.factor(&h).unwrap();
+        let k = factor.twist.expect("a twist");
+        h.diag[k + 1][(16, 16)] = -50.0;
+        assert_eq!(factor.factor(&h).unwrap_err(), NotPositiveDefinite { block: k + 1 });
+    }
+
     #[test]
     fn diagonal_leading_frames_factor_as_the_dense_ones() {
         // Frames with smoothness terms only (diagonal blocks) before and after dense ones.
@@ -1156,18 +1697,21 @@ mod tests {
             // Variables joining at three rows, pins among them and before.
             joining(random_band(8, 13, true), &joins),
         ] {
-            damped_and_pinned_as_a_copy(h);
+            let mut pinned = vec![[false; NUM_VARS]; 8];
+            pinned[0] = [true; NUM_VARS];
+            pinned[3][7] = true;
+            pinned[6][0] = true;
+            damped_and_pinned_as_a_copy(h, &pinned, |_| {});
         }
     }
 
-    fn damped_and_pinned_as_a_copy(h: BlockBanded) {
-        let mut pinned = vec![[false; NUM_VARS]; 8];
-        pinned[0] = [true; NUM_VARS];
-        pinned[3][7] = true;
-        pinned[6][0] = true;
+    /// Checks that factoring `h` damped and pinned on the fly solves as the modified copy
+    /// does; `check` then sees the factorization.
+    fn damped_and_pinned_as_a_copy(h: BlockBanded, pinned: &[[bool; NUM_VARS]], check: impl Fn(&BandedCholesky)) {
+        let n = h.len();
         let lambda = 0.3;
         let mut copy = h.clone();
-        for f in 0..8 {
+        for f in 0..n {
             for v in 0..NUM_VARS {
                 let d = copy.diag[f][(v, v)];
                 copy.diag[f][(v, v)] = d + lambda * d.max(1e-6);
@@ -1178,10 +1722,10 @@ mod tests {
                 }
             }
         }
-        let mut b: Vec<Vars> = (0..8)
+        let mut b: Vec<Vars> = (0..n)
             .map(|f| std::array::from_fn(|a| (f + 2 * a) as f64 - 9.0))
             .collect();
-        for (bf, pf) in b.iter_mut().zip(&pinned) {
+        for (bf, pf) in b.iter_mut().zip(pinned) {
             for (x, p) in bf.iter_mut().zip(pf) {
                 if *p {
                     *x = 0.0;
@@ -1189,8 +1733,9 @@ mod tests {
             }
         }
         let expected = copy.solve(&b).unwrap();
-        let mut factor = BandedCholesky::new(8);
-        factor.factor_damped(&h, lambda, &pinned).unwrap();
+        let mut factor = BandedCholesky::new(n);
+        factor.factor_damped(&h, lambda, pinned).unwrap();
+        check(&factor);
         let mut x = b.clone();
         factor.solve_in_place(&mut x);
         let err = max_difference(&x, &expected);
