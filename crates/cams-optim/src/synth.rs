@@ -762,7 +762,16 @@ impl<'a> Scene<'a> {
         settings: &SynthSettings,
     ) -> Vec<Vec<PlaneTarget>> {
         let samples = self.contact_samples(settings);
-        self.stage2_targets_in(&self.contact_schedule(matched), &samples, x, settings, &mut Vec::new())
+        let mut targets = Vec::new();
+        self.stage2_targets_in(
+            &self.contact_schedule(matched),
+            &samples,
+            x,
+            settings,
+            &mut Vec::new(),
+            &mut targets,
+        );
+        targets
     }
 
     /// Each finger's contact vertices in index order (neighbours in it, for the batch's
@@ -788,7 +797,8 @@ impl<'a> Scene<'a> {
         x: &[Vars],
         settings: &SynthSettings,
         posed_hands: &mut Vec<Option<PosedHand<'a>>>,
-    ) -> Vec<Vec<PlaneTarget>> {
+        targets_by_frame: &mut Vec<Vec<PlaneTarget>>,
+    ) {
         let hand = self.input.hand;
         let sqrt_contact = settings.stage2.contact.sqrt();
         let sqrt_penetration = settings.stage2.penetration.sqrt();
@@ -813,236 +823,234 @@ impl<'a> Scene<'a> {
         // of joint frames neither built nor moved again); a kept hand is only read at the
         // very parameters it was posed at (see `Stage2::posed_at`).
         posed_hands.resize_with(self.num_frames(), || None);
-        (0..self.num_frames())
-            .map(|f| {
-                let mut targets = Vec::new();
-                if f == 0 {
-                    return targets;
+        targets_by_frame.resize_with(self.num_frames(), Vec::new);
+        for (f, targets) in targets_by_frame.iter_mut().enumerate() {
+            targets.clear();
+            if f == 0 {
+                continue;
+            }
+            let params = params_from_vars(hand.anatomical_frames(), &x[f]);
+            let posed: &PosedHand<'a> = match &mut posed_hands[f] {
+                Some(posed) => {
+                    posed.repose(&params);
+                    posed
                 }
-                let params = params_from_vars(hand.anatomical_frames(), &x[f]);
-                let posed: &PosedHand<'a> = match &mut posed_hands[f] {
-                    Some(posed) => {
-                        posed.repose(&params);
-                        posed
-                    }
-                    slot @ None => slot.insert(hand.pose(&params)),
-                };
-                // Most of the hand is nowhere near a part: skin a vertex only when a
-                // contact finger owns it or its group's box meets a part. The cache is
-                // shared by all frames, each entry stamped with the frame that skinned it
-                // (clearing a whole hand's entries per frame cost more than the lookups).
-                let mut vertex = |i: usize| {
-                    let (stamp, v) = &mut skinned[i];
-                    if *stamp != f {
-                        *stamp = f;
-                        *v = posed.vertex(i);
-                    }
-                    *v
-                };
-                for &(p, fi, patch) in &schedule[f] {
-                    let pose = &self.world_from_part[f][p];
-                    let to_part = self.part_from_world[f][p];
-                    let (distal, share) = &contact_vertices[fi];
-                    local.clear();
-                    local.extend(distal.iter().map(|&i| to_part.transform_point3(vertex(i as usize))));
-                    // Vertices far beyond the nearest one get no weight: search within a
-                    // cap first, and everywhere only when the whole finger is farther.
-                    // One batch per finger, in vertex order, each search starting from
-                    // the vertex's answer on the frame before (on the same patch), else
-                    // from the previous vertex's (the segment's vertices are neighbours
-                    // in that order; a Morton sort made searches 7 % dearer).
-                    found.clear();
-                    found.resize(distal.len(), None);
-                    let (on, seeds) = &mut contact_seeds[p][fi];
-                    if !on.as_ref().is_some_and(|on| Arc::ptr_eq(on, &patch.bvh)) {
-                        *on = Some(Arc::clone(&patch.bvh));
-                        seeds.clear();
-                        seeds.resize(distal.len(), Seed::NONE);
-                    }
+                slot @ None => slot.insert(hand.pose(&params)),
+            };
+            // Most of the hand is nowhere near a part: skin a vertex only when a
+            // contact finger owns it or its group's box meets a part. The cache is
+            // shared by all frames, each entry stamped with the frame that skinned it
+            // (clearing a whole hand's entries per frame cost more than the lookups).
+            let mut vertex = |i: usize| {
+                let (stamp, v) = &mut skinned[i];
+                if *stamp != f {
+                    *stamp = f;
+                    *v = posed.vertex(i);
+                }
+                *v
+            };
+            for &(p, fi, patch) in &schedule[f] {
+                let pose = &self.world_from_part[f][p];
+                let to_part = self.part_from_world[f][p];
+                let (distal, share) = &contact_vertices[fi];
+                local.clear();
+                local.extend(distal.iter().map(|&i| to_part.transform_point3(vertex(i as usize))));
+                // Vertices far beyond the nearest one get no weight: search within a
+                // cap first, and everywhere only when the whole finger is farther.
+                // One batch per finger, in vertex order, each search starting from
+                // the vertex's answer on the frame before (on the same patch), else
+                // from the previous vertex's (the segment's vertices are neighbours
+                // in that order; a Morton sort made searches 7 % dearer).
+                found.clear();
+                found.resize(distal.len(), None);
+                let (on, seeds) = &mut contact_seeds[p][fi];
+                if !on.as_ref().is_some_and(|on| Arc::ptr_eq(on, &patch.bvh)) {
+                    *on = Some(Arc::clone(&patch.bvh));
+                    seeds.clear();
+                    seeds.resize(distal.len(), Seed::NONE);
+                }
+                patch
+                    .bvh
+                    .closest_points_tracked(&local, CONTACT_SEARCH_M, &mut scratch, seeds, &mut found);
+                if found.iter().all(Option::is_none) {
                     patch
                         .bvh
-                        .closest_points_tracked(&local, CONTACT_SEARCH_M, &mut scratch, seeds, &mut found);
-                    if found.iter().all(Option::is_none) {
-                        patch
-                            .bvh
-                            .closest_points_in_order(&local, f64::INFINITY, &mut scratch, &mut found);
+                        .closest_points_in_order(&local, f64::INFINITY, &mut scratch, &mut found);
+                }
+                hits.clear();
+                hits.extend(
+                    distal
+                        .iter()
+                        .zip(&local)
+                        .zip(&found)
+                        .filter_map(|((&i, l), c)| c.map(|c| (i, c.point, c.normal, c.normal.dot(*l - c.point)))),
+                );
+                let d_min = hits.iter().map(|h| h.3).fold(f64::INFINITY, f64::min);
+                for &(i, q, n, d) in &hits {
+                    let z2 = ((d - d_min) / settings.contact_falloff_m).powi(2);
+                    // exp(-z2) > 0.01 needs z2 < ln 100 = 4.60517...: beyond a hair
+                    // more, the weight is surely below it (no exp needed).
+                    if z2 > 4.6052 {
+                        continue;
                     }
-                    hits.clear();
-                    hits.extend(
-                        distal
-                            .iter()
-                            .zip(&local)
-                            .zip(&found)
-                            .filter_map(|((&i, l), c)| c.map(|c| (i, c.point, c.normal, c.normal.dot(*l - c.point)))),
-                    );
-                    let d_min = hits.iter().map(|h| h.3).fold(f64::INFINITY, f64::min);
-                    for &(i, q, n, d) in &hits {
-                        let z2 = ((d - d_min) / settings.contact_falloff_m).powi(2);
-                        // exp(-z2) > 0.01 needs z2 < ln 100 = 4.60517...: beyond a hair
-                        // more, the weight is surely below it (no exp needed).
-                        if z2 > 4.6052 {
+                    let w = (-z2).exp();
+                    if w > 0.01 {
+                        targets.push(PlaneTarget {
+                            vertex: i,
+                            point: pose.transform_point(q),
+                            normal: pose.transform_vector(n),
+                            sqrt_weight: sqrt_contact * (w * share).sqrt(),
+                            kind: PlaneKind::Contact {
+                                tangential: settings.contact_tangential,
+                            },
+                        });
+                    }
+                }
+            }
+            if let Some(groups) = hand.skin_groups() {
+                posed.group_boxes(groups, &mut group_boxes);
+            }
+            // Each part's guarded world box and the vertex groups that meet it; one pass
+            // over the hand for all parts.
+            let boxes: Vec<(DVec3, DVec3)> = self.world_bounds[f]
+                .iter()
+                .map(|(lo, hi)| (*lo - settings.guard_m, *hi + settings.guard_m))
+                .collect();
+            let near: Vec<Vec<bool>> = boxes
+                .iter()
+                .map(|(lo, hi)| {
+                    group_boxes
+                        .iter()
+                        .map(|(a, b)| a.cmple(*hi).all() && b.cmpge(*lo).all())
+                        .collect()
+                })
+                .collect();
+            part_targets.iter_mut().for_each(Vec::clear);
+            // `near_part[p]`: whether the `members` may be near part `p` by their
+            // cluster. Each part's vertices are searched as one batch in member order
+            // (neighbours on the hand), each search starting from the previous one's
+            // answer; the answers are those of single searches.
+            let mut guard = |members: &[u32], near_part: &[bool]| {
+                for (p, surface) in self.surfaces.iter().enumerate() {
+                    if !near_part[p] {
+                        continue;
+                    }
+                    // The cluster's box, then the vertex's own world box.
+                    let (lo, hi) = boxes[p];
+                    guard_ids.clear();
+                    local.clear();
+                    for &i in members {
+                        let v = vertex(i as usize);
+                        if !(v.cmpge(lo).all() && v.cmple(hi).all()) {
                             continue;
                         }
-                        let w = (-z2).exp();
-                        if w > 0.01 {
+                        let l = self.part_from_world[f][p].transform_point3(v);
+                        if surface.near_bounds(l, settings.guard_m) {
+                            guard_ids.push(i);
+                            local.push(l);
+                        }
+                    }
+                    if guard_ids.is_empty() {
+                        continue;
+                    }
+                    found.clear();
+                    found.resize(local.len(), None);
+                    surface
+                        .bvh
+                        .closest_points_in_order(&local, settings.guard_m, &mut scratch, &mut found);
+                    for ((&i, &l), near) in guard_ids.iter().zip(&local).zip(&found) {
+                        // Near the surface (inside or out) the nearest point is the
+                        // target; farther in, only a vertex inside needs one.
+                        let hit = near.or_else(|| {
+                            if surface.bvh.contains_point(l) {
+                                surface.bvh.closest_point(l)
+                            } else {
+                                None
+                            }
+                        });
+                        if let Some(c) = hit {
+                            let pose = &self.world_from_part[f][p];
+                            part_targets[p].push(PlaneTarget {
+                                vertex: i,
+                                point: pose.transform_point(c.point),
+                                normal: pose.transform_vector(c.normal),
+                                sqrt_weight: sqrt_penetration,
+                                kind: PlaneKind::Penetration,
+                            });
+                        }
+                    }
+                }
+            };
+            match hand.skin_groups() {
+                // Only the groups whose box meets some part's, in them only the
+                // clusters whose box does (and whose sphere meets the part's own box
+                // in its frame), then each part's targets back in vertex order.
+                Some(groups) => {
+                    for g in (0..groups.len()).filter(|&g| near.iter().any(|n| n[g])) {
+                        for c in groups.clusters(g) {
+                            let (a, b) = posed.cluster_box(groups, c);
+                            for (p, surface) in self.surfaces.iter().enumerate() {
+                                let (lo, hi) = boxes[p];
+                                near_cluster[p] = near[p][g]
+                                    && a.cmple(hi).all()
+                                    && b.cmpge(lo).all()
+                                    && box_may_reach(
+                                        &self.part_from_world[f][p],
+                                        (a, b),
+                                        surface.bounds,
+                                        settings.guard_m,
+                                    );
+                            }
+                            if near_cluster.iter().any(|&n| n) {
+                                guard(groups.cluster_members(c), &near_cluster);
+                            }
+                        }
+                    }
+                    for part in &mut part_targets {
+                        part.sort_unstable_by_key(|t| t.vertex);
+                    }
+                }
+                None => {
+                    near_cluster.fill(true);
+                    guard(&all_vertices, &near_cluster);
+                }
+            }
+            for part in &part_targets {
+                targets.extend_from_slice(part);
+            }
+            if settings.table && self.table_height.is_finite() {
+                // Only the clusters whose box comes within the guard of the table.
+                let level = self.table_height + settings.guard_m;
+                let first = targets.len();
+                let mut table = |members: &[u32]| {
+                    for &i in members {
+                        let v = vertex(i as usize);
+                        if v.y < level {
                             targets.push(PlaneTarget {
                                 vertex: i,
-                                point: pose.transform_point(q),
-                                normal: pose.transform_vector(n),
-                                sqrt_weight: sqrt_contact * (w * share).sqrt(),
-                                kind: PlaneKind::Contact {
-                                    tangential: settings.contact_tangential,
-                                },
+                                point: DVec3::new(v.x, self.table_height, v.z),
+                                normal: DVec3::Y,
+                                sqrt_weight: sqrt_penetration,
+                                kind: PlaneKind::Penetration,
                             });
-                        }
-                    }
-                }
-                if let Some(groups) = hand.skin_groups() {
-                    posed.group_boxes(groups, &mut group_boxes);
-                }
-                // Each part's guarded world box and the vertex groups that meet it; one pass
-                // over the hand for all parts.
-                let boxes: Vec<(DVec3, DVec3)> = self.world_bounds[f]
-                    .iter()
-                    .map(|(lo, hi)| (*lo - settings.guard_m, *hi + settings.guard_m))
-                    .collect();
-                let near: Vec<Vec<bool>> = boxes
-                    .iter()
-                    .map(|(lo, hi)| {
-                        group_boxes
-                            .iter()
-                            .map(|(a, b)| a.cmple(*hi).all() && b.cmpge(*lo).all())
-                            .collect()
-                    })
-                    .collect();
-                part_targets.iter_mut().for_each(Vec::clear);
-                // `near_part[p]`: whether the `members` may be near part `p` by their
-                // cluster. Each part's vertices are searched as one batch in member order
-                // (neighbours on the hand), each search starting from the previous one's
-                // answer; the answers are those of single searches.
-                let mut guard = |members: &[u32], near_part: &[bool]| {
-                    for (p, surface) in self.surfaces.iter().enumerate() {
-                        if !near_part[p] {
-                            continue;
-                        }
-                        // The cluster's box, then the vertex's own world box.
-                        let (lo, hi) = boxes[p];
-                        guard_ids.clear();
-                        local.clear();
-                        for &i in members {
-                            let v = vertex(i as usize);
-                            if !(v.cmpge(lo).all() && v.cmple(hi).all()) {
-                                continue;
-                            }
-                            let l = self.part_from_world[f][p].transform_point3(v);
-                            if surface.near_bounds(l, settings.guard_m) {
-                                guard_ids.push(i);
-                                local.push(l);
-                            }
-                        }
-                        if guard_ids.is_empty() {
-                            continue;
-                        }
-                        found.clear();
-                        found.resize(local.len(), None);
-                        surface
-                            .bvh
-                            .closest_points_in_order(&local, settings.guard_m, &mut scratch, &mut found);
-                        for ((&i, &l), near) in guard_ids.iter().zip(&local).zip(&found) {
-                            // Near the surface (inside or out) the nearest point is the
-                            // target; farther in, only a vertex inside needs one.
-                            let hit = near.or_else(|| {
-                                if surface.bvh.contains_point(l) {
-                                    surface.bvh.closest_point(l)
-                                } else {
-                                    None
-                                }
-                            });
-                            if let Some(c) = hit {
-                                let pose = &self.world_from_part[f][p];
-                                part_targets[p].push(PlaneTarget {
-                                    vertex: i,
-                                    point: pose.transform_point(c.point),
-                                    normal: pose.transform_vector(c.normal),
-                                    sqrt_weight: sqrt_penetration,
-                                    kind: PlaneKind::Penetration,
-                                });
-                            }
                         }
                     }
                 };
                 match hand.skin_groups() {
-                    // Only the groups whose box meets some part's, in them only the
-                    // clusters whose box does (and whose sphere meets the part's own box
-                    // in its frame), then each part's targets back in vertex order.
                     Some(groups) => {
-                        for g in (0..groups.len()).filter(|&g| near.iter().any(|n| n[g])) {
+                        for g in (0..groups.len()).filter(|&g| group_boxes[g].0.y < level) {
                             for c in groups.clusters(g) {
-                                let (a, b) = posed.cluster_box(groups, c);
-                                for (p, surface) in self.surfaces.iter().enumerate() {
-                                    let (lo, hi) = boxes[p];
-                                    near_cluster[p] = near[p][g]
-                                        && a.cmple(hi).all()
-                                        && b.cmpge(lo).all()
-                                        && box_may_reach(
-                                            &self.part_from_world[f][p],
-                                            (a, b),
-                                            surface.bounds,
-                                            settings.guard_m,
-                                        );
-                                }
-                                if near_cluster.iter().any(|&n| n) {
-                                    guard(groups.cluster_members(c), &near_cluster);
+                                if posed.cluster_box(groups, c).0.y < level {
+                                    table(groups.cluster_members(c));
                                 }
                             }
                         }
-                        for part in &mut part_targets {
-                            part.sort_unstable_by_key(|t| t.vertex);
-                        }
+                        targets[first..].sort_unstable_by_key(|t| t.vertex);
                     }
-                    None => {
-                        near_cluster.fill(true);
-                        guard(&all_vertices, &near_cluster);
-                    }
+                    None => table(&all_vertices),
                 }
-                for part in &part_targets {
-                    targets.extend_from_slice(part);
-                }
-                if settings.table && self.table_height.is_finite() {
-                    // Only the clusters whose box comes within the guard of the table.
-                    let level = self.table_height + settings.guard_m;
-                    let first = targets.len();
-                    let mut table = |members: &[u32]| {
-                        for &i in members {
-                            let v = vertex(i as usize);
-                            if v.y < level {
-                                targets.push(PlaneTarget {
-                                    vertex: i,
-                                    point: DVec3::new(v.x, self.table_height, v.z),
-                                    normal: DVec3::Y,
-                                    sqrt_weight: sqrt_penetration,
-                                    kind: PlaneKind::Penetration,
-                                });
-                            }
-                        }
-                    };
-                    match hand.skin_groups() {
-                        Some(groups) => {
-                            for g in (0..groups.len()).filter(|&g| group_boxes[g].0.y < level) {
-                                for c in groups.clusters(g) {
-                                    if posed.cluster_box(groups, c).0.y < level {
-                                        table(groups.cluster_members(c));
-                                    }
-                                }
-                            }
-                            targets[first..].sort_unstable_by_key(|t| t.vertex);
-                        }
-                        None => table(&all_vertices),
-                    }
-                }
-                targets
-            })
-            .collect()
+            }
+        }
     }
 }
 
@@ -1315,7 +1323,14 @@ fn contact_stage_in(
         };
         if !targets_at.as_ref().is_some_and(|at| same_bits(at, &x)) {
             let targets_clock = Instant::now();
-            objective.targets = scene.stage2_targets_in(schedule, &samples, &x, settings, &mut objective.posed);
+            scene.stage2_targets_in(
+                schedule,
+                &samples,
+                &x,
+                settings,
+                &mut objective.posed,
+                &mut objective.targets,
+            );
             report.target_seconds += targets_clock.elapsed().as_secs_f64();
             targets_at = Some(x.clone());
         }
