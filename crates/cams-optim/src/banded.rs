@@ -571,6 +571,8 @@ impl Chain {
     /// their diagonal entries (later, wider rows read them whole); of `L(f, f - 1)` the
     /// leading `N x N` part and the diagonal are written, all that anything reads.
     fn factor_row<const N: usize>(&self, st: &mut Factors, f: usize, rows: &mut Rows<'_>) -> Result<(), ()> {
+        // The row's place in the factors.
+        let g = self.base + f;
         let (band, order, coupled) = (rows.band, self.order, rows.coupled);
         // `L(f, f-1)^T` and `L(f-1, f-2)^T` (transposed so that products are axpys), in
         // two buffers that take turns.
@@ -615,12 +617,12 @@ impl Chain {
             c2 = order.map(|v| c2[v]);
         }
         let (c1, c2) = (&c1, &c2);
-        st.scale2[self.base + f] = *c2;
+        st.scale2[g] = *c2;
         // While every block so far is diagonal, so is every factor: O(d) per row, not
         // O(d^3) (a motion's frames before any contact carry smoothness terms only).
         if rows.diagonal && is_diagonal(d) {
             self.scalar_slots(st, f, 0, d, [c1, c2], prev_sub1_t)?;
-            *sub1_t = st.sub1[self.base + f];
+            *sub1_t = st.sub1[g];
             return Ok(());
         }
         rows.diagonal = false;
@@ -629,15 +631,15 @@ impl Chain {
         // diagonal (those of L(f,f)^{-T} cleared out to the widest width, which later
         // rows read whole).
         for i in N..rows.widest {
-            st.inv_t[self.base + f][i] = ZERO_VARS;
+            st.inv_t[g][i] = ZERO_VARS;
         }
         self.scalar_slots(st, f, N, d, [c1, c2], prev_sub1_t)?;
         if f >= 1 {
-            let u1 = &st.inv_t[self.base + f - 1];
-            let l1 = &mut st.sub1[self.base + f];
+            let u1 = &st.inv_t[g - 1];
+            let l1 = &mut st.sub1[g];
             if has2 {
                 // M = diag(c1) - L(f,f-2) L(f-1,f-2)^T, then L(f,f-1) = M L(f-1,f-1)^{-T}.
-                let u2 = &st.inv_t[self.base + f - 2];
+                let u2 = &st.inv_t[g - 2];
                 // Rows up to N (the others are not read), each summed in registers and
                 // stored entry by entry (a whole-row copy is a call).
                 for i in 0..N {
@@ -712,7 +714,7 @@ impl Chain {
         }
         if has2 {
             // d -= L(f,f-2) L(f,f-2)^T = diag(c2) U U^T diag(c2), U = L(f-2,f-2)^{-T}.
-            let u2 = &st.inv_t[self.base + f - 2];
+            let u2 = &st.inv_t[g - 2];
             for i in 0..N {
                 // Both rows are zero before column i: whole chunks of four before it
                 // are left out (`dot` sums chunk-wise, so the sum is the same), at a
@@ -731,7 +733,7 @@ impl Chain {
             }
         }
         cholesky_in_place::<N>(d)?;
-        inverse_transpose_lower::<N>(d, &mut st.inv_t[self.base + f]);
+        inverse_transpose_lower::<N>(d, &mut st.inv_t[g]);
         Ok(())
     }
 
@@ -750,6 +752,8 @@ impl Chain {
         [c1, c2]: [&Vars; 2],
         prev_sub1_t: &Block,
     ) -> Result<(), ()> {
+        // The row's place in the factors.
+        let g = self.base + f;
         for i in from..NUM_VARS {
             let mut d = d[i][i];
             let mut l1 = 0.0;
@@ -757,24 +761,24 @@ impl Chain {
                 // M = diag(c1) - L(f,f-2) L(f-1,f-2)^T, L(f,f-1) = M L(f-1,f-1)^{-T}.
                 let mut m = c1[i];
                 if f >= 2 {
-                    m -= c2[i] * st.inv_t[self.base + f - 2][i][i] * prev_sub1_t[i][i];
+                    m -= c2[i] * st.inv_t[g - 2][i][i] * prev_sub1_t[i][i];
                 }
-                l1 = m * st.inv_t[self.base + f - 1][i][i];
+                l1 = m * st.inv_t[g - 1][i][i];
                 d -= l1 * l1;
             }
             if f >= 2 {
-                let l2 = c2[i] * st.inv_t[self.base + f - 2][i][i];
+                let l2 = c2[i] * st.inv_t[g - 2][i][i];
                 d -= l2 * l2;
             }
             if d <= 0.0 || !d.is_finite() {
                 return Err(());
             }
             if from == 0 {
-                st.inv_t[self.base + f][i] = ZERO_VARS;
-                st.sub1[self.base + f][i] = ZERO_VARS;
+                st.inv_t[g][i] = ZERO_VARS;
+                st.sub1[g][i] = ZERO_VARS;
             }
-            st.inv_t[self.base + f][i][i] = 1.0 / d.sqrt();
-            st.sub1[self.base + f][i][i] = l1;
+            st.inv_t[g][i][i] = 1.0 / d.sqrt();
+            st.sub1[g][i][i] = l1;
         }
         Ok(())
     }
@@ -784,8 +788,10 @@ impl Chain {
     /// recurrences over the first `N` slots, the scalar ones (their rows diagonal) over
     /// the rest.
     fn forward_row<const N: usize>(&self, st: &Factors, f: usize, b: &mut [Vars]) {
+        // The row's place in the factors.
+        let g = self.base + f;
         let mut r = b[f];
-        let (l1, u) = (&st.sub1[self.base + f], &st.inv_t[self.base + f]);
+        let (l1, u) = (&st.sub1[g], &st.inv_t[g]);
         if f >= 1 {
             for i in 0..N {
                 r[i] -= dot_between::<0, N>(&l1[i], &b[f - 1]);
@@ -795,9 +801,9 @@ impl Chain {
             }
         }
         if f >= 2 {
-            let u2 = &st.inv_t[self.base + f - 2];
+            let u2 = &st.inv_t[g - 2];
             for i in 0..NUM_VARS {
-                let c = st.scale2[self.base + f][i];
+                let c = st.scale2[g][i];
                 if c != 0.0 {
                     r[i] -= c * if i < N {
                         dot_upper::<N>(i, &u2[i], &b[f - 2])
@@ -822,10 +828,12 @@ impl Chain {
     /// `x(f) = L(f,f)^{-T} (y(f) - L(f+1,f)^T x(f+1) - L(f+2,f)^T x(f+2))`, as
     /// [`Self::forward_row`].
     fn backward_row<const N: usize>(&self, st: &Factors, f: usize, b: &mut [Vars]) {
+        // The row's place in the factors.
+        let g = self.base + f;
         let n = b.len();
         let mut r = b[f];
         if f + 1 < n {
-            let l1 = &st.sub1[self.base + f + 1];
+            let l1 = &st.sub1[g + 1];
             for k in 0..N {
                 axpy_to::<N>(-b[f + 1][k], &l1[k], &mut r);
             }
@@ -833,11 +841,11 @@ impl Chain {
                 r[k] -= b[f + 1][k] * l1[k][k];
             }
         }
-        let u = &st.inv_t[self.base + f];
+        let u = &st.inv_t[g];
         if f + 2 < n {
             // L(f+2,f)^T x = U^T diag(c2) x, U = L(f,f)^{-T}.
             for (k, xk) in b[f + 2].iter().enumerate() {
-                let c = st.scale2[self.base + f + 2][k] * xk;
+                let c = st.scale2[g + 2][k] * xk;
                 if c != 0.0 {
                     if k < N {
                         axpy_upper::<N>(k, -c, &u[k], &mut r);
