@@ -684,12 +684,31 @@ fn overlay_line(a: DVec3, b: DVec3, color: [f32; 4]) -> SceneLine {
     }
 }
 
+/// At most this many grid lines run across each axis: a stray vertex kilometres out
+/// coarsens the grid instead of asking for millions of lines.
+const MAX_GRID_LINES: f32 = 200.0;
+
 /// Grid lines on y = 0 around the object's footprint: 1 cm spacing for small objects,
-/// 5 cm for larger ones, with a margin of half the object's size.
+/// 5 cm for larger ones (coarser, at 1, 2 or 5 times a power of ten, where that would
+/// take more than [`MAX_GRID_LINES`]), with a margin of half the object's size; none for
+/// a footprint too large for f32.
 fn grid_lines(lo: Vec3, hi: Vec3, lines: &mut Vec<SceneLine>) {
     let size = (hi - lo).max_element().max(0.05);
-    let step = if size < 0.15 { 0.01 } else { 0.05 };
     let margin = 0.5 * size;
+    let span = size + 2.0 * margin;
+    if !span.is_finite() {
+        return;
+    }
+    let mut step = if size < 0.15 { 0.01 } else { 0.05 };
+    if span / step > MAX_GRID_LINES {
+        let wanted = span / MAX_GRID_LINES;
+        let decade = 10f32.powf(wanted.log10().floor());
+        step = [1.0, 2.0, 5.0, 10.0]
+            .into_iter()
+            .map(|k| k * decade)
+            .find(|s| *s >= wanted)
+            .unwrap_or(10.0 * decade);
+    }
     let x0 = ((lo.x - margin) / step).floor() * step;
     let x1 = ((hi.x + margin) / step).ceil() * step;
     let z0 = ((lo.z - margin) / step).floor() * step;
@@ -1073,6 +1092,26 @@ mod tests {
             .map(|l| l.a.z.max(l.b.z))
             .fold(f32::NEG_INFINITY, f32::max);
         assert!(min_x < lo.x && max_z > hi.z);
+    }
+
+    #[test]
+    fn a_huge_footprint_gets_a_coarse_grid_not_millions_of_lines() {
+        let mut lines = Vec::new();
+        grid_lines(Vec3::new(-0.2, 0.0, -0.1), Vec3::new(1e30, 0.3, 0.2), &mut lines);
+        // Two axes, each at most the cap plus the lines rounding outward adds.
+        assert!(
+            !lines.is_empty() && lines.len() <= 2 * (MAX_GRID_LINES as usize + 3),
+            "{}",
+            lines.len()
+        );
+        let mut normal = Vec::new();
+        grid_lines(Vec3::new(-0.2, 0.0, -0.1), Vec3::new(0.2, 0.3, 0.2), &mut normal);
+        // A 0.4 m footprint keeps its 5 cm grid: 0.8 m across x with the margins.
+        let xs: Vec<f32> = normal.iter().filter(|l| l.a.x == l.b.x).map(|l| l.a.x).collect();
+        assert!((xs[1] - xs[0] - 0.05).abs() < 1e-6 && xs.len() == 17, "{xs:?}");
+        let mut none = Vec::new();
+        grid_lines(Vec3::splat(-f32::MAX), Vec3::splat(f32::MAX), &mut none);
+        assert!(none.is_empty());
     }
 
     #[test]
