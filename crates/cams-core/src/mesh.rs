@@ -5,6 +5,17 @@ use std::collections::HashMap;
 
 use glam::DVec3;
 
+/// Farthest a mesh vertex may lie from the origin on any axis, metres. A hand-held
+/// object's scene spans metres; a vertex kilometres out is in other units or corrupt, and
+/// the f32 of glTF output (and of the queries' estimates) would lose it.
+pub const MAX_COORDINATE_M: f64 = 1000.0;
+
+/// Whether `p` lies within [`MAX_COORDINATE_M`] of the origin on every axis (false for
+/// NaN).
+pub fn within_reach(p: DVec3) -> bool {
+    p.abs().max_element() <= MAX_COORDINATE_M
+}
+
 /// A triangle mesh, metres.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TriMesh {
@@ -21,6 +32,11 @@ pub enum MeshDefect {
     Empty,
     /// A vertex coordinate is NaN or infinite.
     NonFinite {
+        /// The vertex.
+        vertex: usize,
+    },
+    /// A vertex lies more than [`MAX_COORDINATE_M`] from the origin.
+    TooFar {
         /// The vertex.
         vertex: usize,
     },
@@ -41,6 +57,10 @@ impl std::fmt::Display for MeshDefect {
         match self {
             MeshDefect::Empty => write!(f, "has no triangles"),
             MeshDefect::NonFinite { vertex } => write!(f, "vertex {vertex} is not finite"),
+            MeshDefect::TooFar { vertex } => write!(
+                f,
+                "vertex {vertex} lies more than {MAX_COORDINATE_M} m from the origin (coordinates are metres)"
+            ),
             MeshDefect::IndexOutOfRange { face } => write!(f, "face {face} refers to a missing vertex"),
             MeshDefect::Degenerate { face } => write!(f, "face {face} is degenerate (zero area)"),
         }
@@ -69,6 +89,9 @@ impl TriMesh {
         }
         if let Some(vertex) = self.vertices.iter().position(|v| !v.is_finite()) {
             return Some(MeshDefect::NonFinite { vertex });
+        }
+        if let Some(vertex) = self.vertices.iter().position(|v| !within_reach(*v)) {
+            return Some(MeshDefect::TooFar { vertex });
         }
         for (face, t) in self.triangles.iter().enumerate() {
             if t.iter().any(|i| *i as usize >= self.vertices.len()) {
@@ -294,6 +317,22 @@ mod tests {
         assert_eq!(second.triangles.len(), 4);
         assert!(second.topology().is_closed_and_oriented());
         assert!((second.signed_volume() - 1.0 / 6.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_vertex_beyond_reach_is_a_defect() {
+        let (mut p, t) = tetrahedron();
+        assert_eq!(TriMesh::new(p.clone(), t.clone()).defect(), None);
+        p[2].y = MAX_COORDINATE_M;
+        assert_eq!(
+            TriMesh::new(p.clone(), t.clone()).defect(),
+            None,
+            "the bound itself is in reach"
+        );
+        p[2].y = -1e300;
+        let defect = TriMesh::new(p, t).defect();
+        assert_eq!(defect, Some(MeshDefect::TooFar { vertex: 2 }));
+        assert!(defect.unwrap().to_string().contains("more than 1000 m"));
     }
 
     #[test]

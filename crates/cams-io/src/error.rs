@@ -123,6 +123,16 @@ pub fn is_users_io_error(error: &std::io::Error) -> bool {
     )
 }
 
+/// A number from a user's file, for a message: with `decimals` (or as short as it reads
+/// back) when ordinary, in exponent form when huge, so that 1e300 is not 300 digits.
+pub(crate) fn shown(x: f64, decimals: Option<usize>) -> String {
+    match decimals {
+        _ if x.is_finite() && x.abs() >= 1e9 => format!("{x:.3e}"),
+        Some(d) => format!("{x:.d$}"),
+        None => format!("{x}"),
+    }
+}
+
 /// The 1-based line and column (in characters) of a byte offset into `text`.
 pub(crate) fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];

@@ -6,6 +6,7 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use cams_core::hand::{AnatomicalFrames, HandParams, NUM_POSE, Preset};
+use cams_core::mesh::{MAX_COORDINATE_M, within_reach};
 use cams_core::object::{
     ArticulatedObject, Category, GoalSequence, Joint, JointKind, ObjectState, ObjectTrajectory, Part, Rigid, StageGoal,
     TrajectoryError, stage_end_frames,
@@ -15,12 +16,15 @@ use glam::{DQuat, DVec3};
 use serde::Deserialize;
 use toml::Spanned;
 
+use crate::error::shown;
 use crate::{Error, read_mesh};
 
 /// Frames per second when the file does not say.
 pub const DEFAULT_FPS: f64 = 30.0;
+/// Largest angle a rotation may give, degrees: two turns, as a pose's joints.
+const MAX_ANGLE_DEG: f64 = 720.0;
 /// Highest frame rate accepted.
-const MAX_FPS: f64 = 1000.0;
+pub(crate) const MAX_FPS: f64 = 1000.0;
 /// The last frame a task may reach (20 minutes at 30 fps): the synthesizer's memory
 /// grows by about 25 kB a frame, and a typo in a duration should get an error, not
 /// exhaust memory.
@@ -373,6 +377,25 @@ impl Validator<'_> {
         }
     }
 
+    /// A finite point within [`MAX_COORDINATE_M`] of the origin (a part's position, a
+    /// joint's pivot), metres.
+    fn point(&self, v: &Spanned<Numbers<3>>, key: &str) -> Res<DVec3> {
+        let p = DVec3::from_array(self.finite_array(v, key)?);
+        if within_reach(p) {
+            Ok(p)
+        } else {
+            Err(self.err(
+                v.span(),
+                key,
+                GoalsErrorKind::OutOfRange,
+                format!(
+                    "{:?} is more than {MAX_COORDINATE_M} m from the origin (metres)",
+                    p.to_array()
+                ),
+            ))
+        }
+    }
+
     fn request(&self, file: GoalsFile) -> Res<SynthRequest> {
         let category = self.category(&file.category)?;
         let fps = match &file.fps {
@@ -384,7 +407,7 @@ impl Validator<'_> {
                         v.span(),
                         "fps",
                         GoalsErrorKind::BadDuration,
-                        format!("must be in (0, {MAX_FPS}], found {fps}"),
+                        format!("must be in (0, {MAX_FPS}], found {}", shown(fps, None)),
                     ));
                 }
                 fps
@@ -433,7 +456,7 @@ impl Validator<'_> {
                     s.duration_secs.span(),
                     &format!("{key}.duration_secs"),
                     GoalsErrorKind::BadDuration,
-                    format!("must be positive, found {duration}"),
+                    format!("must be positive, found {}", shown(duration, None)),
                 ));
             }
             if let Some(goals) = &s.goal {
@@ -707,6 +730,39 @@ impl Validator<'_> {
             }
             Ok([lo * scale, hi * scale])
         };
+        // A key of another kind of joint would be ignored without a word (degrees given to
+        // a prismatic joint, a pivot to a fixed one).
+        let foreign: &[(&str, Option<Range<usize>>)] = &[
+            ("pivot", j.pivot.as_ref().map(Spanned::span)),
+            ("limits_deg", j.limits_deg.as_ref().map(Spanned::span)),
+            ("limits_m", j.limits_m.as_ref().map(Spanned::span)),
+            ("axis", j.axis.as_ref().map(Spanned::span)),
+        ];
+        let takes: &[&str] = match j.kind.get_ref().as_str() {
+            "revolute" => &["axis", "pivot", "limits_deg"],
+            "prismatic" => &["axis", "limits_m"],
+            _ => &[],
+        };
+        let kind_name = j.kind.get_ref();
+        if ["revolute", "prismatic", "fixed"].contains(&kind_name.as_str())
+            && let Some((name, Some(span))) = foreign
+                .iter()
+                .find(|(name, span)| span.is_some() && !takes.contains(name))
+        {
+            return Err(self.err(
+                span.clone(),
+                &format!("{key}.{name}"),
+                GoalsErrorKind::BadJoint,
+                format!(
+                    "a {kind_name} joint has no `{name}` (it takes {})",
+                    if takes.is_empty() {
+                        "none of axis, pivot or limits".to_string()
+                    } else {
+                        takes.iter().map(|t| format!("`{t}`")).collect::<Vec<_>>().join(", ")
+                    }
+                ),
+            ));
+        }
         let kind = match j.kind.get_ref().as_str() {
             "revolute" => {
                 let pivot = j.pivot.as_ref().ok_or_else(|| {
@@ -719,7 +775,7 @@ impl Validator<'_> {
                 })?;
                 JointKind::Revolute {
                     axis: axis("revolute")?,
-                    pivot: DVec3::from_array(self.finite_array(pivot, &format!("{key}.pivot"))?),
+                    pivot: self.point(pivot, &format!("{key}.pivot"))?,
                     limits: limits(&j.limits_deg, "limits_deg", 1f64.to_radians())?,
                 }
             }
@@ -773,6 +829,15 @@ impl Validator<'_> {
             return Err(bad(
                 GoalsErrorKind::NotFinite,
                 "rotations must hold finite numbers".into(),
+            ));
+        }
+        // Angles past two turns are a slip (radians typed as degrees are far smaller):
+        // as a pose's joints, a rotation's angles stay within 720 degrees.
+        let angles = spec.euler_deg.iter().flatten().chain(spec.angle_deg.iter());
+        if let Some(angle) = angles.copied().find(|a| a.abs() > MAX_ANGLE_DEG) {
+            return Err(bad(
+                GoalsErrorKind::OutOfRange,
+                format!("an angle of {angle:e} degrees is more than two turns ({MAX_ANGLE_DEG} degrees)"),
             ));
         }
         if let Some(q) = spec.quat_xyzw {
@@ -852,7 +917,7 @@ impl Validator<'_> {
                     None => poses[part].rotation,
                 },
                 match &g.position {
-                    Some(p) => DVec3::from_array(self.finite_array(p, &format!("{key}.position"))?),
+                    Some(p) => self.point(p, &format!("{key}.position"))?,
                     None => poses[part].translation,
                 },
             );
@@ -915,8 +980,8 @@ impl Validator<'_> {
                     &key,
                     GoalsErrorKind::JointLimit,
                     format!(
-                        "{:.2} {unit} is beyond joint `{}`'s limits [{:.2}, {:.2}]",
-                        value * scale,
+                        "{} {unit} is beyond joint `{}`'s limits [{:.2}, {:.2}]",
+                        shown(value * scale, Some(2)),
                         joint.name,
                         lo * scale,
                         hi * scale

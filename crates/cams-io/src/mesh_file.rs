@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use cams_core::mesh::{TriMesh, has_no_area};
+use cams_core::mesh::{MAX_COORDINATE_M, TriMesh, has_no_area, within_reach};
 use glam::{DMat4, DVec3};
 
 use crate::{Error, write_atomic};
@@ -105,27 +105,43 @@ fn read_obj(path: &Path) -> Result<TriMesh, Error> {
     Ok(mesh)
 }
 
-/// The OBJ's lines, each error at its line: every vertex is finite; every face has three
-/// or more vertices, each vertex index (1-based, or negative: back from the latest
-/// vertex) names a vertex of the file, and a triangle has area. Vertices are numbered as
-/// the file's faces name them (from 1), faces from 0, as elsewhere in errors.
+/// The OBJ's lines, each error at its line: every vertex has three finite numbers within
+/// [`MAX_COORDINATE_M`]; every face is a triangle, each vertex index (1-based, or
+/// negative: back from the latest vertex) an integer that names a vertex of the file, and
+/// has area. Vertices are numbered as the file's faces name them (from 1), faces from 0,
+/// as elsewhere in errors.
 fn check_obj_lines(path: &Path, text: &str) -> Result<(), Error> {
     let is = |line: &str, tag: &str| line.strip_prefix(tag).is_some_and(|r| r.starts_with([' ', '\t']));
     let total = text.lines().filter(|l| is(l.trim_start(), "v")).count() as i64;
-    // The vertices so far (`None`: malformed, which tobj reports).
-    let mut positions: Vec<Option<DVec3>> = Vec::new();
+    // The vertices so far.
+    let mut positions: Vec<DVec3> = Vec::new();
     let mut face = 0usize;
     for (number, line) in text.lines().enumerate() {
         let line = line.trim_start();
         let fields = || line[1..].split('#').next().unwrap_or("").split_whitespace();
         if is(line, "v") {
             let xyz: Vec<f64> = fields().take(3).map_while(|t| t.parse().ok()).collect();
-            let p = (xyz.len() == 3).then(|| DVec3::new(xyz[0], xyz[1], xyz[2]));
-            if p.is_some_and(|p| !p.is_finite()) {
+            let place = || format!("line {} (vertex {})", number + 1, positions.len() + 1);
+            // (Numbers after the third, a weight or a colour, are not positions.)
+            let [x, y, z] = xyz[..] else {
                 return Err(Error::invalid(
                     path,
-                    format!("line {} (vertex {})", number + 1, positions.len() + 1),
-                    "is not finite",
+                    place(),
+                    format!("`{}`: a vertex needs three numbers x y z", line.trim_end()),
+                ));
+            };
+            let p = DVec3::new(x, y, z);
+            if !p.is_finite() {
+                return Err(Error::invalid(path, place(), "is not finite"));
+            }
+            if !within_reach(p) {
+                return Err(Error::invalid(
+                    path,
+                    place(),
+                    format!(
+                        "{:?} lies more than {MAX_COORDINATE_M} m from the origin (coordinates are metres)",
+                        p.to_array()
+                    ),
                 ));
             }
             positions.push(p);
@@ -136,18 +152,26 @@ fn check_obj_lines(path: &Path, text: &str) -> Result<(), Error> {
         }
         let place = || format!("line {} (face {face})", number + 1);
         let corners: Vec<&str> = fields().collect();
-        if corners.len() < 3 {
+        if corners.len() != 3 {
+            let why = if corners.len() < 3 {
+                "a face needs at least 3"
+            } else {
+                "cams needs triangles (triangulate the mesh on export)"
+            };
             return Err(Error::invalid(
                 path,
                 place(),
-                format!("has {} vertices; a face needs at least 3", corners.len()),
+                format!("has {} vertices; {why}", corners.len()),
             ));
         }
         let mut resolved = Vec::with_capacity(corners.len());
         for corner in &corners {
-            // Malformed numbers are tobj's to report.
             let Ok(index) = corner.split('/').next().unwrap_or("").parse::<i64>() else {
-                continue;
+                return Err(Error::invalid(
+                    path,
+                    place(),
+                    format!("`{corner}` is not a vertex index (an integer, optionally with /texture/normal)"),
+                ));
             };
             let seen = positions.len() as i64;
             let valid = if index > 0 {
@@ -167,7 +191,7 @@ fn check_obj_lines(path: &Path, text: &str) -> Result<(), Error> {
         if let [i, j, k] = resolved[..] {
             let repeated = i == j || j == k || i == k;
             // A vertex declared after the face is left to the mesh's own check.
-            let at = |i: usize| positions.get(i).copied().flatten();
+            let at = |i: usize| positions.get(i).copied();
             let no_area = matches!((at(i), at(j), at(k)), (Some(a), Some(b), Some(c)) if has_no_area([a, b, c]));
             if repeated || no_area {
                 return Err(Error::invalid(
@@ -320,7 +344,31 @@ mod tests {
         let quad = dir.path().join("quad.obj");
         std::fs::write(&quad, "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 2 3 4\n").unwrap();
         let e = read_mesh(&quad).unwrap_err().to_string();
-        assert!(e.contains("quad.obj: face 1: has 4 vertices"), "{e}");
+        assert!(
+            e.contains("quad.obj: line 6 (face 1): has 4 vertices; cams needs triangles"),
+            "{e}"
+        );
+        // Numbers that are not numbers are found at their line too.
+        for (text, needle) in [
+            (
+                "v 0 0 0\nv 1 0\nv 0 1 0\nf 1 2 3\n",
+                "line 2 (vertex 2): `v 1 0`: a vertex needs three numbers",
+            ),
+            ("v 0 0 0\nv 1 0 x\nv 0 1 0\nf 1 2 3\n", "line 2 (vertex 2): `v 1 0 x`"),
+            (
+                "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2.5 3\n",
+                "line 4 (face 0): `2.5` is not a vertex index",
+            ),
+            (
+                "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 1e23\n",
+                "line 4 (face 0): `1e23` is not a vertex index",
+            ),
+        ] {
+            let bad = dir.path().join("bad.obj");
+            std::fs::write(&bad, text).unwrap();
+            let e = read_mesh(&bad).unwrap_err().to_string();
+            assert!(e.contains(needle), "`{needle}` not in {e}");
+        }
         let degenerate = dir.path().join("flat.obj");
         std::fs::write(&degenerate, "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n").unwrap();
         let e = read_mesh(&degenerate).unwrap_err().to_string();
@@ -368,6 +416,14 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("nan.obj: line 4 (vertex 4): is not finite"), "{e}");
+        // Finite as f64, but no object's: the f32 of glTF output would make it infinite.
+        let e = write("far.obj", "v 0 0 0\nv 1e300 0 0\nv 0 1 0\nf 1 2 3\n")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("far.obj: line 2 (vertex 2): [1e300, 0.0, 0.0] lies more than 1000 m from the origin"),
+            "{e}"
+        );
         let e = write("repeat.obj", &format!("{v}f 1 3 2\nf 2 2 4\n"))
             .unwrap_err()
             .to_string();

@@ -40,7 +40,9 @@ use gltf_json as json;
 use serde::{Deserialize, Serialize};
 
 use crate::glb::{GlbWriter, MeshData, SkinAttributes};
+use crate::goals::MAX_FPS;
 use crate::mano_npz::{npy_bytes, npy_strings};
+use crate::pose::{pose_out_of_range, wrist_out_of_range};
 use crate::{Error, write_atomic};
 
 /// The hand's material colour (skin); the object's is blue-grey, so they read apart.
@@ -340,6 +342,20 @@ fn from_json(s: SequenceJson) -> Result<ManipulationSequence, String> {
         plan: s.plan,
     };
     seq.check().map_err(|e| e.to_string())?;
+    // What a goals file would refuse, a sequence may not hold either: it is scored and
+    // shown as a motion of this object and hand.
+    if seq.fps > MAX_FPS {
+        return Err(format!("`fps` is {:e}, more than {MAX_FPS}", seq.fps));
+    }
+    seq.object.check_states(&seq.object_states).map_err(|e| e.to_string())?;
+    for (frame, (params, state)) in seq.hand_params.iter().zip(&seq.object_states).enumerate() {
+        let root = state.world_from_root.translation;
+        if let Some(message) =
+            pose_out_of_range(&params.pose).or_else(|| wrist_out_of_range(params.wrist, root, "the object"))
+        {
+            return Err(format!("`hand_params`, frame {frame}: {message}"));
+        }
+    }
     Ok(seq)
 }
 

@@ -280,6 +280,23 @@ fn every_kind_of_mistake_is_reported_at_its_line() {
             "outside",
         ),
         (
+            "a rotation of many turns",
+            laptop_with(
+                "wrist = [0.0, 0.1, 0.3]",
+                "wrist = [0.0, 0.1, 0.3]\nrotation = { axis = [0, 1, 0], angle_deg = 1e300 }",
+            ),
+            GoalsErrorKind::OutOfRange,
+            10,
+            "more than two turns",
+        ),
+        (
+            "a part kilometres away",
+            laptop_with("angle_deg = 100", "position = [1e30, 0.0, 0.0]"),
+            GoalsErrorKind::OutOfRange,
+            19,
+            "more than 1000 m from the origin",
+        ),
+        (
             "wrong array length",
             laptop_with("[0.0, 0.1, 0.3]", "[0.0, 0.1]"),
             GoalsErrorKind::WrongType,
@@ -370,7 +387,7 @@ fn mesh_parts_load_and_bad_meshes_are_reported() {
     check(
         &text.replace("lid.obj", "quad.obj"),
         GoalsErrorKind::Mesh,
-        "face 0: has 4 vertices",
+        "quad.obj: line 5 (face 0): has 4 vertices",
     );
     std::fs::write(dir.path().join("flat.obj"), "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n").unwrap();
     check(&text.replace("lid.obj", "flat.obj"), GoalsErrorKind::Mesh, "degenerate");
@@ -397,5 +414,23 @@ fn mesh_parts_load_and_bad_meshes_are_reported() {
         &text.replace("kind = \"revolute\"", "kind = \"hinged\""),
         GoalsErrorKind::BadJoint,
         "unknown joint kind",
+    );
+    // A key of another kind of joint is not ignored.
+    check(
+        &text.replace("limits_deg = [", "limits_m = [0.0, 0.1]\nlimits_deg = ["),
+        GoalsErrorKind::BadJoint,
+        "a revolute joint has no `limits_m` (it takes `axis`, `pivot`, `limits_deg`)",
+    );
+    check(
+        &text.replace("kind = \"revolute\"", "kind = \"prismatic\""),
+        GoalsErrorKind::BadJoint,
+        "a prismatic joint has no `pivot`",
+    );
+    // Meshes kilometres out are refused at their line.
+    std::fs::write(dir.path().join("far.obj"), "v 0 0 0\nv 5e3 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    check(
+        &text.replace("lid.obj", "far.obj"),
+        GoalsErrorKind::Mesh,
+        "far.obj: line 2 (vertex 2): [5000.0, 0.0, 0.0] lies more than 1000 m from the origin",
     );
 }

@@ -178,9 +178,18 @@ fn other_and_broken_files_are_refused() {
     error_of(b"not a glb at all");
 
     // Extras of the wrong shape are said in the file's terms, not the reader's types.
+    let e = error_of(&with_cams_data(&bytes, |cams| *cams = "hello".into()));
+    assert!(
+        e.contains("expected a cams sequence") && !e.contains("SequenceJson"),
+        "{e}"
+    );
+}
+
+/// The GLB `bytes` with its cams data (the scene's extras) edited.
+fn with_cams_data(bytes: &[u8], edit: impl FnOnce(&mut serde_json::Value)) -> Vec<u8> {
     let json_len = u32::from_le_bytes(bytes[12..16].try_into().unwrap()) as usize;
     let mut json: serde_json::Value = serde_json::from_slice(&bytes[20..20 + json_len]).unwrap();
-    json["scenes"][0]["extras"]["cams"] = "hello".into();
+    edit(&mut json["scenes"][0]["extras"]["cams"]);
     let mut text = serde_json::to_vec(&json).unwrap();
     text.resize(text.len().next_multiple_of(4), b' ');
     let rest = &bytes[20 + json_len..];
@@ -190,9 +199,31 @@ fn other_and_broken_files_are_refused() {
     glb.extend_from_slice(b"JSON");
     glb.extend_from_slice(&text);
     glb.extend_from_slice(rest);
-    let e = error_of(&glb);
-    assert!(
-        e.contains("expected a cams sequence") && !e.contains("SequenceJson"),
-        "{e}"
-    );
+    glb
+}
+
+#[test]
+fn motions_no_goals_file_could_give_are_refused() {
+    let (seq, hand) = sequence(Category::Laptop, 1);
+    let bytes = sequence_glb(&seq, &hand).unwrap();
+    assert!(parse_sequence_glb(&with_cams_data(&bytes, |_| {}), Path::new("ok.glb")).is_ok());
+    type Edit = fn(&mut serde_json::Value);
+    let cases: [(Edit, &str); 5] = [
+        (|c| c["fps"] = 1e308.into(), "more than 1000"),
+        (|c| c["hand_params"][3] = 1e308.into(), "frame 0: joint 1 turns"),
+        // Frame 2's wrist (51 numbers a frame, the wrist last).
+        (|c| c["hand_params"][2 * 51 + 48] = 1e6.into(), "frame 2: [1000000.0"),
+        (
+            |c| c["object_states"][4]["joints"][0] = 100.0.into(),
+            "outside its limits",
+        ),
+        (
+            |c| c["object"]["parts"][1]["vertices"][0] = 1e300.into(),
+            "more than 1000 m from the origin",
+        ),
+    ];
+    for (edit, needle) in cases {
+        let e = error_of(&with_cams_data(&bytes, edit));
+        assert!(e.contains(needle), "`{needle}` not in {e}");
+    }
 }

@@ -167,7 +167,19 @@ pub enum HandModelError {
         /// The model's count.
         available: usize,
     },
+    /// A shape coefficient that is not finite or beyond [`MAX_BETA`].
+    BadBeta {
+        /// Which coefficient.
+        index: usize,
+        /// Its value.
+        value: f64,
+    },
 }
+
+/// Largest shape coefficient a hand takes, in either sign. MANO's are in standard
+/// deviations of its shape space, a few at most for real hands; far beyond, the mesh
+/// leaves the numbers.
+pub const MAX_BETA: f64 = 100.0;
 
 impl fmt::Display for HandModelError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -179,6 +191,10 @@ impl fmt::Display for HandModelError {
             HandModelError::TooManyBetas { given, available } => {
                 write!(f, "{given} shape coefficients given but the model has {available}")
             }
+            HandModelError::BadBeta { index, value } => write!(
+                f,
+                "shape coefficient {index} is {value:e}; coefficients are finite, within +-{MAX_BETA}"
+            ),
         }
     }
 }
@@ -303,7 +319,10 @@ impl HandModel {
             if !ok {
                 return Err(HandModelError::Value {
                     key: "kintree_table",
-                    message: format!("joint {k} has parent {parent}, MANO's tree has {:?}", PARENTS[k]),
+                    message: format!(
+                        "joint {k} has parent {parent}, where MANO's tree has {}",
+                        PARENTS[k].map_or("none (-1): joint 0 is the root".to_string(), |p| p.to_string())
+                    ),
                 });
             }
         }
@@ -515,6 +534,13 @@ impl HandModel {
     /// model has are padded with zeros).
     pub(crate) fn shape(&self, betas: &[f64]) -> Result<(Vec<DVec3>, [DVec3; NUM_JOINTS]), HandModelError> {
         let d = &*self.data;
+        if let Some((index, &value)) = betas
+            .iter()
+            .enumerate()
+            .find(|(_, b)| !(b.is_finite() && b.abs() <= MAX_BETA))
+        {
+            return Err(HandModelError::BadBeta { index, value });
+        }
         if betas.len() > d.num_betas {
             return Err(HandModelError::TooManyBetas {
                 given: betas.len(),
@@ -664,6 +690,22 @@ mod tests {
         let x = solve4(m, b);
         for (a, b) in x.iter().zip(x_true) {
             assert!((a - b).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn shape_coefficients_must_be_finite_and_in_range() {
+        // The values are checked before their count (the open hand has no shape space).
+        let model = HandModel::open();
+        assert!(matches!(
+            model.shaped(&[MAX_BETA, -MAX_BETA]),
+            Err(HandModelError::TooManyBetas { given: 2, .. })
+        ));
+        for (betas, index) in [(vec![f64::NAN], 0), (vec![0.5, -1e3], 1), (vec![0.0, f64::INFINITY], 1)] {
+            match model.shaped(&betas) {
+                Err(HandModelError::BadBeta { index: at, .. }) => assert_eq!(at, index, "{betas:?}"),
+                other => panic!("{betas:?}: {other:?}"),
+            }
         }
     }
 

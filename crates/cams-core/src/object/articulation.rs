@@ -6,7 +6,7 @@ use glam::DVec3;
 
 use super::category::Category;
 use super::rigid::Rigid;
-use crate::mesh::TriMesh;
+use crate::mesh::{MAX_COORDINATE_M, MeshDefect, TriMesh, within_reach};
 
 /// How a child part moves relative to its parent. Axes and pivots are in the parent's
 /// part frame.
@@ -212,6 +212,9 @@ impl ArticulatedObject {
             if let Some(vertex) = mesh.vertices.iter().position(|v| !v.is_finite()) {
                 return Err(bad(format!("vertex {vertex} is not finite")));
             }
+            if let Some(vertex) = mesh.vertices.iter().position(|v| !within_reach(*v)) {
+                return Err(bad(MeshDefect::TooFar { vertex }.to_string()));
+            }
             if let Some(face) = mesh
                 .triangles
                 .iter()
@@ -243,6 +246,12 @@ impl ArticulatedObject {
             let root = &s.world_from_root;
             if !root.translation.is_finite() || !root.rotation.is_finite() || !root.rotation.is_normalized() {
                 return bad("the root pose needs a finite translation and a unit rotation".into());
+            }
+            if !within_reach(root.translation) {
+                return bad(format!(
+                    "the root at {:?} is more than {MAX_COORDINATE_M} m from the origin (metres)",
+                    root.translation.to_array()
+                ));
             }
             for (j, v) in self.joints.iter().zip(&s.joint_values) {
                 let tolerance = match j.kind {
