@@ -302,6 +302,23 @@ fn an_imported_recording_of_a_generated_demonstration_gives_the_same_training_da
     // A second import does not overwrite without --force; --reject refuses a bad one.
     let again = cams(d, &["dataset", "import", "recording", "--out", "imported"]);
     assert_eq!(again.status.code(), Some(2));
+    // Not even --force lets the import replace the recording it reads.
+    let recorded = std::fs::read(rec.join("params.npz")).unwrap();
+    let over = [
+        "dataset",
+        "import",
+        "recording",
+        "--out",
+        "recording",
+        "--name",
+        "params.npz",
+        "--force",
+    ];
+    let out = cams(d, &over);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("would replace the recording's parameters"), "{err}");
+    assert_eq!(std::fs::read(rec.join("params.npz")).unwrap(), recorded);
     std::fs::write(
         rec.join("meta.toml"),
         "category = \"scissors\"\nstage_end_frames = [3, 2]\n",

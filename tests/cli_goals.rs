@@ -158,6 +158,15 @@ fn an_example_with_meshes_checks_and_nothing_is_overwritten() {
         dir.path(),
         &["example", "laptop", "--out", "tmp", "--force", "-q"],
     ));
+    // An --out that is a file, and a seed TOML's signed integers cannot hold, are said so.
+    std::fs::write(dir.path().join("afile"), "x").unwrap();
+    let out = cams(dir.path(), &["example", "laptop", "--out", "afile"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("--out afile: is a file, not a folder"), "{err}");
+    let big = ["example", "laptop", "--out", "big", "--seed", "18446744073709551615"];
+    assert_eq!(cams(dir.path(), &big).status.code(), Some(2));
+    assert!(!dir.path().join("big").exists());
 }
 
 #[test]

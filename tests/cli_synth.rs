@@ -269,27 +269,59 @@ fn train_heldout_and_synth_close_the_loop_on_a_small_dataset() {
     assert!(err.contains("demo_000000.npz") && err.contains("laptop"), "{err}");
     // Validation on the training data, and a loss that leaves the numbers, are refused;
     // no weights are written.
-    let base = [
-        "train",
-        "--category",
-        "laptop",
-        "--data",
-        "train",
-        "--epochs",
-        "2",
-        "--out",
-    ];
+    let head = ["train", "--category", "laptop", "--data", "train"];
+    let base = [&head[..], &["--epochs", "2", "--out"]].concat();
     let err = fails_with_input_error(&cams(
         d,
         &[&base[..], &["models/same", "--validation", "./train"]].concat(),
     ));
     assert!(err.contains("--validation ./train is the --data folder"), "{err}");
+    // Weights beside the demonstrations are fine, but not over the dataset's manifest.
+    let manifest = std::fs::read(d.join("train/manifest.json")).unwrap();
+    let err = fails_with_input_error(&cams(d, &[&base[..], &["train/manifest", "--force"]].concat()));
+    assert!(err.contains("would replace the dataset manifest"), "{err}");
+    assert_eq!(std::fs::read(d.join("train/manifest.json")).unwrap(), manifest);
     let err = fails_with_input_error(&cams(
         d,
         &[&base[..], &["models/nan", "--learning-rate", "1e30", "-q"]].concat(),
     ));
     assert!(err.contains("training diverged"), "{err}");
     assert!(!d.join("models/nan.bpk").exists() && !d.join("models/same.bpk").exists());
+    // In one epoch the loss, taken before the last update, stays finite: the weights'
+    // plans show the divergence.
+    let one_epoch = [
+        &head[..],
+        &["--epochs", "1", "--out", "models/nan1", "--learning-rate", "1e30", "-q"],
+    ]
+    .concat();
+    let err = fails_with_input_error(&cams(d, &one_epoch));
+    assert!(err.contains("training diverged"), "{err}");
+    assert!(!d.join("models/nan1.bpk").exists());
+    // A configuration edited by hand to sample no shape points (or a hundred million) is
+    // refused, naming the file and the key.
+    std::fs::copy(d.join("models/laptop.bpk"), d.join("models/edited.bpk")).unwrap();
+    let mut config: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("models/laptop.json")).unwrap()).unwrap();
+    for points in [0, 100_000_000] {
+        config["points_per_part"] = points.into();
+        std::fs::write(d.join("models/edited.json"), config.to_string()).unwrap();
+        let err = fails_with_input_error(&cams(
+            d,
+            &[
+                "synth",
+                &laptop(),
+                "-o",
+                "edited.glb",
+                "--model",
+                "models/edited.bpk",
+                "-q",
+            ],
+        ));
+        assert!(
+            err.contains("edited.json: `points_per_part` is") && err.contains("expected 1 to 16384"),
+            "{err}"
+        );
+    }
     // A checkpoint loads as a model (its folder shares one configuration); a re-run keeps
     // a run's checkpoints unless --force, which starts them afresh.
     let checkpointed = [&base[..], &["models/ck", "--checkpoint-every", "1"]].concat();

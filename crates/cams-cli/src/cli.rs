@@ -209,7 +209,7 @@ pub struct ViewArgs {
 
 /// A size as WIDTHxHEIGHT, each 1 to 8192 pixels.
 fn parse_size(text: &str) -> Result<[u32; 2], String> {
-    let bad = || format!("expected WIDTHxHEIGHT in pixels (e.g. 1280x720), found `{text}`");
+    let bad = || format!("expected WIDTHxHEIGHT in pixels, each 1 to 8192 (e.g. 1280x720), found `{text}`");
     let (w, h) = text.split_once(['x', 'X']).ok_or_else(bad)?;
     let [w, h] = [w, h].map(|v| v.trim().parse::<u32>().ok().filter(|v| (1..=8192).contains(v)));
     Ok([w.ok_or_else(bad)?, h.ok_or_else(bad)?])
@@ -244,7 +244,7 @@ pub struct ImportArgs {
     /// The dataset folder to write the .npz into (created if missing).
     #[arg(long)]
     pub out: PathBuf,
-    /// The file name in `--out`; default: the input folder's name.
+    /// The file name in `--out` (`.npz` added unless given); default: the input folder's name.
     #[arg(long)]
     pub name: Option<String>,
     /// Refuse (exit 1, nothing written) a demonstration that fails the acceptance
@@ -352,8 +352,8 @@ pub struct ExampleArgs {
     /// The category: laptop, bucket, scissors, pliers or kettle.
     #[arg(value_parser = ["laptop", "bucket", "scissors", "pliers", "kettle"])]
     pub category: String,
-    /// The built-in instance's seed.
-    #[arg(long, default_value_t = 0)]
+    /// The built-in instance's seed (at most 2^63 - 1: TOML's integers are signed).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u64).range(..=i64::MAX as u64))]
     pub seed: u64,
     /// The folder to write goals.toml into (created if missing).
     #[arg(long)]

@@ -45,7 +45,7 @@ pub use data::{
 };
 pub use error::PlannerError;
 pub use loss::LossWeights;
-pub use model::PlannerConfig;
+pub use model::{MAX_SHAPE_POINTS, PlannerConfig};
 pub use planner::{Latent, Planner};
 pub use plot::loss_curve_png;
 pub use train::{EpochReport, History, LossParts, TrainConfig, train};

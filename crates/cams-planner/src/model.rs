@@ -143,7 +143,23 @@ impl ModuleVisitor for Materialize {
     }
 }
 
+/// Most shape points per part a planner samples (the shipped planners use 256): more
+/// only costs time and memory.
+pub const MAX_SHAPE_POINTS: usize = 16_384;
+
 impl PlannerConfig {
+    /// What makes this configuration unusable, if anything: the widths must fit the
+    /// weights loaded into them (burn checks that), but the shape points per part are
+    /// only a count, which a hand-edited file could make zero or a hundred million.
+    pub fn problem(&self) -> Option<String> {
+        (!(1..=MAX_SHAPE_POINTS).contains(&self.points_per_part)).then(|| {
+            format!(
+                "`points_per_part` is {}, expected 1 to {MAX_SHAPE_POINTS}",
+                self.points_per_part
+            )
+        })
+    }
+
     /// Numbers of the condition embedding (all parts).
     pub(crate) fn condition_len(&self) -> usize {
         self.num_parts * self.condition_width

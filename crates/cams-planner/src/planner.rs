@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use burn::module::{ModuleMapper, Param, ParamId};
+use burn::module::{ModuleMapper, ModuleVisitor, Param, ParamId};
 use burn::prelude::*;
 use burn::store::{ModuleRecord, RecordError};
 use burn::tensor::Bytes;
@@ -96,6 +96,12 @@ impl Planner {
     /// The planner of `config` with burnpack weights `bytes` (as [`Planner::to_bytes`]
     /// gives); `origin` names them in errors.
     pub fn from_bytes(config: PlannerConfig, bytes: &[u8], origin: &Path) -> Result<Self, PlannerError> {
+        if let Some(problem) = config.problem() {
+            return Err(PlannerError::Data(format!(
+                "the configuration for `{}`: {problem}",
+                origin.display()
+            )));
+        }
         let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(bytes.to_vec()));
         let model = record
             .and_then(|record| config.lazy(&cpu()).try_load_record(record))
@@ -120,7 +126,21 @@ impl Planner {
                     message,
                 },
             })?;
-        Ok(Self { config, model })
+        let planner = Self { config, model };
+        match planner.non_finite_weights() {
+            0 => Ok(planner),
+            n => Err(PlannerError::File {
+                path: origin.to_path_buf(),
+                message: format!("{n} weights are not finite numbers (a training that diverged)"),
+            }),
+        }
+    }
+
+    /// How many weights are NaN or infinite: none for a usable planner.
+    pub fn non_finite_weights(&self) -> usize {
+        let mut count = NonFinite(0);
+        self.model.visit(&mut count);
+        count.0
     }
 
     /// Samples a plan for `condition` from `latent`: contact targets per transition
@@ -215,6 +235,15 @@ impl ModuleMapper for NumberedIds {
         let (_, tensor, _) = param.consume();
         self.0 += 1;
         Param::initialized(ParamId::from(self.0 - 1), tensor)
+    }
+}
+
+/// Counts the weights that are not finite.
+struct NonFinite(usize);
+
+impl ModuleVisitor for NonFinite {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        self.0 += values(param.val()).iter().filter(|v| !v.is_finite()).count();
     }
 }
 

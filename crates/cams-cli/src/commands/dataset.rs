@@ -20,7 +20,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::import;
-use super::shared::{check_points, in_order, progress_bar, worker_pool};
+use super::shared::{check_points, create_folder, in_order, progress_bar, worker_pool};
 use crate::cli::{DatasetArgs, DatasetCommand, GenerateArgs, GlobalArgs};
 use crate::exit::InputError;
 
@@ -398,7 +398,7 @@ fn generate(global: &GlobalArgs, args: &GenerateArgs) -> anyhow::Result<ExitCode
         None => "manifest.json".to_string(),
     };
     let eval = args.split == "eval";
-    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    create_folder("--out", out)?;
     check_other_manifests(out, category, args, eval)?;
     check_demos_beyond(out, count, args.force)?;
 

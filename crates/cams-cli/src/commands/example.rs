@@ -3,13 +3,12 @@
 use std::io::Write;
 use std::process::ExitCode;
 
-use anyhow::Context;
 use cams_core::hand::{Hand, Preset};
 use cams_core::object::{Category, Rigid};
 use cams_core::request::default_initial_hand;
 use cams_io::ExampleGoals;
 
-use super::shared::generate;
+use super::shared::{create_folder, generate};
 use crate::cli::{ExampleArgs, GlobalArgs};
 use crate::exit::InputError;
 
@@ -28,7 +27,7 @@ pub fn run(global: &GlobalArgs, args: &ExampleArgs) -> anyhow::Result<ExitCode> 
     {
         return Err(InputError(format!("{} exists; pass --force to replace it", existing.display())).into());
     }
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    create_folder("--out", &args.out)?;
     if args.meshes {
         for (part, file) in object.parts.iter().zip(&mesh_files) {
             let comment = format!(

@@ -9,7 +9,6 @@ use std::io::Write;
 use std::process::ExitCode;
 use std::time::Instant;
 
-use anyhow::Context;
 use cams_core::hand::Hand;
 use cams_eval::{EvalConfig, Report};
 use cams_planner::{Condition, Latent};
@@ -17,7 +16,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use serde_json::json;
 
-use super::shared::{in_order, progress_bar, same_folder};
+use super::shared::{create_folder, in_order, progress_bar, same_folder};
 use super::synth::{Task, grasp_of, latent_seed, load_planner, realize_in, scene_of, sequence_of};
 use super::train::read_folder;
 use crate::cli::{GlobalArgs, HeldoutArgs};
@@ -122,7 +121,7 @@ pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> 
             ))
             .into());
         }
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        create_folder("--save", dir)?;
     }
     let hand = Hand::open();
     let config = EvalConfig::default();

@@ -5,7 +5,6 @@ use std::io::Write;
 use std::process::ExitCode;
 use std::sync::Arc;
 
-use anyhow::Context;
 use cams_core::hand::Hand;
 use cams_core::object::{GoalSequence, StageGoal};
 use cams_io::dataset::DemoMeta;
@@ -13,7 +12,7 @@ use cams_optim::{BuildQuality, PartSurface};
 use cams_shapes::demo::{Acceptance, Demonstration, Task, score};
 
 use super::dataset::{build_record, rejection_kinds};
-use super::shared::check_points;
+use super::shared::{check_points, create_folder, refuse_replacing};
 use crate::cli::{GlobalArgs, ImportArgs};
 use crate::exit::InputError;
 
@@ -23,7 +22,8 @@ const RECORDED_STYLE: &str = "recorded";
 pub fn run(global: &GlobalArgs, args: &ImportArgs) -> anyhow::Result<ExitCode> {
     check_points(args.points)?;
     let name = match &args.name {
-        Some(n) => n.clone(),
+        // `--name demo.npz` means the file demo.npz, not demo.npz.npz.
+        Some(n) => n.strip_suffix(".npz").unwrap_or(n).to_string(),
         None => args
             .input
             .canonicalize()
@@ -36,6 +36,15 @@ pub fn run(global: &GlobalArgs, args: &ImportArgs) -> anyhow::Result<ExitCode> {
         return Err(InputError(format!("--name `{name}`: must be a file name, without folders")).into());
     }
     let path = args.out.join(format!("{name}.npz"));
+    let (params, meta) = (args.input.join("params.npz"), args.input.join("meta.toml"));
+    refuse_replacing(
+        "--out",
+        &[&path],
+        &[
+            (&params, "the recording's parameters"),
+            (&meta, "the recording's meta.toml"),
+        ],
+    )?;
     if path.exists() && !args.force {
         return Err(InputError(format!("{} exists; pass --force to replace it", path.display())).into());
     }
@@ -116,7 +125,7 @@ pub fn run(global: &GlobalArgs, args: &ImportArgs) -> anyhow::Result<ExitCode> {
     {
         anyhow::bail!("{}: rejected ({reason}); nothing written", args.input.display());
     }
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    create_folder("--out", &args.out)?;
     cams_io::dataset::write_demo(&path, &record)?;
     let r = &verdict.report;
     let mut out = std::io::stdout().lock();

@@ -7,6 +7,7 @@ use anyhow::Context;
 use cams_core::hand::{Hand, HandModel};
 use cams_core::object::{ArticulatedObject, Category, JointKind, Rigid};
 use cams_core::request::{ObjectSource, SynthRequest, object_bounds};
+use cams_planner::MAX_SHAPE_POINTS;
 
 use crate::exit::InputError;
 
@@ -191,9 +192,6 @@ pub fn worker_pool(jobs: Option<usize>, items: usize) -> anyhow::Result<(rayon::
     Ok((pool, jobs))
 }
 
-/// Most shape points per part (`--points`): the shipped planners use 256.
-pub const MAX_SHAPE_POINTS: usize = 16_384;
-
 /// `--points` within 1 to [`MAX_SHAPE_POINTS`].
 pub fn check_points(points: usize) -> Result<(), InputError> {
     if (1..=MAX_SHAPE_POINTS).contains(&points) {
@@ -248,18 +246,10 @@ impl<'a> Output<'a> {
 /// is not there; and two outputs that are one file (the second would replace the first). Existing files of the output's own
 /// format are replaced, as `-o` does.
 pub fn check_outputs(outputs: &[Output<'_>], inputs: &[(&Path, &str)]) -> Result<(), InputError> {
-    let read: HashMap<FileId, (&Path, &str)> = inputs.iter().map(|&(p, what)| (FileId::of(p), (p, what))).collect();
     let mut written: HashMap<FileId, &Output<'_>> = HashMap::with_capacity(outputs.len());
     for out in outputs {
+        refuse_replacing(out.flag, &[out.path], inputs)?;
         let id = FileId::of(out.path);
-        if let Some((path, what)) = read.get(&id) {
-            return Err(InputError(format!(
-                "{} {}: would replace {what} {}",
-                out.flag,
-                out.path.display(),
-                path.display()
-            )));
-        }
         let ext = out
             .path
             .extension()
@@ -302,6 +292,24 @@ pub fn check_outputs(outputs: &[Output<'_>], inputs: &[(&Path, &str)]) -> Result
     Ok(())
 }
 
+/// Refuses outputs (named by `flag`) that name a file the command reads (`inputs`: each
+/// path with what it is), under any spelling or link, whatever `--force` says: written
+/// atomically, an output would replace that name's file, or the link itself.
+pub fn refuse_replacing(flag: &str, outputs: &[&Path], inputs: &[(&Path, &str)]) -> Result<(), InputError> {
+    let read: Vec<(FileId, &Path, &str)> = inputs.iter().map(|&(p, what)| (FileId::of(p), p, what)).collect();
+    for out in outputs {
+        let id = FileId::of(out);
+        if let Some((_, path, what)) = read.iter().find(|(input, ..)| *input == id) {
+            return Err(InputError(format!(
+                "{flag} {}: would replace {what} {}",
+                out.display(),
+                path.display()
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// What makes two paths one file: for an existing file its device and inode (one file
 /// under two hard links), else the path with links and `..` resolved (for a file not
 /// there yet, its folder's joined with its name).
@@ -331,6 +339,15 @@ impl FileId {
             _ => FileId::Path(path.to_path_buf()),
         }
     }
+}
+
+/// Creates the folder an output goes into (`flag` names it in errors), with its parents;
+/// a file already at that path is the user's slip, said so rather than as an OS error.
+pub fn create_folder(flag: &str, dir: &Path) -> anyhow::Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(InputError(format!("{flag} {}: is a file, not a folder", dir.display())).into());
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))
 }
 
 /// Whether two paths are one existing folder.

@@ -57,6 +57,9 @@ pub(super) fn load_planner(
                     files.config.display()
                 ))
             })?;
+            if let Some(problem) = config.problem() {
+                return Err(InputError(format!("{}: {problem}", files.config.display())).into());
+            }
             let planner = Planner::load(config, &files.weights).map_err(|e| InputError(e.to_string()))?;
             let trained_on = trained_on(&files);
             if trained_on.is_none() && !quiet {

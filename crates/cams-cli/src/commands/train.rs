@@ -11,12 +11,12 @@ use std::time::Instant;
 use anyhow::Context;
 use cams_core::object::Category;
 use cams_io::dataset::{DemoRecord, read_demo};
-use cams_planner::{EpochReport, LossParts, LossWeights, PlannerConfig, TrainConfig, TrainingSample};
+use cams_planner::{EpochReport, Latent, LossParts, LossWeights, PlannerConfig, TrainConfig, TrainingSample};
 use rayon::prelude::*;
 use serde_json::json;
 
 use super::models::ModelFiles;
-use super::shared::{check_points, in_order, progress_bar, same_folder};
+use super::shared::{check_points, create_folder, in_order, progress_bar, refuse_replacing, same_folder};
 use crate::cli::{GlobalArgs, TrainArgs};
 use crate::exit::InputError;
 
@@ -158,6 +158,19 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
             .into());
         }
     }
+    // The model's files beside the demonstrations are fine, but not over a dataset's
+    // manifest (its .json), whatever `--force` says.
+    let manifests: Vec<PathBuf> = args
+        .data
+        .iter()
+        .chain(&args.validation)
+        .map(|dir| dir.join("manifest.json"))
+        .collect();
+    let inputs: Vec<(&Path, &str)> = manifests
+        .iter()
+        .map(|m| (m.as_path(), "the dataset manifest"))
+        .collect();
+    refuse_replacing("--out", &files.all(), &inputs)?;
     // An earlier run's checkpoints beside this run's weights would pass for this run's.
     let checkpoints = files.checkpoints.exists();
     if checkpoints && !args.force {
@@ -268,17 +281,46 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     progress.finish_and_clear();
 
     // A loss that left the numbers (a learning rate too high) leaves weights that plan
-    // nothing: none are written.
-    if let Some(bad) = history.epochs.iter().find(|e| !e.train.total.is_finite()) {
+    // nothing: none are written. An epoch's loss is taken before its last update, so the
+    // weights themselves are checked too (one epoch can end in NaN weights at a finite loss).
+    let diverged = history
+        .epochs
+        .iter()
+        .find(|e| !e.train.total.is_finite())
+        .map(|bad| {
+            format!(
+                "the loss is {} at epoch {} of {}",
+                bad.train.total,
+                bad.epoch + 1,
+                args.epochs
+            )
+        })
+        .or_else(|| {
+            let n = planner.non_finite_weights();
+            (n > 0).then(|| format!("{n} weights are not finite numbers after epoch {}", args.epochs))
+        })
+        .or_else(|| {
+            // Finite weights can still overflow on the way through the network: the
+            // planner must plan its first training task in finite numbers.
+            let c = planner.config();
+            let plan = planner.sample(&samples[0].condition, &Latent::Seed(0));
+            match plan
+                .map_err(|e| e.to_string())
+                .and_then(|p| p.check(c.num_stages, c.num_parts).map_err(|e| e.to_string()))
+            {
+                Ok(()) => None,
+                Err(e) => Some(format!(
+                    "the trained planner's plan for a training task is unusable ({e})"
+                )),
+            }
+        });
+    if let Some(why) = diverged {
         if args.checkpoint_every > 0 && files.checkpoints.exists() {
             std::fs::remove_dir_all(&files.checkpoints)
                 .with_context(|| format!("removing {}", files.checkpoints.display()))?;
         }
         return Err(InputError(format!(
-            "training diverged: the loss is {} at epoch {} of {}; the weights were not written (lower --learning-rate, now {})",
-            bad.train.total,
-            bad.epoch + 1,
-            args.epochs,
+            "training diverged: {why}; the weights were not written (lower --learning-rate, now {})",
             args.learning_rate
         ))
         .into());
@@ -320,7 +362,7 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         })).collect::<Vec<_>>(),
     });
     if let Some(parent) = files.weights.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+        create_folder("--out", parent)?;
     }
     cams_io::write_atomic(&files.weights, &planner.to_bytes()?)?;
     cams_io::write_atomic(&files.config, format!("{model}\n").as_bytes())?;
