@@ -349,6 +349,13 @@ fn an_imported_recording_of_a_generated_demonstration_gives_the_same_training_da
         ),
         (
             format!(
+                "category = \"scissors\"\nstage_end_frames = {ends:?}\n[[joint]]\nname = \"pivot\"\nparent = \"lower\"\n\
+                 child = \"upper\"\nkind = \"revolute\"\nlimits = [0, 2]\n"
+            ),
+            "line 3 column 1 (joint): joint `pivot`: the axis [0.0, 0.0, 0.0] is not a direction".to_string(),
+        ),
+        (
+            format!(
                 "category = \"scissors\"\nstage_end_frames = [{}, {}]\n",
                 ends[0],
                 last - 3

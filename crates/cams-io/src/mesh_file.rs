@@ -225,8 +225,15 @@ fn read_gltf(path: &Path) -> Result<TriMesh, Error> {
                 ));
             }
             gltf::buffer::Source::Uri(uri) => {
+                // Named from the .gltf that refers to it: the buffer file alone says not why.
                 let file = dir.join(uri);
-                std::fs::read(&file).map_err(|e| Error::io(&file, e))?
+                std::fs::read(&file).map_err(|e| {
+                    Error::invalid(
+                        path,
+                        format!("buffer {}", buffer.index()),
+                        format!("{}: {e}", file.display()),
+                    )
+                })?
             }
         };
         if data.len() < buffer.length() {
@@ -431,6 +438,18 @@ mod tests {
         let tetra = "f -4 -2 -3\nf -4 -3 -1\nf -4 -1 -2\nf 2/1 3/2 4/3\n";
         let mesh = write("relative.obj", &format!("{v}vt 0 0\nvt 1 0\nvt 0 1\n{tetra}")).unwrap();
         assert_eq!(mesh.triangles.len(), 4);
+    }
+
+    #[test]
+    fn a_missing_buffer_is_named_from_its_gltf() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.gltf");
+        let text = r#"{"asset":{"version":"2.0"},"buffers":[{"uri":"missing.bin","byteLength":36}]}"#;
+        std::fs::write(&path, text).unwrap();
+        let e = read_mesh(&path).unwrap_err();
+        assert!(e.is_input_error());
+        let e = e.to_string();
+        assert!(e.contains("t.gltf: buffer 0: ") && e.contains("missing.bin"), "{e}");
     }
 
     #[test]

@@ -229,9 +229,20 @@ fn read_params_npz(path: &Path) -> Result<Params, Error> {
     }
     let p = shape[1] as usize;
     let part_names = r.strings("part_names", Some(p as u64))?;
-    let finite = hand_params.iter().all(HandParams::is_finite) && traj.iter().all(|v| v.is_finite());
-    if !finite {
-        return Err(Error::invalid(path, "arrays", "hold a non-finite number"));
+    // Named by array (the hand's are `hand_pose` and `hand_trans`) and frame.
+    if let Some(frame) = hand_params.iter().position(|h| !h.is_finite()) {
+        return Err(Error::invalid(
+            path,
+            "array `hand_pose` / `hand_trans`",
+            format!("frame {frame} holds a number that is not finite"),
+        ));
+    }
+    if let Some(at) = traj.iter().position(|v| !v.is_finite()) {
+        return Err(Error::invalid(
+            path,
+            "array `obj_traj`",
+            format!("frame {} holds a number that is not finite", at / (6 * p.max(1))),
+        ));
     }
     let part_poses = traj
         .chunks_exact(6 * p)
@@ -258,12 +269,22 @@ fn given_joint(j: &JointMeta, part_names: &[String]) -> Result<Joint, String> {
             )
         })
     };
+    let axis = DVec3::from_array(j.axis);
+    let kind = joint_kind_from(&j.kind, axis.normalize_or_zero(), DVec3::from_array(j.pivot), j.limits)
+        .map_err(|e| format!("joint `{}`: {e}", j.name))?;
+    // Said here, at the joint's line, rather than by the object's check after; an axis
+    // is taken as a direction, as goals files take it.
+    if kind != JointKind::Fixed && !(axis.is_finite() && axis.length() > 1e-9) {
+        return Err(format!("joint `{}`: the axis {:?} is not a direction", j.name, j.axis));
+    }
+    if j.limits[0].partial_cmp(&j.limits[1]).is_none_or(|o| o.is_gt()) {
+        return Err(format!("joint `{}`: limits {:?} need low <= high", j.name, j.limits));
+    }
     Ok(Joint {
         name: j.name.clone(),
         parent: index(&j.parent)?,
         child: index(&j.child)?,
-        kind: joint_kind_from(&j.kind, DVec3::from_array(j.axis), DVec3::from_array(j.pivot), j.limits)
-            .map_err(|e| format!("joint `{}`: {e}", j.name))?,
+        kind,
         parent_from_child_rest: Rigid::IDENTITY,
     })
 }

@@ -347,6 +347,15 @@ fn from_json(s: SequenceJson) -> Result<ManipulationSequence, String> {
     if seq.fps > MAX_FPS {
         return Err(format!("`fps` is {:e}, more than {MAX_FPS}", seq.fps));
     }
+    let names: Vec<&str> = seq.object.parts.iter().map(|p| p.name.as_str()).collect();
+    if let Some(info) = seq.category.map(Category::info)
+        && names != info.parts
+    {
+        return Err(format!(
+            "`category` is {}, whose parts are {:?}, but the object's are {names:?}",
+            info.name, info.parts
+        ));
+    }
     seq.object.check_states(&seq.object_states).map_err(|e| e.to_string())?;
     for (frame, (params, state)) in seq.hand_params.iter().zip(&seq.object_states).enumerate() {
         let root = state.world_from_root.translation;

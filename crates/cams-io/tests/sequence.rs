@@ -208,7 +208,11 @@ fn motions_no_goals_file_could_give_are_refused() {
     let bytes = sequence_glb(&seq, &hand).unwrap();
     assert!(parse_sequence_glb(&with_cams_data(&bytes, |_| {}), Path::new("ok.glb")).is_ok());
     type Edit = fn(&mut serde_json::Value);
-    let cases: [(Edit, &str); 5] = [
+    let cases: [(Edit, &str); 6] = [
+        (
+            |c| c["category"] = "kettle".into(),
+            "`category` is kettle, whose parts are [\"kettle\"]",
+        ),
         (|c| c["fps"] = 1e308.into(), "more than 1000"),
         (|c| c["hand_params"][3] = 1e308.into(), "frame 0: joint 1 turns"),
         // Frame 2's wrist (51 numbers a frame, the wrist last).

@@ -552,7 +552,13 @@ fn check_other_manifests(out: &Path, category: Category, args: &GenerateArgs, ev
             continue;
         }
         let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
-        let value: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+        let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| {
+            InputError(format!(
+                "--out: {} is not a manifest cams can read ({e}); pass --force to replace the \
+                 folder's demonstrations or choose another --out",
+                path.display()
+            ))
+        })?;
         let same = value["format"] == MANIFEST_FORMAT
             && value["category"] == category.name()
             && value["seed"] == args.seed
