@@ -410,6 +410,23 @@ fn train_heldout_and_synth_close_the_loop_on_a_small_dataset() {
     assert!(text.contains("train-split (not held-out)"), "{text}");
     let err = String::from_utf8_lossy(&on_train.stderr);
     assert!(err.contains("is a train split"), "{err}");
+    // Two demonstrations that would be saved as one file are refused before any work.
+    std::fs::create_dir(d.join("clash")).unwrap();
+    for name in ["x.npz", "x-stage1.npz"] {
+        std::fs::copy(d.join("eval/demo_000000.npz"), d.join("clash").join(name)).unwrap();
+    }
+    let save = [
+        "heldout",
+        "--data",
+        "clash",
+        "--model",
+        "models/laptop.bpk",
+        "--save",
+        "clashed",
+    ];
+    let err = fails_with_input_error(&cams(d, &save));
+    assert!(err.contains("would both be saved as"), "{err}");
+    assert!(!d.join("clashed").exists());
 }
 
 /// The wrist per frame (MANO's translation moves with it), metres.

@@ -50,6 +50,20 @@ pub enum MeshDefect {
         /// The face.
         face: usize,
     },
+    /// A triangle is an earlier one again (the same vertices in the same turn).
+    Repeated {
+        /// The face.
+        face: usize,
+        /// The earlier face it repeats.
+        first: usize,
+    },
+}
+
+/// A triangle's vertices turned so that the lowest comes first: one key for the three
+/// ways of writing a face with the same orientation.
+pub fn face_key(t: [u32; 3]) -> [u32; 3] {
+    let k = (0..3).min_by_key(|&k| t[k]).unwrap_or(0);
+    [t[k], t[(k + 1) % 3], t[(k + 2) % 3]]
 }
 
 impl std::fmt::Display for MeshDefect {
@@ -63,6 +77,7 @@ impl std::fmt::Display for MeshDefect {
             ),
             MeshDefect::IndexOutOfRange { face } => write!(f, "face {face} refers to a missing vertex"),
             MeshDefect::Degenerate { face } => write!(f, "face {face} is degenerate (zero area)"),
+            MeshDefect::Repeated { face, first } => write!(f, "face {face} repeats face {first}"),
         }
     }
 }
@@ -93,6 +108,9 @@ impl TriMesh {
         if let Some(vertex) = self.vertices.iter().position(|v| !within_reach(*v)) {
             return Some(MeshDefect::TooFar { vertex });
         }
+        // (A repeated face is a defect of its own, and coincident triangles make the BVH
+        // build quadratic.)
+        let mut seen: HashMap<[u32; 3], usize> = HashMap::with_capacity(self.triangles.len());
         for (face, t) in self.triangles.iter().enumerate() {
             if t.iter().any(|i| *i as usize >= self.vertices.len()) {
                 return Some(MeshDefect::IndexOutOfRange { face });
@@ -100,6 +118,10 @@ impl TriMesh {
             if self.is_degenerate(face) {
                 return Some(MeshDefect::Degenerate { face });
             }
+            if let Some(&first) = seen.get(&face_key(*t)) {
+                return Some(MeshDefect::Repeated { face, first });
+            }
+            seen.insert(face_key(*t), face);
         }
         None
     }
@@ -317,6 +339,18 @@ mod tests {
         assert_eq!(second.triangles.len(), 4);
         assert!(second.topology().is_closed_and_oriented());
         assert!((second.signed_volume() - 1.0 / 6.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_repeated_face_is_a_defect_but_a_reversed_one_is_not() {
+        let (p, mut t) = tetrahedron();
+        t.push([t[1][1], t[1][2], t[1][0]]);
+        assert_eq!(
+            TriMesh::new(p.clone(), t.clone()).defect(),
+            Some(MeshDefect::Repeated { face: 4, first: 1 })
+        );
+        t[4] = [t[1][0], t[1][2], t[1][1]];
+        assert_eq!(TriMesh::new(p, t).defect(), None);
     }
 
     #[test]

@@ -45,15 +45,18 @@ use std::io::{Read, Seek};
 use std::path::Path;
 
 use cams_core::hand::{HandParams, NUM_KEYPOINTS, NUM_PARAMS, NUM_POSE};
+use cams_core::mesh::{MAX_COORDINATE_M, within_reach};
 use cams_core::object::{ArticulatedObject, Category, Joint, ObjectState, ObjectTrajectory, Rigid};
 use cams_core::plan::{CONTACT_LEN, CamsPlan, ContactTarget, EMBEDDING_LEN, FingerEmbedding, FingerState, StagePlan};
 use cams_core::sequence::ride_with;
 use glam::DVec3;
 
 use crate::Error;
+use crate::goals::MAX_FPS;
 use crate::mano_npz::{
     Shaped, expect_shape, floats, ints, npy_bytes, npy_strings, open_npz, read_array, read_typed, write_npz,
 };
+use crate::pose::{pose_out_of_range, wrist_out_of_range};
 use crate::sequence::{joint_kind_from, joint_kind_parts, part_from_arrays, rigid_from_array, rigid_to_array};
 
 /// The layout version in `format_version`.
@@ -149,6 +152,38 @@ impl DemoRecord {
         self.plan.check(ends.len(), p).map_err(|e| format!("plan: {e}"))?;
         if self.part_points.len() != p {
             return Err(format!("{} point clouds for {p} parts", self.part_points.len()));
+        }
+        // What a goals file or a sequence could not hold, a demonstration may not either:
+        // training and the held-out comparison take its numbers as they are.
+        let fps = self.trajectory.fps;
+        if !(fps.is_finite() && fps > 0.0 && fps <= MAX_FPS) {
+            return Err(format!("`fps` is {fps:e}, expected more than 0 and at most {MAX_FPS}"));
+        }
+        self.object
+            .check_states(&self.trajectory.states)
+            .map_err(|e| format!("the object states: {e}"))?;
+        for (frame, (params, state)) in self.hand_params.iter().zip(&self.trajectory.states).enumerate() {
+            let root = state.world_from_root.translation;
+            let problem = if params.is_finite() {
+                pose_out_of_range(&params.pose).or_else(|| wrist_out_of_range(params.wrist, root, "the object"))
+            } else {
+                Some("holds a number that is not finite".into())
+            };
+            if let Some(message) = problem {
+                return Err(format!("`hand_pose` / `hand_trans`, frame {frame}: {message}"));
+            }
+        }
+        if let Some(frame) = self.keypoints.iter().position(|k| !k.iter().all(|p| within_reach(*p))) {
+            return Err(format!(
+                "`keypoints`, frame {frame}: not finite, or more than {MAX_COORDINATE_M} m from the origin"
+            ));
+        }
+        for (part, points) in self.part_points.iter().enumerate() {
+            if points.is_empty() || points.iter().flatten().any(|x| !x.is_finite()) {
+                return Err(format!(
+                    "`part{part}_points`: empty, or holds a number that is not finite"
+                ));
+            }
         }
         Ok(())
     }
@@ -773,5 +808,29 @@ mod tests {
         let err = write_demo(&dir.path().join("bad.npz"), &original).unwrap_err();
         assert!(err.to_string().contains("keypoint frames"), "{err}");
         assert!(!dir.path().join("bad.npz").exists());
+    }
+
+    #[test]
+    fn numbers_no_motion_could_have_are_refused_naming_the_array() {
+        let original = record(Category::Laptop);
+        assert_eq!(original.check(), Ok(()));
+        type Edit = fn(&mut DemoRecord);
+        let cases: [(Edit, &str); 6] = [
+            (
+                |r| r.hand_params[3].pose[4] = f64::NAN,
+                "`hand_pose` / `hand_trans`, frame 3: holds",
+            ),
+            (|r| r.hand_params[2].pose[3] = 1e300, "frame 2: joint 1 turns"),
+            (|r| r.hand_params[1].wrist.x = 1e30, "frame 1: [1e30"),
+            (|r| r.trajectory.fps = 0.0, "`fps` is 0e0"),
+            (|r| r.trajectory.states[5].joint_values[0] = 100.0, "outside its limits"),
+            (|r| r.part_points[0][0][2] = f64::NAN, "`part0_points`"),
+        ];
+        for (edit, needle) in cases {
+            let mut r = original.clone();
+            edit(&mut r);
+            let e = r.check().unwrap_err();
+            assert!(e.contains(needle), "`{needle}` not in {e}");
+        }
     }
 }

@@ -1,5 +1,8 @@
 use std::path::PathBuf;
 
+/// Largest text file read (goals, poses, metadata, manifests): far above any real one.
+const MAX_TEXT_BYTES: u64 = 64 << 20;
+
 /// What went wrong reading or writing a file. Every variant names the file.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -60,10 +63,30 @@ impl Error {
         }
     }
 
+    /// The bytes of a file of at most `limit` bytes (`what` it is, for the error), read
+    /// no further than that: a device or a runaway file (`/dev/zero`) is refused, not
+    /// read until memory runs out. The size a file claims is not trusted.
+    pub(crate) fn read_capped(path: &std::path::Path, limit: u64, what: &str) -> Result<Vec<u8>, Self> {
+        use std::io::Read as _;
+        let file = std::fs::File::open(path).map_err(|e| Self::io(path, e))?;
+        let mut bytes = Vec::new();
+        file.take(limit + 1)
+            .read_to_end(&mut bytes)
+            .map_err(|e| Self::io(path, e))?;
+        if bytes.len() as u64 > limit {
+            return Err(Self::invalid(
+                path,
+                "file",
+                format!("is larger than the {} MiB a {what} may be", limit >> 20),
+            ));
+        }
+        Ok(bytes)
+    }
+
     /// The text of a file that must be UTF-8 (goals, poses, metadata); other bytes are
     /// an invalid-input error at their line and column.
     pub(crate) fn read_text(path: &std::path::Path) -> Result<String, Self> {
-        let bytes = std::fs::read(path).map_err(|e| Self::io(path, e))?;
+        let bytes = Self::read_capped(path, MAX_TEXT_BYTES, "text file")?;
         String::from_utf8(bytes).map_err(|e| {
             let good = std::str::from_utf8(&e.as_bytes()[..e.utf8_error().valid_up_to()]).unwrap_or_default();
             let (line, column) = line_col(good, good.len());
@@ -154,5 +177,30 @@ pub(crate) fn toml_message(text: &str, error: &toml::de::Error) -> String {
     match key {
         Some(key) if message == "duplicate key" => format!("duplicate key `{key}`"),
         _ => message,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn endless_files_are_refused_after_the_cap_not_read_to_the_end() {
+        let zero = std::path::Path::new("/dev/zero");
+        if !zero.exists() {
+            return;
+        }
+        let e = Error::read_capped(zero, 1 << 20, "text file").unwrap_err();
+        assert!(e.is_input_error());
+        assert!(
+            e.to_string()
+                .contains("/dev/zero: file: is larger than the 1 MiB a text file may be"),
+            "{e}"
+        );
+        let dir = tempfile::tempdir().unwrap();
+        let small = dir.path().join("small.toml");
+        std::fs::write(&small, "x = 1\n").unwrap();
+        assert_eq!(Error::read_capped(&small, 6, "text file").unwrap(), b"x = 1\n");
+        assert!(Error::read_capped(&small, 5, "text file").is_err());
     }
 }

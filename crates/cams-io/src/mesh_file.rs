@@ -3,7 +3,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use cams_core::mesh::{MAX_COORDINATE_M, TriMesh, has_no_area, within_reach};
+use cams_core::mesh::{MAX_COORDINATE_M, TriMesh, face_key, has_no_area, within_reach};
 use glam::{DMat4, DVec3};
 
 use crate::{Error, write_atomic};
@@ -64,7 +64,7 @@ pub fn mesh_files(path: &Path) -> Vec<PathBuf> {
 }
 
 fn read_obj(path: &Path) -> Result<TriMesh, Error> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bytes = Error::read_capped(path, MAX_MESH_BYTES, "mesh")?;
     // tobj drops faces of fewer than three vertices, names no face for an index out of
     // range, and renumbers vertices: these are found here first, at their line. (Binary
     // files are left to tobj.)
@@ -111,11 +111,17 @@ fn read_obj(path: &Path) -> Result<TriMesh, Error> {
 /// has area. Vertices are numbered as the file's faces name them (from 1), faces from 0,
 /// as elsewhere in errors.
 fn check_obj_lines(path: &Path, text: &str) -> Result<(), Error> {
-    let is = |line: &str, tag: &str| line.strip_prefix(tag).is_some_and(|r| r.starts_with([' ', '\t']));
+    // A tag alone on its line (`f`) is that element, empty: an error at its line too.
+    let is = |line: &str, tag: &str| {
+        line.strip_prefix(tag)
+            .is_some_and(|r| r.trim().is_empty() || r.starts_with([' ', '\t']))
+    };
     let total = text.lines().filter(|l| is(l.trim_start(), "v")).count() as i64;
     // The vertices so far.
     let mut positions: Vec<DVec3> = Vec::new();
     let mut face = 0usize;
+    // Each face's vertices as `face_key` writes them, with the face.
+    let mut faces: std::collections::HashMap<[u32; 3], usize> = std::collections::HashMap::new();
     for (number, line) in text.lines().enumerate() {
         let line = line.trim_start();
         let fields = || line[1..].split('#').next().unwrap_or("").split_whitespace();
@@ -200,6 +206,10 @@ fn check_obj_lines(path: &Path, text: &str) -> Result<(), Error> {
                     "is degenerate (a vertex repeated, or zero area)",
                 ));
             }
+            let key = face_key([i, j, k].map(|v| v as u32));
+            if let Some(first) = faces.insert(key, face) {
+                return Err(Error::invalid(path, place(), format!("repeats face {first}")));
+            }
         }
         face += 1;
     }
@@ -207,7 +217,7 @@ fn check_obj_lines(path: &Path, text: &str) -> Result<(), Error> {
 }
 
 fn read_gltf(path: &Path) -> Result<TriMesh, Error> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bytes = Error::read_capped(path, MAX_MESH_BYTES, "mesh")?;
     let gltf = gltf::Gltf::from_slice(&bytes).map_err(|e| Error::invalid(path, "glTF", e.to_string()))?;
     let dir = path.parent().unwrap_or(Path::new("."));
     let mut buffers: Vec<Vec<u8>> = Vec::new();
@@ -369,6 +379,14 @@ mod tests {
             (
                 "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 1e23\n",
                 "line 4 (face 0): `1e23` is not a vertex index",
+            ),
+            (
+                "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 2 3 1\n",
+                "line 5 (face 1): repeats face 0",
+            ),
+            (
+                "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf\r\n",
+                "line 5 (face 1): has 0 vertices",
             ),
         ] {
             let bad = dir.path().join("bad.obj");

@@ -54,6 +54,9 @@ const FORMAT: &str = "cams-sequence";
 const VERSION: u32 = 1;
 /// Largest frame count read back (an hour at 240 fps); guards hostile files.
 const MAX_FRAMES: usize = 864_000;
+/// Largest sequence file read, bytes (a goals file's longest task, 36,000 frames, takes
+/// about a tenth of it).
+const MAX_SEQUENCE_BYTES: u64 = 1 << 30;
 
 #[derive(Serialize, Deserialize)]
 #[serde(deny_unknown_fields, expecting = "an object with the key `cams`")]
@@ -609,7 +612,7 @@ pub fn write_sequence_glb(path: &Path, seq: &ManipulationSequence, hand: &Hand) 
 /// Reads a sequence written by [`write_sequence_glb`]. Any other glTF, a truncated file
 /// or inconsistent data is an error, never a panic.
 pub fn read_sequence_glb(path: &Path) -> Result<ManipulationSequence, Error> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let bytes = Error::read_capped(path, MAX_SEQUENCE_BYTES, "sequence")?;
     parse_sequence_glb(&bytes, path)
 }
 

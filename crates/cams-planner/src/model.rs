@@ -146,18 +146,46 @@ impl ModuleVisitor for Materialize {
 /// Most shape points per part a planner samples (the shipped planners use 256): more
 /// only costs time and memory.
 pub const MAX_SHAPE_POINTS: usize = 16_384;
+/// Most parts, stages, layers of a width list or temporal frequencies a configuration
+/// may give (the categories have at most 2 parts and 3 stages).
+const MAX_NETWORK_COUNT: usize = 16;
+/// Widest layer, condition embedding or latent code a configuration may give.
+const MAX_WIDTH: usize = 4096;
 
 impl PlannerConfig {
-    /// What makes this configuration unusable, if anything: the widths must fit the
-    /// weights loaded into them (burn checks that), but the shape points per part are
-    /// only a count, which a hand-edited file could make zero or a hundred million.
+    /// What makes this configuration unusable, if anything. The widths must also fit the
+    /// weights loaded into them (burn checks that), but a hand-edited file could ask for
+    /// zero or a hundred million shape points, or a part or stage count that builds that
+    /// many network heads before any weight is read: every count is held to a range.
     pub fn problem(&self) -> Option<String> {
-        (!(1..=MAX_SHAPE_POINTS).contains(&self.points_per_part)).then(|| {
-            format!(
-                "`points_per_part` is {}, expected 1 to {MAX_SHAPE_POINTS}",
-                self.points_per_part
-            )
-        })
+        let counts = [
+            ("points_per_part", self.points_per_part, 1, MAX_SHAPE_POINTS),
+            ("num_parts", self.num_parts, 1, MAX_NETWORK_COUNT),
+            ("num_stages", self.num_stages, 1, MAX_NETWORK_COUNT),
+            ("condition_width", self.condition_width, 1, MAX_WIDTH),
+            ("latent", self.latent, 1, MAX_WIDTH),
+            ("temporal_frequencies", self.temporal_frequencies, 0, MAX_NETWORK_COUNT),
+        ];
+        let lists = [
+            ("point_widths", &self.point_widths),
+            ("encoder_widths", &self.encoder_widths),
+            ("decoder_widths", &self.decoder_widths),
+        ];
+        counts
+            .into_iter()
+            .find(|(_, n, min, max)| !(*min..=*max).contains(n))
+            .map(|(key, n, min, max)| format!("`{key}` is {n}, expected {min} to {max}"))
+            .or_else(|| {
+                lists.into_iter().find_map(|(key, widths)| {
+                    (widths.len() > MAX_NETWORK_COUNT || widths.iter().any(|w| !(1..=MAX_WIDTH).contains(w))).then(
+                        || {
+                            format!(
+                                "`{key}` is {widths:?}, expected at most {MAX_NETWORK_COUNT} widths of 1 to {MAX_WIDTH}"
+                            )
+                        },
+                    )
+                })
+            })
     }
 
     /// Numbers of the condition embedding (all parts).

@@ -108,6 +108,23 @@ pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> 
             ))
             .into());
         }
+        // Two demonstrations may not claim one file (`x.npz`'s stage 1 and `x-stage1.npz`).
+        let mut claimed: std::collections::HashMap<std::path::PathBuf, &std::path::Path> =
+            std::collections::HashMap::new();
+        for f in files {
+            for suffix in SUFFIXES {
+                if let Some(other) = claimed.insert(saved_path(dir, f, suffix), f.as_path()) {
+                    return Err(InputError(format!(
+                        "--save {}: {} and {} would both be saved as {}; rename one",
+                        dir.display(),
+                        other.display(),
+                        f.display(),
+                        saved_path(dir, f, suffix).display()
+                    ))
+                    .into());
+                }
+            }
+        }
         if !args.force
             && let Some(existing) = files
                 .iter()

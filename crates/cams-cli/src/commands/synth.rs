@@ -243,6 +243,7 @@ pub fn run(global: &GlobalArgs, args: &SynthArgs) -> anyhow::Result<ExitCode> {
         inputs.extend([
             (files.weights.as_path(), "the model"),
             (files.config.as_path(), "the model's configuration"),
+            (files.record.as_path(), "the model's training record"),
         ]);
     }
     let planned: Vec<Output<'_>> = outputs

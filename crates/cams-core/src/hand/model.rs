@@ -176,6 +176,12 @@ pub enum HandModelError {
     },
 }
 
+/// Farthest a model's template vertex may lie from the origin on an axis, metres (MANO's
+/// lies within 0.2 m).
+const MAX_TEMPLATE_M: f64 = 10.0;
+/// Largest blend-shape offset per unit coefficient or pose feature, metres.
+const MAX_BLEND_M: f64 = 10.0;
+
 /// Largest shape coefficient a hand takes, in either sign. MANO's are in standard
 /// deviations of its shape space, a few at most for real hands; far beyond, the mesh
 /// leaves the numbers.
@@ -334,6 +340,54 @@ impl HandModel {
             ("J_regressor", all_finite(&arrays.j_regressor)),
         ] {
             if !ok {
+                return Err(HandModelError::Value {
+                    key,
+                    message: "holds a NaN or infinite value".into(),
+                });
+            }
+        }
+        // Finite is not enough: a template kilometres out, blend shapes that move a vertex
+        // metres per unit, or a regressor whose rows do not average vertices make no hand
+        // (a model in millimetres, or a corrupt file), and their sequences no reader takes.
+        if let Some(i) = arrays
+            .v_template
+            .iter()
+            .position(|v| v.iter().any(|x| x.abs() > MAX_TEMPLATE_M))
+        {
+            return Err(HandModelError::Value {
+                key: "v_template",
+                message: format!(
+                    "vertex {i} {:?} is more than {MAX_TEMPLATE_M} m from the origin (a hand's template is in metres)",
+                    arrays.v_template[i]
+                ),
+            });
+        }
+        for (key, values) in [("shapedirs", &arrays.shapedirs), ("posedirs", &arrays.posedirs)] {
+            if let Some(x) = values.iter().find(|x| x.abs() > MAX_BLEND_M) {
+                return Err(HandModelError::Value {
+                    key,
+                    message: format!("holds {x:e}: a blend shape moves a vertex at most {MAX_BLEND_M} m per unit"),
+                });
+            }
+        }
+        if nv > 0
+            && let Some((k, sum)) = arrays
+                .j_regressor
+                .chunks_exact(nv)
+                .map(|row| row.iter().sum::<f64>())
+                .enumerate()
+                .find(|(_, sum)| (sum - 1.0).abs() > 0.1)
+        {
+            return Err(HandModelError::Value {
+                key: "J_regressor",
+                message: format!("row {k} sums to {sum:e}; a joint is a weighted mean of vertices (rows sum to 1)"),
+            });
+        }
+        for (key, values) in [
+            ("hands_mean", &arrays.hands_mean),
+            ("hands_components", &arrays.hands_components),
+        ] {
+            if values.as_ref().is_some_and(|v| !all_finite(v)) {
                 return Err(HandModelError::Value {
                     key,
                     message: "holds a NaN or infinite value".into(),
@@ -690,6 +744,36 @@ mod tests {
         let x = solve4(m, b);
         for (a, b) in x.iter().zip(x_true) {
             assert!((a - b).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn models_of_no_hand_are_refused_naming_the_array() {
+        let arrays = HandModel::open().to_mano();
+        assert!(HandModel::from_mano(arrays.clone()).is_ok());
+        type Edit = fn(&mut ManoArrays);
+        let cases: [(Edit, &str); 4] = [
+            (|a| a.v_template[3][1] = 5000.0, "v_template"),
+            (|a| a.posedirs[7] = 1e30, "posedirs"),
+            (
+                |a| a.j_regressor.iter_mut().take(778).for_each(|w| *w = 0.0),
+                "J_regressor",
+            ),
+            (
+                |a| {
+                    a.hands_mean = Some(vec![f64::NAN; 45]);
+                    a.hands_components = Some(vec![0.0; 45]);
+                },
+                "hands_mean",
+            ),
+        ];
+        for (edit, key) in cases {
+            let mut a = arrays.clone();
+            edit(&mut a);
+            match HandModel::from_mano(a) {
+                Err(HandModelError::Value { key: got, .. }) => assert_eq!(got, key),
+                other => panic!("{key}: {other:?}"),
+            }
         }
     }
 
