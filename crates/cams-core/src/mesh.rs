@@ -118,10 +118,9 @@ impl TriMesh {
             if self.is_degenerate(face) {
                 return Some(MeshDefect::Degenerate { face });
             }
-            if let Some(&first) = seen.get(&face_key(*t)) {
+            if let Some(first) = seen.insert(face_key(*t), face) {
                 return Some(MeshDefect::Repeated { face, first });
             }
-            seen.insert(face_key(*t), face);
         }
         None
     }
