@@ -159,7 +159,9 @@ impl ManipulationSequence {
                 ));
             }
             if !s.world_from_root.is_valid() || s.joint_values.iter().any(|v| !v.is_finite()) {
-                return bad(format!("frame {i}: the object state is not finite"));
+                return bad(format!(
+                    "frame {i}: the object state is not finite numbers with a unit rotation"
+                ));
             }
         }
         if let Some(i) = self.hand_params.iter().position(|p| !p.is_finite()) {

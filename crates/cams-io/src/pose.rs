@@ -39,7 +39,18 @@ const MAX_WRIST_M: f64 = 100.0;
 pub(crate) fn pose_out_of_range(pose: &[f64]) -> Option<String> {
     let (joint, angle) = pose
         .chunks_exact(3)
-        .map(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt())
+        // Scaled by the largest component, so that 1e308 reads 1e308 and not inf.
+        .map(|r| {
+            let v = glam::DVec3::from_slice(r);
+            let m = v.abs().max_element();
+            if v.is_nan() {
+                f64::NAN
+            } else if m == 0.0 || m.is_infinite() {
+                m
+            } else {
+                m * (v / m).length()
+            }
+        })
         .enumerate()
         .find(|(_, angle)| angle.is_nan() || *angle > MAX_JOINT_ANGLE)?;
     Some(format!(

@@ -214,7 +214,10 @@ fn motions_no_goals_file_could_give_are_refused() {
             "`category` is kettle, whose parts are [\"kettle\"]",
         ),
         (|c| c["fps"] = 1e308.into(), "more than 1000"),
-        (|c| c["hand_params"][3] = 1e308.into(), "frame 0: joint 1 turns"),
+        (
+            |c| c["hand_params"][3] = 1e308.into(),
+            "frame 0: joint 1 turns 1.000e308 rad",
+        ),
         // Frame 2's wrist (51 numbers a frame, the wrist last).
         (|c| c["hand_params"][2 * 51 + 48] = 1e6.into(), "frame 2: [1000000.0"),
         (

@@ -272,8 +272,13 @@ pub fn check_outputs(outputs: &[Output<'_>], inputs: &[(&Path, &str)]) -> Result
         if let Some(folder) = out.path.parent().filter(|p| !p.as_os_str().is_empty())
             && !folder.is_dir()
         {
+            let why = if folder.exists() {
+                "is a file, not a folder"
+            } else {
+                "is not there"
+            };
             return Err(InputError(format!(
-                "{} {}: there is no folder {}",
+                "{} {}: there is no folder {} (it {why})",
                 out.flag,
                 out.path.display(),
                 folder.display()
@@ -423,7 +428,15 @@ mod tests {
         let e = check_outputs(&[Output::glb(&d.join("new/r.glb"))], &inputs)
             .unwrap_err()
             .0;
-        assert!(e.contains("there is no folder"), "{e}");
+        assert!(
+            e.contains("there is no folder") && e.contains("(it is not there)"),
+            "{e}"
+        );
+        // A file where the folder belongs says so.
+        let e = check_outputs(&[Output::glb(&goals.join("r.glb"))], &inputs)
+            .unwrap_err()
+            .0;
+        assert!(e.contains("(it is a file, not a folder)"), "{e}");
         assert_eq!(std::fs::read_to_string(&goals).unwrap(), "# mine");
     }
 }
