@@ -52,11 +52,10 @@ use cams_core::sequence::ride_with;
 use glam::DVec3;
 
 use crate::Error;
-use crate::goals::MAX_FPS;
 use crate::mano_npz::{
     Shaped, expect_shape, floats, ints, npy_bytes, npy_strings, open_npz, read_array, read_typed, write_npz,
 };
-use crate::pose::{pose_out_of_range, wrist_out_of_range};
+use crate::pose::motion_out_of_range;
 use crate::sequence::{joint_kind_from, joint_kind_parts, part_from_arrays, rigid_from_array, rigid_to_array};
 
 /// The layout version in `format_version`.
@@ -155,23 +154,15 @@ impl DemoRecord {
         }
         // What a goals file or a sequence could not hold, a demonstration may not either:
         // training and the held-out comparison take its numbers as they are.
-        let fps = self.trajectory.fps;
-        if !(fps.is_finite() && fps > 0.0 && fps <= MAX_FPS) {
-            return Err(format!("`fps` is {fps:e}, expected more than 0 and at most {MAX_FPS}"));
-        }
-        self.object
-            .check_states(&self.trajectory.states)
-            .map_err(|e| format!("the object states: {e}"))?;
-        for (frame, (params, state)) in self.hand_params.iter().zip(&self.trajectory.states).enumerate() {
-            let root = state.world_from_root.translation;
-            let problem = if params.is_finite() {
-                pose_out_of_range(&params.pose).or_else(|| wrist_out_of_range(params.wrist, root, "the object"))
-            } else {
-                Some("holds a number that is not finite".into())
-            };
-            if let Some(message) = problem {
-                return Err(format!("`hand_pose` / `hand_trans`, frame {frame}: {message}"));
-            }
+        let t = &self.trajectory;
+        if let Some(problem) = motion_out_of_range(
+            &self.object,
+            &t.states,
+            &self.hand_params,
+            t.fps,
+            "hand_pose` / `hand_trans",
+        ) {
+            return Err(problem);
         }
         if let Some(frame) = self.keypoints.iter().position(|k| !k.iter().all(|p| within_reach(*p))) {
             return Err(format!(

@@ -1,8 +1,10 @@
 use std::path::Path;
 
 use cams_core::hand::HandParams;
+use cams_core::object::{ArticulatedObject, ObjectState};
 
 use crate::Error;
+use crate::goals::MAX_FPS;
 
 /// Reads a hand pose from JSON: `{"pose": [48 numbers], "wrist": [x, y, z]}` (MANO's
 /// axis-angle numbers in radians, joint 0 = global orientation; the wrist position in
@@ -68,6 +70,40 @@ pub(crate) fn wrist_out_of_range(wrist: glam::DVec3, from: glam::DVec3, what: &s
             wrist.to_array()
         )
     })
+}
+
+/// Why a motion (a sequence's, a demonstration's) is none a goals file could give, if so:
+/// a frame rate outside (0, [`MAX_FPS`]], object states off their joints' limits, or a
+/// hand that is not finite, turns a joint more than twice or is more than 100 m from the
+/// object. `hand_key` names the hand's arrays in the message.
+pub(crate) fn motion_out_of_range(
+    object: &ArticulatedObject,
+    states: &[ObjectState],
+    hands: &[HandParams],
+    fps: f64,
+    hand_key: &str,
+) -> Option<String> {
+    if !(fps.is_finite() && fps > 0.0 && fps <= MAX_FPS) {
+        return Some(format!(
+            "`fps` is {fps:e}; a frame rate is more than 0 and no more than {MAX_FPS}"
+        ));
+    }
+    if let Err(e) = object.check_states(states) {
+        return Some(format!("the object states: {e}"));
+    }
+    hands
+        .iter()
+        .zip(states)
+        .enumerate()
+        .find_map(|(frame, (params, state))| {
+            let problem = if params.is_finite() {
+                pose_out_of_range(&params.pose)
+                    .or_else(|| wrist_out_of_range(params.wrist, state.world_from_root.translation, "the object"))
+            } else {
+                Some("holds a number that is not finite".into())
+            };
+            problem.map(|message| format!("`{hand_key}`, frame {frame}: {message}"))
+        })
 }
 
 #[cfg(test)]

@@ -40,9 +40,8 @@ use gltf_json as json;
 use serde::{Deserialize, Serialize};
 
 use crate::glb::{GlbWriter, MeshData, SkinAttributes};
-use crate::goals::MAX_FPS;
 use crate::mano_npz::{npy_bytes, npy_strings};
-use crate::pose::{pose_out_of_range, wrist_out_of_range};
+use crate::pose::motion_out_of_range;
 use crate::{Error, write_atomic};
 
 /// The hand's material colour (skin); the object's is blue-grey, so they read apart.
@@ -347,9 +346,6 @@ fn from_json(s: SequenceJson) -> Result<ManipulationSequence, String> {
     seq.check().map_err(|e| e.to_string())?;
     // What a goals file would refuse, a sequence may not hold either: it is scored and
     // shown as a motion of this object and hand.
-    if seq.fps > MAX_FPS {
-        return Err(format!("`fps` is {:e}, more than {MAX_FPS}", seq.fps));
-    }
     let names: Vec<&str> = seq.object.parts.iter().map(|p| p.name.as_str()).collect();
     if let Some(info) = seq.category.map(Category::info)
         && names != info.parts
@@ -359,14 +355,14 @@ fn from_json(s: SequenceJson) -> Result<ManipulationSequence, String> {
             info.name, info.parts
         ));
     }
-    seq.object.check_states(&seq.object_states).map_err(|e| e.to_string())?;
-    for (frame, (params, state)) in seq.hand_params.iter().zip(&seq.object_states).enumerate() {
-        let root = state.world_from_root.translation;
-        if let Some(message) =
-            pose_out_of_range(&params.pose).or_else(|| wrist_out_of_range(params.wrist, root, "the object"))
-        {
-            return Err(format!("`hand_params`, frame {frame}: {message}"));
-        }
+    if let Some(problem) = motion_out_of_range(
+        &seq.object,
+        &seq.object_states,
+        &seq.hand_params,
+        seq.fps,
+        "hand_params",
+    ) {
+        return Err(problem);
     }
     Ok(seq)
 }

@@ -38,8 +38,7 @@ pub fn run(global: &GlobalArgs, args: &ImportArgs) -> anyhow::Result<ExitCode> {
     let path = args.out.join(format!("{name}.npz"));
     let (params, meta) = (args.input.join("params.npz"), args.input.join("meta.toml"));
     refuse_replacing(
-        "--out",
-        &[&path],
+        [("--out", path.as_path())],
         &[
             (&params, "the recording's parameters"),
             (&meta, "the recording's meta.toml"),

@@ -246,9 +246,9 @@ impl<'a> Output<'a> {
 /// is not there; and two outputs that are one file (the second would replace the first). Existing files of the output's own
 /// format are replaced, as `-o` does.
 pub fn check_outputs(outputs: &[Output<'_>], inputs: &[(&Path, &str)]) -> Result<(), InputError> {
+    refuse_replacing(outputs.iter().map(|o| (o.flag, o.path)), inputs)?;
     let mut written: HashMap<FileId, &Output<'_>> = HashMap::with_capacity(outputs.len());
     for out in outputs {
-        refuse_replacing(out.flag, &[out.path], inputs)?;
         let id = FileId::of(out.path);
         let ext = out
             .path
@@ -297,12 +297,15 @@ pub fn check_outputs(outputs: &[Output<'_>], inputs: &[(&Path, &str)]) -> Result
     Ok(())
 }
 
-/// Refuses outputs (named by `flag`) that name a file the command reads (`inputs`: each
-/// path with what it is), under any spelling or link, whatever `--force` says: written
-/// atomically, an output would replace that name's file, or the link itself.
-pub fn refuse_replacing(flag: &str, outputs: &[&Path], inputs: &[(&Path, &str)]) -> Result<(), InputError> {
+/// Refuses outputs (each with the flag that names it) that name a file the command reads
+/// (`inputs`: each path with what it is), under any spelling or link, whatever `--force`
+/// says: written atomically, an output would replace that name's file, or the link itself.
+pub fn refuse_replacing<'a>(
+    outputs: impl IntoIterator<Item = (&'a str, &'a Path)>,
+    inputs: &[(&Path, &str)],
+) -> Result<(), InputError> {
     let read: Vec<(FileId, &Path, &str)> = inputs.iter().map(|&(p, what)| (FileId::of(p), p, what)).collect();
-    for out in outputs {
+    for (flag, out) in outputs {
         let id = FileId::of(out);
         if let Some((_, path, what)) = read.iter().find(|(input, ..)| *input == id) {
             return Err(InputError(format!(

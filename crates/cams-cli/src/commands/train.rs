@@ -170,7 +170,7 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         .iter()
         .map(|m| (m.as_path(), "the dataset manifest"))
         .collect();
-    refuse_replacing("--out", &files.all(), &inputs)?;
+    refuse_replacing(files.all().map(|p| ("--out", p)), &inputs)?;
     // An earlier run's checkpoints beside this run's weights would pass for this run's.
     let checkpoints = files.checkpoints.exists();
     if checkpoints && !args.force {
