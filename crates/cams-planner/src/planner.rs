@@ -243,7 +243,10 @@ struct NonFinite(usize);
 
 impl ModuleVisitor for NonFinite {
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        self.0 += values(param.val()).iter().filter(|v| !v.is_finite()).count();
+        // Counted by tensor ops: reading millions of weights out one by one (`values`)
+        // took a third of a `cams synth` run.
+        let count = param.val().is_finite().bool_not().int().sum().into_scalar::<i64>();
+        self.0 += usize::try_from(count).expect("a count is not negative");
     }
 }
 

@@ -349,6 +349,37 @@ fn weights_round_trip_through_bytes_and_garbage_is_refused() {
     assert!(err.to_string().contains("in-memory.bpk"), "{err}");
 }
 
+/// Sets the first three weights of the first weight tensor it maps to NaN, +inf and -inf.
+#[derive(Default)]
+struct Poison {
+    done: bool,
+}
+
+impl burn::module::ModuleMapper for Poison {
+    fn map_float<const D: usize>(&mut self, param: burn::module::Param<Tensor<D>>) -> burn::module::Param<Tensor<D>> {
+        let (id, tensor, _) = param.consume();
+        let tensor = if std::mem::replace(&mut self.done, true) {
+            tensor
+        } else {
+            let shape = tensor.shape();
+            let mut values = tensor.into_data().try_into_vec::<f32>().unwrap();
+            values[..3].copy_from_slice(&[f32::NAN, f32::INFINITY, f32::NEG_INFINITY]);
+            Tensor::from_data(TensorData::new(values, shape), &cpu())
+        };
+        burn::module::Param::initialized(id, tensor)
+    }
+}
+
+#[test]
+fn weights_that_are_not_finite_are_counted_and_refused() {
+    assert_eq!(Planner::new(tiny(2), 5).non_finite_weights(), 0);
+    let poisoned = Planner::from_model(tiny(2), tiny(2).init(&cpu(), 5).map(&mut Poison::default()));
+    assert_eq!(poisoned.non_finite_weights(), 3);
+    let origin = std::path::Path::new("in-memory.bpk");
+    let err = Planner::from_bytes(tiny(2), &poisoned.to_bytes().unwrap(), origin).unwrap_err();
+    assert!(err.to_string().contains("3 weights are not finite"), "{err}");
+}
+
 #[test]
 fn every_category_ships_a_planner_that_fits_its_objects() {
     for category in [
