@@ -40,21 +40,24 @@ pub struct SynthSettings {
     pub stage2: Stage2Weights,
     /// Stage 2's rounds with Levenberg-Marquardt: the smoothing multiplier of each (targets
     /// are recomputed per round). A light round (1) seats the fingers and a heavy one
-    /// (500) irons out what it added, but on its own that lets a grip go slack where the
+    /// (100) irons out what it added, but on its own that lets a grip go slack where the
     /// plan is off by a few millimetres (a kettle's handle: held-out Mov 0.92); a last
     /// light round (10) re-seats the fingers on their patches from the smooth motion.
     /// Three rounds of three steps kept every held-out mean of the earlier four rounds of
     /// four steps (1, 10, 500, 10) within 0.03 points of Pen % and 0.006 of Mov and Art, at
     /// 40 % less stage-2 time (the reference's six rounds, 1, 1, 10, 10, 500, 500, had given
-    /// no better metrics than those four). [`Method::ReferenceAdam`] always runs the
-    /// reference's six.
+    /// no better metrics than those four). The heavy round was 500 until a lighter one
+    /// pushed a sunken hand out in fewer steps (see `round_steps`). [`Method::ReferenceAdam`]
+    /// always runs the reference's six.
     pub smoothing: Vec<f64>,
     /// Levenberg-Marquardt steps of each stage-2 round, by position (a round without an
-    /// entry takes `round_lm.max_iterations`). 2, 3, 2 keeps every held-out mean over
-    /// latent seeds 0-3 of three steps a round at or above it in Mov and Art, and within
-    /// 0.01 points of Pen % (bucket 0.056 -> 0.066 %, kettle 0.117 -> 0.119 %), at 7 steps
-    /// instead of 9. Two steps in every round leave a hand sunk 1 cm into the laptop's lid
-    /// 2.1 mm deep (three: 0.6 mm; 2, 3, 2: 1.2 mm).
+    /// entry takes `round_lm.max_iterations`). With the heavy round at 500, two steps in
+    /// every round left a hand sunk 1 cm into the laptop's lid 2.2 mm deep (over the 2 mm
+    /// allowed), so that round took three; at 100 two suffice (1.2 mm, as 500 with three),
+    /// 6 steps instead of 7. Against 500 with 2, 3, 2, the held-out means over latent seeds
+    /// 0-3 keep Pen % and Mov at or better (kettle Mov 0.9676 -> 0.9690) and Art within
+    /// 0.002 (scissors 0.9984 -> 0.9968, bucket 0.9961 -> 0.9952, pliers 0.9956 ->
+    /// 0.9951); 200 leaves the sunken hand 1.98 mm deep, 300 2.03 mm.
     pub round_steps: Vec<usize>,
     /// Run stage 2 at all (`false`: the plan's fit only, "without contact optimization").
     pub contact_stage: bool,
@@ -146,8 +149,8 @@ impl Default for SynthSettings {
             method: Method::LevenbergMarquardt,
             stage1: Stage1Weights::default(),
             stage2: Stage2Weights::default(),
-            smoothing: vec![1.0, 500.0, 10.0],
-            round_steps: vec![2, 3, 2],
+            smoothing: vec![1.0, 100.0, 10.0],
+            round_steps: vec![2, 2, 2],
             contact_stage: true,
             lm: LmSettings::default(),
             round_lm: LmSettings {
