@@ -178,6 +178,14 @@ fn synth_refuses_models_that_do_not_fit_and_bad_arguments() {
         assert!(err.contains(flag), "{err}");
     }
     assert!(!d.join("x.glb").exists(), "nothing written on refusal");
+    // clap's own refusals are one line too, with its tip and where to read more.
+    let err = fails_with_input_error(&cams(d, &["--quiet", "synth", &laptop(), "-o", "x.glb", "--sed", "3"]));
+    assert!(
+        err.contains("'--sed'") && err.contains("'--seed'") && err.contains("cams synth --help"),
+        "{err}"
+    );
+    let err = fails_with_input_error(&cams(d, &["synth", &laptop()]));
+    assert!(err.contains("--output"), "{err}");
     // Same parts and stages, another category: refused by the weights' training record.
     let bucket = root().join("assets/models/bucket.bpk");
     let err = fails_with_input_error(&cams(

@@ -48,3 +48,45 @@ pub fn is_broken_pipe(err: &anyhow::Error) -> bool {
             .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
     })
 }
+
+/// clap's message for a bad command line (several lines: the error, its list or tip, the
+/// usage) as one line: the error, its tip, the usage's first form and where to read more
+/// (`cams <command> --help`).
+pub fn usage_line(rendered: &str, command: Option<&str>) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    // clap's blocks are separated by blank lines; a usage block may hold more forms.
+    for block in rendered.split("\n\n") {
+        let mut lines = block.lines().map(str::trim).filter(|l| !l.is_empty());
+        let Some(first) = lines.next() else { continue };
+        if let Some(usage) = first.strip_prefix("Usage:") {
+            parts.push(format!("usage: {}", usage.trim()));
+        } else if !first.starts_with("For more information") {
+            parts.push(std::iter::once(first).chain(lines).collect::<Vec<_>>().join(" "));
+        }
+    }
+    let help = command.map_or("cams --help".to_string(), |c| format!("cams {c} --help"));
+    format!("{} (see `{help}`)", parts.join("; "))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::usage_line;
+
+    #[test]
+    fn a_usage_error_becomes_one_line_with_its_tip_usage_and_where_to_read_more() {
+        let rendered = "error: unexpected argument '--sed' found\n\n  tip: a similar argument exists: '--seed'\n\n\
+                        Usage: cams synth --output <OUTPUT> --seed <SEED> <GOALS>\n\nFor more information, try '--help'.\n";
+        assert_eq!(
+            usage_line(rendered, Some("synth")),
+            "error: unexpected argument '--sed' found; tip: a similar argument exists: '--seed'; \
+             usage: cams synth --output <OUTPUT> --seed <SEED> <GOALS> (see `cams synth --help`)"
+        );
+        let two_forms = "error: the following required arguments were not provided:\n  --count <COUNT>\n\n\
+                         Usage: cams dataset --count <COUNT>\n       cams dataset <COMMAND>\n";
+        assert_eq!(
+            usage_line(two_forms, None),
+            "error: the following required arguments were not provided: --count <COUNT>; \
+             usage: cams dataset --count <COUNT> (see `cams --help`)"
+        );
+    }
+}
