@@ -299,6 +299,20 @@ fn an_imported_recording_of_a_generated_demonstration_gives_the_same_training_da
             assert!((a.npcs - b.npcs).length() < 1e-6);
         }
     }
+    // --name takes a file name with its extension in any case.
+    ok(&cams(
+        d,
+        &[
+            "dataset",
+            "import",
+            "recording",
+            "--out",
+            "imported",
+            "--name",
+            "Take-1.NPZ",
+        ],
+    ));
+    assert!(d.join("imported/Take-1.npz").is_file());
     // A second import does not overwrite without --force; --reject refuses a bad one.
     let again = cams(d, &["dataset", "import", "recording", "--out", "imported"]);
     assert_eq!(again.status.code(), Some(2));

@@ -22,8 +22,11 @@ const RECORDED_STYLE: &str = "recorded";
 pub fn run(global: &GlobalArgs, args: &ImportArgs) -> anyhow::Result<ExitCode> {
     check_points(args.points)?;
     let name = match &args.name {
-        // `--name demo.npz` means the file demo.npz, not demo.npz.npz.
-        Some(n) => n.strip_suffix(".npz").unwrap_or(n).to_string(),
+        // `--name demo.npz` (or demo.NPZ) means the file demo.npz, not demo.npz.npz.
+        Some(n) => match n.len().checked_sub(4).and_then(|at| n.split_at_checked(at)) {
+            Some((stem, ext)) if ext.eq_ignore_ascii_case(".npz") => stem.to_string(),
+            _ => n.clone(),
+        },
         None => args
             .input
             .canonicalize()
