@@ -435,6 +435,23 @@ fn train_heldout_and_synth_close_the_loop_on_a_small_dataset() {
     let err = fails_with_input_error(&cams(d, &save));
     assert!(err.contains("would both be saved as"), "{err}");
     assert!(!d.join("clashed").exists());
+    // --limit reads only its first files (a broken one after them is never opened); a
+    // manifest that is there but not JSON is an error, not ignored.
+    std::fs::write(d.join("clash/y.npz"), b"not a demonstration").unwrap();
+    let limited = [
+        "heldout",
+        "--data",
+        "clash",
+        "--model",
+        "models/laptop.bpk",
+        "--limit",
+        "1",
+        "--json",
+    ];
+    assert_eq!(json(&ok(&cams(d, &limited)))["demonstrations"], 1);
+    std::fs::write(d.join("clash/manifest.json"), b"{\"split\": ").unwrap();
+    let err = fails_with_input_error(&cams(d, &limited));
+    assert!(err.contains("manifest.json: not a manifest cams can read"), "{err}");
 }
 
 /// The wrist per frame (MANO's translation moves with it), metres.

@@ -71,7 +71,7 @@ pub struct HeldoutArgs {
     /// The seed of the latent codes and shape points.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Only the first N demonstrations (by file name).
+    /// Only the first N demonstrations (by file name; the others are not read).
     #[arg(long)]
     pub limit: Option<usize>,
     /// Synthesize the demonstrations' own plans instead of sampled ones (the synthesizer's

@@ -70,12 +70,11 @@ struct Row {
 
 pub fn run(global: &GlobalArgs, args: &HeldoutArgs) -> anyhow::Result<ExitCode> {
     let started = Instant::now();
-    let folder = read_folder(&args.data, None)?;
-    let n = args.limit.unwrap_or(usize::MAX).min(folder.demos.len());
-    let (files, records) = (&folder.files[..n], &folder.demos[..n]);
-    if records.is_empty() {
+    if args.limit == Some(0) {
         return Err(InputError("--limit must be at least 1".into()).into());
     }
+    let folder = read_folder(&args.data, None, args.limit)?;
+    let (files, records) = (&folder.files[..], &folder.demos[..]);
     let category = records[0].meta.category;
     // A train split scores a planner on what it learnt from: legal (a sanity check), but
     // not held out, which the table's title would otherwise claim.

@@ -31,9 +31,10 @@ pub(super) struct Folder {
     pub demos: Vec<DemoRecord>,
 }
 
-/// Reads every `*.npz` of `dir` (a dataset folder), refusing demonstrations of another
-/// category than `category` (default: the first file's) with the file's name.
-pub(super) fn read_folder(dir: &Path, category: Option<Category>) -> anyhow::Result<Folder> {
+/// Reads the `*.npz` of `dir` (a dataset folder; the first `limit` of them in name order
+/// where given), refusing demonstrations of another category than `category` (default:
+/// the first file's) with the file's name, and a manifest.json that is there but not JSON.
+pub(super) fn read_folder(dir: &Path, category: Option<Category>, limit: Option<usize>) -> anyhow::Result<Folder> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("--data: reading {}", dir.display()))
         .map_err(|e| InputError(format!("{e:#}")))?
@@ -41,6 +42,7 @@ pub(super) fn read_folder(dir: &Path, category: Option<Category>) -> anyhow::Res
         .filter(|p| p.extension().is_some_and(|x| x == "npz"))
         .collect();
     files.sort();
+    files.truncate(limit.unwrap_or(usize::MAX));
     let Some(first) = files.first() else {
         return Err(InputError(format!(
             "{}: no demonstrations (.npz); make some with `cams dataset --category {} --count 200 --out {}`",
@@ -72,10 +74,16 @@ pub(super) fn read_folder(dir: &Path, category: Option<Category>) -> anyhow::Res
         .collect();
     let demos = in_order(demos)?;
     // The manifest is a record of provenance only; a folder of imported files has none.
-    let manifest = std::fs::read_to_string(dir.join("manifest.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .unwrap_or(serde_json::Value::Null);
+    let path = dir.join("manifest.json");
+    let manifest = match std::fs::read_to_string(&path) {
+        Ok(text) => serde_json::from_str(&text).map_err(|e| {
+            InputError(format!(
+                "{}: not a manifest cams can read ({e}); remove it or make the dataset again",
+                path.display()
+            ))
+        })?,
+        Err(_) => serde_json::Value::Null,
+    };
     Ok(Folder {
         dir: dir.to_path_buf(),
         manifest,
@@ -195,12 +203,12 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     let folders = args
         .data
         .iter()
-        .map(|dir| read_folder(dir, Some(category)))
+        .map(|dir| read_folder(dir, Some(category), None))
         .collect::<anyhow::Result<Vec<_>>>()?;
     let held_out = args
         .validation
         .as_deref()
-        .map(|d| read_folder(d, Some(category)))
+        .map(|d| read_folder(d, Some(category), None))
         .transpose()?;
     // Demonstrations in a stable order; without a validation folder every tenth is held
     // out (each generated demonstration has its own instance, so these are unseen shapes).
