@@ -8,15 +8,10 @@ use crate::goals::MAX_FPS;
 
 /// Reads a hand pose from JSON: `{"pose": [48 numbers], "wrist": [x, y, z]}` (MANO's
 /// axis-angle numbers in radians, joint 0 = global orientation; the wrist position in
-/// metres). Errors name the line and column.
+/// metres). Errors name the key, the line and the column.
 pub fn read_pose_file(path: &Path) -> Result<HandParams, Error> {
     let text = Error::read_text(path)?;
-    let params: HandParams = serde_json::from_str(&text).map_err(|e| {
-        let message = e.to_string();
-        // serde_json appends " at line L column C"; move the place to the front.
-        let message = message.split(" at line ").next().unwrap_or(&message).to_string();
-        Error::invalid(path, format!("line {} column {}", e.line(), e.column()), message)
-    })?;
+    let params: HandParams = Error::json(path, "", &text)?;
     if !params.is_finite() {
         return Err(Error::invalid(path, "pose", "numbers must be finite"));
     }
@@ -148,6 +143,16 @@ mod tests {
         let err = read_pose_file(&path).unwrap_err().to_string();
         assert!(err.contains("pose.json: line 2"), "{err}");
         assert!(err.contains("48"), "{err}");
+    }
+
+    #[test]
+    fn a_wrong_type_names_the_line_and_the_key() {
+        let (_d, path) = write("{\n  \"pose\": [0.0, \"x\"],\n  \"wrist\": [0, 0, 0]\n}");
+        let err = read_pose_file(&path).unwrap_err().to_string();
+        assert!(
+            err.contains("pose.json: line 2 column 19, pose[1]: invalid type"),
+            "{err}"
+        );
     }
 
     #[test]

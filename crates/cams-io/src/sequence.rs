@@ -627,8 +627,7 @@ pub fn parse_sequence_glb(bytes: &[u8], path: &Path) -> Result<ManipulationSeque
                 "not a cams sequence (no `cams` data); cams reads sequences that cams wrote",
             )
         })?;
-    let parsed: Extras =
-        serde_json::from_str(&extras).map_err(|e| Error::invalid(path, "scenes[0].extras.cams", e.to_string()))?;
+    let parsed: Extras = Error::json(path, "scenes[0].extras", &extras)?;
     from_json(parsed.cams).map_err(|m| Error::invalid(path, "scenes[0].extras.cams", m))
 }
 

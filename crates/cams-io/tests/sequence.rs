@@ -183,6 +183,9 @@ fn other_and_broken_files_are_refused() {
         e.contains("expected a cams sequence") && !e.contains("SequenceJson"),
         "{e}"
     );
+    // A value of the wrong type is named by its key, not by a byte offset.
+    let e = error_of(&with_cams_data(&bytes, |cams| cams["fps"] = "thirty".into()));
+    assert!(e.contains("bad.glb: scenes[0].extras.cams.fps: invalid type"), "{e}");
 }
 
 /// The GLB `bytes` with its cams data (the scene's extras) edited.
