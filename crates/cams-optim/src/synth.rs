@@ -55,9 +55,10 @@ pub struct SynthSettings {
     /// every round left a hand sunk 1 cm into the laptop's lid 2.2 mm deep (over the 2 mm
     /// allowed), so that round took three; at 100 two suffice (1.2 mm, as 500 with three),
     /// 6 steps instead of 7. Against 500 with 2, 3, 2, the held-out means over latent seeds
-    /// 0-3 keep Pen % and Mov at or better (kettle Mov 0.9676 -> 0.9690) and Art within
-    /// 0.002 (scissors 0.9984 -> 0.9968, bucket 0.9961 -> 0.9952, pliers 0.9956 ->
-    /// 0.9951); 200 leaves the sunken hand 1.98 mm deep, 300 2.03 mm.
+    /// 0-3 (the README's test sets) keep Pen % and Mov at or better (bucket Pen 0.0672 ->
+    /// 0.0659, kettle 0.1131 -> 0.1122, kettle Mov 0.9673 -> 0.9685), Art the same or
+    /// better but for the bucket's (0.9961 -> 0.9952; scissors 0.9934 -> 0.9964); 200
+    /// leaves the sunken hand 1.98 mm deep, 300 2.03 mm.
     pub round_steps: Vec<usize>,
     /// Run stage 2 at all (`false`: the plan's fit only, "without contact optimization").
     pub contact_stage: bool,
