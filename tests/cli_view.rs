@@ -149,7 +149,11 @@ fn bad_input_is_refused_with_exit_code_2() {
         (&["junk.glb", "--screenshot", "x.png"][..], "junk.glb"),
         (
             &["laptop.glb", "--screenshot", "x.png", "--frame", "76"][..],
-            "--frame 76",
+            "--frame 76: the sequence has frames 0 to 75",
+        ),
+        (
+            &["laptop.glb", "laptop.glb", "--screenshot", "x.png", "--frame", "76"][..],
+            "the longest of the 2 sequences has frames 0 to 75",
         ),
         (&["laptop.glb", "--screenshot", "laptop.glb"][..], "would replace"),
         (

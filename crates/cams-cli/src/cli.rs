@@ -187,7 +187,7 @@ pub struct ViewArgs {
     #[arg(long, requires = "files")]
     pub screenshot: Option<PathBuf>,
     /// The frame to render, or to open the window paused on (default: the window plays
-    /// from frame 0).
+    /// from frame 0); with several files, a shorter sequence shows its last frame.
     #[arg(long)]
     pub frame: Option<usize>,
     /// The screenshot's size in pixels, WIDTHxHEIGHT.

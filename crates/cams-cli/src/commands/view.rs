@@ -65,7 +65,11 @@ pub fn run(global: &GlobalArgs, args: &ViewArgs) -> anyhow::Result<ExitCode> {
     let frames = inputs.iter().map(|i| i.sequence().num_frames()).max().unwrap_or(1);
     let frame = args.frame.unwrap_or(0);
     if frame >= frames {
-        return Err(InputError(format!("--frame {frame}: the sequence has frames 0 to {}", frames - 1)).into());
+        let which = match inputs.len() {
+            1 => "the sequence has".to_string(),
+            n => format!("the longest of the {n} sequences has"),
+        };
+        return Err(InputError(format!("--frame {frame}: {which} frames 0 to {}", frames - 1)).into());
     }
     // Pictures are made once: 4x multisampling even on a software rasterizer.
     let mut gpu = Headless::new(4)?;
