@@ -405,3 +405,21 @@ fn an_imported_recording_of_a_generated_demonstration_gives_the_same_training_da
     let out = cams(d, &["dataset", "import", "recording/params.npz", "--out", "imported"]);
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+#[cfg(unix)]
+#[test]
+fn a_folder_name_that_is_not_utf8_is_written_to_and_recorded() {
+    use std::os::unix::ffi::OsStrExt;
+    let dir = tempfile::tempdir().unwrap();
+    let out = std::ffi::OsStr::from_bytes(b"set-\xff");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_cams"))
+        .args(["dataset", "--category", "laptop", "--count", "1", "-q", "--out"])
+        .arg(out)
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.path().join(out).join("manifest.json")).unwrap()).unwrap();
+    assert!(manifest.to_string().contains("set-\u{fffd}"), "{manifest}");
+}

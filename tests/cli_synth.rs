@@ -580,3 +580,18 @@ fn the_shipped_examples_move_without_jumps_or_backing_off() {
         }
     }
 }
+
+#[cfg(unix)]
+#[test]
+fn a_word_that_is_not_utf8_is_a_usage_error_not_a_panic() {
+    use std::os::unix::ffi::OsStrExt;
+    let word = std::ffi::OsStr::from_bytes(b"\xff");
+    for args in [vec![word], vec![std::ffi::OsStr::new("-q"), word]] {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_cams"))
+            .args(args)
+            .output()
+            .unwrap();
+        let err = fails_with_input_error(&out);
+        assert!(err.contains("unrecognized subcommand"), "{err}");
+    }
+}

@@ -25,10 +25,16 @@ fn main() -> ExitCode {
         }
         Err(e) => {
             // The first word that is not an option (the global ones take no value).
-            let command = std::env::args()
+            // (`args_os`: `args` panics on a word that is not UTF-8.)
+            let command = std::env::args_os()
                 .skip(1)
-                .find(|a| !a.starts_with('-'))
-                .filter(|name| cli::Cli::command().get_subcommands().any(|c| c.get_name() == name));
+                .find(|a| !a.as_encoded_bytes().starts_with(b"-"))
+                .and_then(|name| {
+                    cli::Cli::command()
+                        .get_subcommands()
+                        .find(|c| name == c.get_name())
+                        .map(|c| c.get_name().to_string())
+                });
             eprintln!("{}", exit::usage_line(&e.to_string(), command.as_deref()));
             return ExitCode::from(exit::BAD_INPUT);
         }

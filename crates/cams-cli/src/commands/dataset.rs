@@ -20,7 +20,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::import;
-use super::shared::{check_points, create_folder, in_order, progress_bar, worker_pool};
+use super::shared::{check_points, command_line, create_folder, in_order, progress_bar, worker_pool};
 use crate::cli::{DatasetArgs, DatasetCommand, GenerateArgs, GlobalArgs};
 use crate::exit::InputError;
 
@@ -491,7 +491,7 @@ fn generate(global: &GlobalArgs, args: &GenerateArgs) -> anyhow::Result<ExitCode
         accepted_means,
         elapsed_seconds: started.elapsed().as_secs_f64(),
         jobs,
-        command_line: std::env::args().collect(),
+        command_line: command_line(),
         demos: entries,
     };
     let text = serde_json::to_string_pretty(&manifest)? + "\n";

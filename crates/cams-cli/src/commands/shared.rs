@@ -192,6 +192,12 @@ pub fn worker_pool(jobs: Option<usize>, items: usize) -> anyhow::Result<(rayon::
     Ok((pool, jobs))
 }
 
+/// The command line as run, for provenance records (a word that is not UTF-8, as a
+/// folder may be named, with replacement characters: `std::env::args` would panic).
+pub fn command_line() -> Vec<String> {
+    std::env::args_os().map(|a| a.to_string_lossy().into_owned()).collect()
+}
+
 /// `--points` within 1 to [`MAX_SHAPE_POINTS`].
 pub fn check_points(points: usize) -> Result<(), InputError> {
     if (1..=MAX_SHAPE_POINTS).contains(&points) {

@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use super::models::ModelFiles;
-use super::shared::{check_points, create_folder, in_order, progress_bar, refuse_replacing, same_folder};
+use super::shared::{check_points, command_line, create_folder, in_order, progress_bar, refuse_replacing, same_folder};
 use crate::cli::{GlobalArgs, TrainArgs};
 use crate::exit::InputError;
 
@@ -339,7 +339,7 @@ pub fn run(global: &GlobalArgs, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         "format": "cams-planner-training",
         "version": 1,
         "category": category.name(),
-        "command_line": std::env::args().collect::<Vec<_>>(),
+        "command_line": command_line(),
         "seed": args.seed,
         "data": folders.iter().map(folder_json).collect::<Vec<_>>(),
         "validation": match &held_out {
