@@ -451,7 +451,15 @@ fn train_heldout_and_synth_close_the_loop_on_a_small_dataset() {
     assert_eq!(json(&ok(&cams(d, &limited)))["demonstrations"], 1);
     std::fs::write(d.join("clash/manifest.json"), b"{\"split\": ").unwrap();
     let err = fails_with_input_error(&cams(d, &limited));
-    assert!(err.contains("manifest.json: not a manifest cams can read"), "{err}");
+    assert!(
+        err.contains("manifest.json: line 1 column 10: EOF") && err.contains("not a manifest cams can read"),
+        "{err}"
+    );
+    // One that cannot be read at all (here a folder) is no more absent than a broken one.
+    std::fs::remove_file(d.join("clash/manifest.json")).unwrap();
+    std::fs::create_dir(d.join("clash/manifest.json")).unwrap();
+    let err = fails_with_input_error(&cams(d, &limited));
+    assert!(err.contains("not a manifest cams can read"), "{err}");
 }
 
 /// The wrist per frame (MANO's translation moves with it), metres.

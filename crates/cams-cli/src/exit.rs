@@ -51,20 +51,30 @@ pub fn is_broken_pipe(err: &anyhow::Error) -> bool {
 
 /// clap's message for a bad command line (several lines: the error, its list or tip, the
 /// usage) as one line: the error, its tip, the usage's first form and where to read more
-/// (`cams <command> --help`).
+/// (`cams <command> --help`, the command from the usage, else `command`).
 pub fn usage_line(rendered: &str, command: Option<&str>) -> String {
     let mut parts: Vec<String> = Vec::new();
+    let mut help = command.map(str::to_string);
     // clap's blocks are separated by blank lines; a usage block may hold more forms.
     for block in rendered.split("\n\n") {
         let mut lines = block.lines().map(str::trim).filter(|l| !l.is_empty());
         let Some(first) = lines.next() else { continue };
         if let Some(usage) = first.strip_prefix("Usage:") {
-            parts.push(format!("usage: {}", usage.trim()));
+            let usage = usage.trim();
+            // The words after the program's name up to its first option or argument: the
+            // (sub)command, as `dataset import`.
+            let path: Vec<&str> = usage
+                .split_whitespace()
+                .skip(1)
+                .take_while(|w| !w.starts_with(['-', '<', '[']))
+                .collect();
+            help = (!path.is_empty()).then(|| path.join(" "));
+            parts.push(format!("usage: {usage}"));
         } else if !first.starts_with("For more information") {
             parts.push(std::iter::once(first).chain(lines).collect::<Vec<_>>().join(" "));
         }
     }
-    let help = command.map_or("cams --help".to_string(), |c| format!("cams {c} --help"));
+    let help = help.map_or("cams --help".to_string(), |c| format!("cams {c} --help"));
     format!("{} (see `{help}`)", parts.join("; "))
 }
 
@@ -86,7 +96,13 @@ mod tests {
         assert_eq!(
             usage_line(two_forms, None),
             "error: the following required arguments were not provided: --count <COUNT>; \
-             usage: cams dataset --count <COUNT> (see `cams --help`)"
+             usage: cams dataset --count <COUNT> (see `cams dataset --help`)"
         );
+        let nested = "error: unexpected argument '-x' found\n\nUsage: cams dataset import --out <OUT> <INPUT>\n";
+        assert!(usage_line(nested, Some("dataset")).ends_with("(see `cams dataset import --help`)"));
+        let top = "error: unrecognized subcommand 'frob'\n\nUsage: cams [OPTIONS] <COMMAND>\n";
+        assert!(usage_line(top, None).ends_with("(see `cams --help`)"));
+        let no_usage = "error: invalid value 'lap' for '--category <CATEGORY>'\n";
+        assert!(usage_line(no_usage, Some("dataset")).ends_with("(see `cams dataset --help`)"));
     }
 }

@@ -112,34 +112,46 @@ impl Error {
         Self::invalid(path, place, message)
     }
 
-    /// JSON `text` read into `T`; an error names the key where it happened (`root` and the
-    /// path below it, as `scenes[0].extras.cams.frames[3]`), after the line and column for
-    /// text of more than one line.
+    /// JSON `text` read into `T` (nothing but whitespace may follow it). A value of the
+    /// wrong kind is named by its key (`root` and the path below it, as
+    /// `scenes[0].extras.cams.frames[3]`), after the line and column for text of more than
+    /// one line; a syntax error by its line and column.
     pub(crate) fn json<T: serde::de::DeserializeOwned>(
         path: &std::path::Path,
         root: &str,
         text: &str,
     ) -> Result<T, Self> {
         let mut de = serde_json::Deserializer::from_str(text);
-        serde_path_to_error::deserialize(&mut de).map_err(|e| {
-            let below = e.path().to_string();
-            let key = match below.as_str() {
-                "." => root.to_string(),
-                _ if root.is_empty() || below.starts_with('[') => format!("{root}{below}"),
-                _ => format!("{root}.{below}"),
-            };
-            let inner = e.into_inner();
-            let place = match (text.trim_end().contains('\n'), key.is_empty()) {
-                (true, true) => format!("line {} column {}", inner.line(), inner.column()),
-                (true, false) => format!("line {} column {}, {key}", inner.line(), inner.column()),
-                (false, true) => "file".to_string(),
-                (false, false) => key,
-            };
-            // serde_json appends " at line L column C", which the place already says.
-            let message = inner.to_string();
-            let message = message.split(" at line ").next().unwrap_or(&message).to_string();
-            Self::invalid(path, place, message)
-        })
+        let value = match serde_path_to_error::deserialize(&mut de) {
+            Ok(value) => value,
+            Err(e) => {
+                let below = e.path().to_string();
+                let key = match below.as_str() {
+                    "." => root.to_string(),
+                    _ if root.is_empty() || below.starts_with('[') => format!("{root}{below}"),
+                    _ => format!("{root}.{below}"),
+                };
+                return Err(Self::json_error(path, text, &key, &e.into_inner()));
+            }
+        };
+        de.end().map_err(|e| Self::json_error(path, text, "", &e))?;
+        Ok(value)
+    }
+
+    /// [`Error::json`]'s error at `key` (empty: none known).
+    fn json_error(path: &std::path::Path, text: &str, key: &str, inner: &serde_json::Error) -> Self {
+        let at = format!("line {} column {}", inner.line(), inner.column());
+        // A syntax error's path is where the parser stopped (`?`): its line says it.
+        let key = if inner.is_data() && !key.contains('?') { key } else { "" };
+        let place = match (text.trim_end().contains('\n') || key.is_empty(), key.is_empty()) {
+            (true, true) => at.clone(),
+            (true, false) => format!("{at}, {key}"),
+            (false, _) => key.to_string(),
+        };
+        // serde_json appends " at line L column C", which the place already says.
+        let message = inner.to_string();
+        let message = message.strip_suffix(&format!(" at {at}")).unwrap_or(&message);
+        Self::invalid(path, place, message)
     }
 
     pub(crate) fn io(path: &std::path::Path, error: std::io::Error) -> Self {

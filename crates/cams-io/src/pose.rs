@@ -156,6 +156,29 @@ mod tests {
     }
 
     #[test]
+    fn syntax_errors_and_trailing_text_name_the_line_and_column() {
+        let zeros = vec!["0"; 48].join(",");
+        for (text, needle) in [
+            (
+                format!("{{\"pose\": [{zeros}], \"wrist\": [0, 0, 0]}} x"),
+                "line 1 column ",
+            ),
+            (
+                "{\"pose\": [0,], \"wrist\": [0, 0, 0]}".to_string(),
+                "line 1 column 13: trailing comma",
+            ),
+            (
+                "{\"pose\": [0".to_string(),
+                "line 1 column 11: EOF while parsing a list",
+            ),
+        ] {
+            let (_d, path) = write(&text);
+            let err = read_pose_file(&path).unwrap_err().to_string();
+            assert!(err.contains(needle) && !err.contains('?'), "{text}: {err}");
+        }
+    }
+
+    #[test]
     fn unknown_keys_are_refused() {
         let zeros = vec!["0"; 48].join(",");
         let (_d, path) = write(&format!("{{\"pose\": [{zeros}], \"wrist\": [0,0,0], \"betas\": []}}"));

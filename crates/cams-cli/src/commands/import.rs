@@ -36,7 +36,8 @@ pub fn run(global: &GlobalArgs, args: &ImportArgs) -> anyhow::Result<ExitCode> {
     };
     // A plain file name: the demonstration lands in --out, not beside or above it.
     if name.is_empty() || name.starts_with('.') || std::path::Path::new(&name).file_name() != Some(name.as_ref()) {
-        return Err(InputError(format!("--name `{name}`: must be a file name, without folders")).into());
+        let given = args.name.as_deref().unwrap_or(&name);
+        return Err(InputError(format!("--name `{given}`: must be a file name, without folders")).into());
     }
     let path = args.out.join(format!("{name}.npz"));
     let (params, meta) = (args.input.join("params.npz"), args.input.join("meta.toml"));

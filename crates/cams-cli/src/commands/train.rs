@@ -75,14 +75,25 @@ pub(super) fn read_folder(dir: &Path, category: Option<Category>, limit: Option<
     let demos = in_order(demos)?;
     // The manifest is a record of provenance only; a folder of imported files has none.
     let path = dir.join("manifest.json");
+    let unreadable = |why: String| {
+        InputError(format!(
+            "{}: {why}; not a manifest cams can read (remove it or make the dataset again)",
+            path.display()
+        ))
+    };
     let manifest = match std::fs::read_to_string(&path) {
         Ok(text) => serde_json::from_str(&text).map_err(|e| {
-            InputError(format!(
-                "{}: not a manifest cams can read ({e}); remove it or make the dataset again",
-                path.display()
+            let message = e.to_string();
+            let at = format!(" at line {} column {}", e.line(), e.column());
+            unreadable(format!(
+                "line {} column {}: {}",
+                e.line(),
+                e.column(),
+                message.strip_suffix(&at).unwrap_or(&message)
             ))
         })?,
-        Err(_) => serde_json::Value::Null,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => serde_json::Value::Null,
+        Err(e) => return Err(unreadable(e.to_string()).into()),
     };
     Ok(Folder {
         dir: dir.to_path_buf(),
