@@ -3,7 +3,7 @@
 
 use glam::DVec3;
 
-use crate::query::{Entry, Hit, Walk};
+use crate::query::{Entry, Group, Hit, Walk};
 use crate::{ClosestPoint, MeshBvh, Seed, refs};
 
 /// Below this many points the batch is not reordered.
@@ -16,6 +16,7 @@ const RADIX_MIN: usize = 2048;
 #[derive(Clone, Debug, Default)]
 pub struct QueryScratch {
     stack: Vec<Entry>,
+    groups: Vec<Group>,
     keys: Vec<u64>,
     tmp: Vec<u64>,
     /// The points in visiting order.
@@ -83,16 +84,17 @@ impl MeshBvh {
         upper: f64,
         in_order: bool,
         scratch: &mut QueryScratch,
-        mut done: impl FnMut(usize, Option<Hit>, &mut [Entry]),
+        mut done: impl FnMut(usize, Option<Hit>, &mut [Entry], &mut [Group]),
     ) {
         let QueryScratch {
             stack,
+            groups,
             keys,
             tmp,
             sorted,
         } = scratch;
-        stack.resize(self.stack + self.stack_len(), Entry::default());
-        let (walk_stack, rest) = stack.split_at_mut(self.stack);
+        stack.resize(self.stack_len(), Entry::default());
+        groups.resize(self.groups, Group::default());
         order(self.lo, self.hi, points, !in_order, keys, tmp);
         // Gathered in one pass, whose loads overlap; read inside the search loop, each
         // one waited for its cache miss.
@@ -107,13 +109,13 @@ impl MeshBvh {
                 if seed != refs::EMPTY {
                     w.seed(self, seed);
                 }
-                w.run(self, walk_stack);
+                w.run(self, groups);
                 hit = w.s.finish(self, upper);
             }
             if let Some(h) = &hit {
                 seed = self.leaf_of(h.slot);
             }
-            done(i, hit, rest);
+            done(i, hit, stack, groups);
         }
     }
 
@@ -128,7 +130,7 @@ impl MeshBvh {
         seeds: &mut [Seed],
         out: &mut [Option<ClosestPoint>],
     ) {
-        scratch.stack.resize(self.stack, Entry::default());
+        scratch.groups.resize(self.groups, Group::default());
         let mut w = Walk::idle();
         let mut previous = refs::EMPTY;
         for ((&p, seed), o) in points.iter().zip(seeds.iter_mut()).zip(out.iter_mut()) {
@@ -138,7 +140,7 @@ impl MeshBvh {
                 if from != refs::EMPTY {
                     w.seed(self, from);
                 }
-                w.run(self, &mut scratch.stack);
+                w.run(self, &mut scratch.groups);
                 hit = w.s.finish(self, upper);
             }
             if let Some(h) = &hit {
@@ -150,8 +152,8 @@ impl MeshBvh {
     }
 
     pub(crate) fn batch_signed(&self, points: &[DVec3], scratch: &mut QueryScratch, out: &mut [f64]) {
-        self.batch_nearest(points, f64::INFINITY, false, scratch, |i, hit, stack| {
-            out[i] = self.signed_with(points[i], hit.as_ref(), stack);
+        self.batch_nearest(points, f64::INFINITY, false, scratch, |i, hit, stack, groups| {
+            out[i] = self.signed_with(points[i], hit.as_ref(), stack, groups);
         });
     }
 
@@ -164,7 +166,7 @@ impl MeshBvh {
         out: &mut [Option<ClosestPoint>],
     ) {
         assert_eq!(points.len(), out.len(), "one output per point");
-        self.batch_nearest(points, max_distance, in_order, scratch, |i, hit, _| {
+        self.batch_nearest(points, max_distance, in_order, scratch, |i, hit, _, _| {
             out[i] = hit.map(|h| self.to_closest(&h));
         });
     }
@@ -173,8 +175,9 @@ impl MeshBvh {
     /// no seed from a neighbour.
     pub(crate) fn batch_contains(&self, points: &[DVec3], scratch: &mut QueryScratch, out: &mut [bool]) {
         scratch.stack.resize(self.stack_len(), Entry::default());
+        scratch.groups.resize(self.groups, Group::default());
         for (p, o) in points.iter().zip(out.iter_mut()) {
-            *o = self.contains_impl(*p, &mut scratch.stack);
+            *o = self.contains_impl(*p, &mut scratch.stack, &mut scratch.groups);
         }
     }
 }
@@ -229,7 +232,7 @@ mod tests {
             let x = |k: f64| ((i as f64 * k).fract() * 2.2) - 0.35;
             let p = DVec3::new(x(0.618_033_988_7), x(0.414_213_562_3), x(0.732_050_807_5));
             let exact = bvh.winding_number(p).round() as i32;
-            if let Some(w) = bvh.with_stack(|s| bvh.ray_winding(p, s)) {
+            if let Some(w) = bvh.with_stack(|s, _| bvh.ray_winding(p, s)) {
                 assert_eq!(w, exact, "{p:?}");
                 decided += 1;
             }
@@ -243,7 +246,7 @@ mod tests {
         let dir = DVec3::new(1.0, 0.0931, 0.0577);
         let p = vertex - 0.05 * dir;
         assert_eq!(bvh.winding_ray(p), dir);
-        assert_eq!(bvh.with_stack(|s| bvh.ray_winding(p, s)), None);
+        assert_eq!(bvh.with_stack(|s, _| bvh.ray_winding(p, s)), None);
         assert!(bvh.contains_point(p));
     }
 

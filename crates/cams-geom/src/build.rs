@@ -12,7 +12,8 @@ use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
 use obvhs::triangle::Triangle;
 
-use crate::query::{DUAL_ROOM, SeedGrid};
+use crate::exact::face_normal;
+use crate::query::{DUAL_GROUPS, SeedGrid};
 use crate::{BuildQuality, Dipole, MeshBvh, Node4, OrientedNode, Pack, Shell, ShellKind, Slot, SlotNormals, refs};
 
 /// A triangle counts as degenerate (and is ignored) when twice its area is at most this
@@ -116,6 +117,7 @@ struct Builder {
 struct Tri {
     v: [DVec3; 3],
     id: u32,
+    face: DVec3,
     normals: SlotNormals,
 }
 
@@ -203,7 +205,8 @@ pub(crate) fn build(mesh: &TriMesh, quality: BuildQuality) -> MeshBvh {
         dipoles,
         seeds: (quality == BuildQuality::Best && tris.len() >= SEED_GRID_MIN).then(|| SeedGrid::new(lo, hi)),
         top_stack: 3 * top_depth + 4,
-        stack: 3 * (shell_depth + top_depth) + 4 + DUAL_ROOM,
+        stack: 3 * (shell_depth + top_depth) + 4,
+        groups: shell_depth + top_depth + 3 + DUAL_GROUPS,
         triangles: tris.len(),
         ignored,
     }
@@ -352,10 +355,7 @@ fn screen(mesh: &TriMesh, weld: &[u32]) -> (Vec<Tri>, usize, EdgeRuns) {
     let edges = EdgeRuns::new(wt, nv);
     let wt = &edges.triangles;
     let mut vertex_n = vec![DVec3::ZERO; nv];
-    let face_n: Vec<DVec3> = kept
-        .iter()
-        .map(|(_, v)| (v[1] - v[0]).cross(v[2] - v[0]).normalize())
-        .collect();
+    let face_n: Vec<DVec3> = kept.iter().map(|(_, v)| face_normal(v)).collect();
     for ((_, v), (n, t)) in kept.iter().zip(face_n.iter().zip(wt)) {
         for c in 0..3 {
             let (e1, e2) = (v[(c + 1) % 3] - v[c], v[(c + 2) % 3] - v[c]);
@@ -377,8 +377,8 @@ fn screen(mesh: &TriMesh, weld: &[u32]) -> (Vec<Tri>, usize, EdgeRuns) {
             Tri {
                 v: *v,
                 id: *i as u32,
+                face: *n,
                 normals: SlotNormals {
-                    face: *n,
                     edge: [0, 1, 2].map(|c| unit_or_face(edge_n[edges.run_of[3 * k + c] as usize])),
                     vertex: wt[k].map(|w| unit_or_face(vertex_n[w as usize])),
                 },
@@ -931,7 +931,7 @@ fn pack(origin: DVec3, lanes: [Option<&Tri>; 4]) -> Pack {
             v0 - origin,
             ab,
             ac,
-            t.normals.face,
+            t.face,
             DVec3::new(
                 1.0 / ab.length_squared(),
                 1.0 / ac.length_squared(),

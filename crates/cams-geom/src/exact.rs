@@ -21,6 +21,13 @@ pub(crate) struct TriPoint {
     pub feature: Feature,
 }
 
+/// The unit normal of triangle `v` (counter-clockwise), as the build and the queries both
+/// compute it, so that they agree to the bit.
+#[inline]
+pub(crate) fn face_normal(v: &[DVec3; 3]) -> DVec3 {
+    (v[1] - v[0]).cross(v[2] - v[0]).normalize()
+}
+
 /// The closest point on triangle `abc` to `p` (Ericson, Real-Time Collision Detection,
 /// 5.1.5): Voronoi regions in order, so the feature is consistent with the point.
 #[inline]

@@ -135,10 +135,12 @@ pub struct MeshBvh {
     dipoles: Vec<Dipole>,
     /// Where single searches start (built at [`BuildQuality::Best`] for larger meshes).
     seeds: Option<query::SeedGrid>,
-    /// Stack entries for the traversal over shell boxes, and for a full nearest search
-    /// (3 per level and 4, plus `DUAL_ROOM` for its second cursor).
+    /// Stack entries for the traversal over shell boxes, and for the other traversals of
+    /// the whole tree (3 per level and 4).
     top_stack: usize,
     stack: usize,
+    /// Stack groups for a nearest search (one per level, plus its second cursor's room).
+    groups: usize,
     triangles: usize,
     ignored: usize,
 }
@@ -245,30 +247,30 @@ impl MeshBvh {
     /// The nearest surface point if it is at most `max_distance` away (the search stops
     /// early beyond that radius, so a small radius makes misses cheap).
     pub fn closest_point_within(&self, p: DVec3, max_distance: f64) -> Option<ClosestPoint> {
-        self.with_stack(|s| self.closest_impl(p, max_distance, s))
+        self.with_stack(|_, g| self.closest_impl(p, max_distance, g))
     }
 
     /// Signed distance: positive outside, negative inside (see the crate docs for what
     /// the depth inside is); `+inf` for an empty mesh, NaN for a non-finite point.
     pub fn signed_distance(&self, p: DVec3) -> f64 {
-        self.with_stack(|s| self.signed_impl(p, s))
+        self.with_stack(|s, g| self.signed_impl(p, s, g))
     }
 
     /// Whether the point is inside the solid (winding number at least 1/2).
     pub fn contains_point(&self, p: DVec3) -> bool {
-        self.with_stack(|s| self.contains_impl(p, s))
+        self.with_stack(|s, g| self.contains_impl(p, s, g))
     }
 
     /// The winding number: per closed shell holding the point 1 (solid) or -1 (cavity),
     /// plus the open group's generalized winding number (see the crate docs).
     pub fn winding_number(&self, p: DVec3) -> f64 {
-        self.with_stack(|s| self.winding_impl(p, s))
+        self.with_stack(|s, g| self.winding_impl(p, s, g))
     }
 
     /// The first hit of the ray `origin + t * dir` with `0 <= t <= max_t`, from either
     /// side; `None` for a zero or non-finite ray or a miss.
     pub fn cast_ray(&self, origin: DVec3, dir: DVec3, max_t: f64) -> Option<RayHit> {
-        self.with_stack(|s| self.ray_impl(origin, dir, max_t, s))
+        self.with_stack(|s, _| self.ray_impl(origin, dir, max_t, s))
     }
 
     /// [`signed_distance`](Self::signed_distance) of every point into `out`. Points are
@@ -422,10 +424,11 @@ pub(crate) struct Slot {
     pub shell: u32,
 }
 
-/// Outward unit normals of a triangle: face, edges (from vertex k to k + 1), vertices.
+/// Outward unit pseudo-normals of a triangle's edges (from vertex k to k + 1) and
+/// vertices. Its face's is computed from its vertices when needed (`exact::face_normal`):
+/// they are at hand then, and a stored one was a cache miss of its own.
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct SlotNormals {
-    pub face: DVec3,
     pub edge: [DVec3; 3],
     pub vertex: [DVec3; 3],
 }

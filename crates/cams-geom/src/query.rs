@@ -3,23 +3,25 @@
 
 use glam::{DVec3, Vec4};
 
-use crate::exact::{Feature, TriPoint, closest_on_triangle, ray_crossing, ray_triangle, winding_of_triangle};
+use crate::exact::{
+    Feature, TriPoint, closest_on_triangle, face_normal, ray_crossing, ray_triangle, winding_of_triangle,
+};
 use crate::{ClosestPoint, MeshBvh, Node4, OrientedNode, Pack, RayHit, ShellKind, refs};
 
 /// The f32 error margin is this many units of 2^-24 times (mesh radius + distance of the
 /// point from the mesh centre): input rounding costs about 4, the arithmetic on small
 /// differences about 10; the rest is headroom.
 const MARGIN_ULPS: f64 = 32.0;
-/// Stack entries beyond a one-cursor traversal's need (3 per level + 4), which let a
-/// nearest search run a second cursor: two chains of dependent loads and arithmetic in
-/// flight instead of one. The second runs only while at most `DUAL_ROOM - 7` entries are
-/// in use: both then push at most 6 more (a push writes four slots from the top, so
-/// writes reach one further), and the first can finish alone within 3 per level above
-/// that.
-pub(crate) const DUAL_ROOM: usize = 16;
+/// Groups a nearest search's second cursor may find on the stack when it starts: two
+/// chains of dependent loads and arithmetic in flight instead of one. Each step of either
+/// cursor pushes at most one group, and a cursor that has gone past this room is parked
+/// as a group of its own, so the stack never holds more than this room, 3 more, and one
+/// group per level of the tree (see `run`).
+pub(crate) const DUAL_GROUPS: usize = 5;
 thread_local! {
-    /// The traversal stack of this thread's single queries.
-    static STACK: std::cell::RefCell<Vec<Entry>> = const { std::cell::RefCell::new(Vec::new()) };
+    /// The traversal stacks of this thread's single queries.
+    static STACKS: std::cell::RefCell<(Vec<Entry>, Vec<Group>)> =
+        const { std::cell::RefCell::new((Vec::new(), Vec::new())) };
 }
 /// Candidates kept for the exact finish (more are evaluated as they come).
 const CANDIDATES: usize = 16;
@@ -34,6 +36,18 @@ const WINDING_RAY_TILT: [f64; 2] = [0.0931, 0.0577];
 pub(crate) struct Entry {
     pub bound: f32,
     pub r: u32,
+}
+
+/// A node's children waiting on a nearest search's stack: their lower bounds, their
+/// references and which are still to visit. One group per node, stored whole, costs a
+/// few vector stores; entries one per child cost a store pair and a count each (a third
+/// of a search's instructions went to them). Lanes found beyond the bound are dropped as
+/// the group is popped: the bound only shrinks.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct Group {
+    bound: [f32; 4],
+    child: [u32; 4],
+    live: u32,
 }
 
 /// The exact nearest triangle found by a search.
@@ -319,6 +333,12 @@ impl Search {
         while m != 0 {
             let i = m.trailing_zeros() as usize;
             m &= m - 1;
+            // The candidate's exact vertices, first and last word, read now and dropped:
+            // the exact finish then finds them cached, where it waited on their misses
+            // (a tenth of a single search's time). A prefetch hint would need `unsafe`.
+            let slot = &bvh.slots[4 * index + i];
+            std::hint::black_box(slot.v[0].x);
+            std::hint::black_box(slot.v[2].z);
             if let Some(out) = self.cands.push(ds[i], (4 * index + i) as u32, self.t2) {
                 self.spill = bvh.better(self.p, out as usize, self.spill);
             }
@@ -395,7 +415,7 @@ impl Walk {
     /// at every node, a 16-byte reload of a 4-byte store, which waits for the store to
     /// complete.
     #[inline(always)]
-    pub fn run(&mut self, bvh: &MeshBvh, stack: &mut [Entry]) {
+    pub fn run(&mut self, bvh: &MeshBvh, stack: &mut [Group]) {
         let (px, py, pz) = (self.s.px, self.s.py, self.s.pz);
         let mut t2 = self.s.t2;
         let mut sp = 0usize;
@@ -408,10 +428,15 @@ impl Walk {
             () => {{
                 let mut r = refs::EMPTY;
                 while sp > 0 {
-                    sp -= 1;
-                    let it = stack[sp];
-                    if it.bound <= t2 {
-                        r = it.r;
+                    // Groups on the stack have a lane left. The bound is checked after the
+                    // lane is taken, in a branch that mostly goes the same way: the next
+                    // node's load starts on the prediction, not after a compare.
+                    let g = &mut stack[sp - 1];
+                    let i = (31 - g.live.leading_zeros()) as usize;
+                    g.live &= !(1 << i);
+                    sp -= usize::from(g.live == 0);
+                    if g.bound[i] <= t2 {
+                        r = g.child[i];
                         break;
                     }
                 }
@@ -446,7 +471,13 @@ impl Walk {
                     } else {
                         mask.trailing_zeros()
                     } & 3;
-                    push_lanes(mask & !(1 << first), lb.to_array(), child, stack, &mut sp);
+                    let rest = mask & !(1 << first);
+                    stack[sp] = Group {
+                        bound: lb.to_array(),
+                        child: *child,
+                        live: rest,
+                    };
+                    sp += usize::from(rest != 0);
                     child[first as usize] | u32::from(mask == 0).wrapping_neg()
                 } else if cur & refs::PACK != 0 {
                     if cur != seen {
@@ -461,8 +492,8 @@ impl Walk {
             }};
         }
         // The second cursor runs only while the stack is low enough that both can push
-        // their way down and the first can still finish alone (see `DUAL_ROOM`).
-        let dual_until = stack.len().saturating_sub(bvh.stack - DUAL_ROOM + 7);
+        // their way down and the first can still finish alone (see `DUAL_GROUPS`).
+        let dual_until = DUAL_GROUPS;
         loop {
             if a == refs::EMPTY {
                 a = pop!();
@@ -477,9 +508,10 @@ impl Walk {
             a = step!(a);
             b = step!(b);
             if b != refs::EMPTY && sp > dual_until {
-                stack[sp] = Entry {
-                    bound: f32::NEG_INFINITY,
-                    r: b,
+                stack[sp] = Group {
+                    bound: [f32::NEG_INFINITY; 4],
+                    child: [b; 4],
+                    live: 1,
                 };
                 sp += 1;
                 b = refs::EMPTY;
@@ -493,21 +525,24 @@ impl MeshBvh {
         self.top_stack + self.stack
     }
 
-    pub(crate) fn with_stack<R>(&self, f: impl FnOnce(&mut [Entry]) -> R) -> R {
-        let n = self.stack_len();
-        // A buffer per thread, kept between queries: one on the call stack is zeroed on
-        // every query (half a kilobyte for the usual trees with the second cursor's
-        // room, more for deep ones), which a traversal never needs: it reads only what it
-        // pushed. No query starts another from inside, so the buffer is free here; were
-        // it not, a fresh one.
-        STACK.with(|cell| match cell.try_borrow_mut() {
-            Ok(mut buf) => {
-                if buf.len() < n {
-                    buf.resize(n, Entry::default());
+    pub(crate) fn with_stack<R>(&self, f: impl FnOnce(&mut [Entry], &mut [Group]) -> R) -> R {
+        let (n, m) = (self.stack_len(), self.groups);
+        // Buffers per thread, kept between queries: ones on the call stack are zeroed on
+        // every query (half a kilobyte for the usual trees, more for deep ones), which a
+        // traversal never needs: it reads only what it pushed. No query starts another
+        // from inside, so the buffers are free here; were they not, fresh ones.
+        STACKS.with(|cell| match cell.try_borrow_mut() {
+            Ok(mut bufs) => {
+                let (entries, groups) = &mut *bufs;
+                if entries.len() < n {
+                    entries.resize(n, Entry::default());
                 }
-                f(&mut buf[..n])
+                if groups.len() < m {
+                    groups.resize(m, Group::default());
+                }
+                f(&mut entries[..n], &mut groups[..m])
             }
-            Err(_) => f(&mut vec![Entry::default(); n]),
+            Err(_) => f(&mut vec![Entry::default(); n], &mut vec![Group::default(); m]),
         })
     }
 
@@ -519,12 +554,12 @@ impl MeshBvh {
     }
 
     /// The exact nearest triangle under `root` within `upper` (inclusive).
-    pub(crate) fn nearest(&self, root: u32, p: DVec3, upper: f64, stack: &mut [Entry]) -> Option<Hit> {
+    pub(crate) fn nearest(&self, root: u32, p: DVec3, upper: f64, groups: &mut [Group]) -> Option<Hit> {
         let mut w = Walk::idle();
         if !w.start(self, root, p, upper) {
             return None;
         }
-        w.run(self, stack);
+        w.run(self, groups);
         w.s.finish(self, upper)
     }
 
@@ -554,11 +589,10 @@ impl MeshBvh {
     /// The outward normal at a hit's feature.
     #[inline]
     fn hit_normal(&self, h: &Hit) -> DVec3 {
-        let n = &self.normals[h.slot];
         match h.tp.feature {
-            Feature::Face => n.face,
-            Feature::Edge(k) => n.edge[k as usize],
-            Feature::Vertex(k) => n.vertex[k as usize],
+            Feature::Face => face_normal(&self.slots[h.slot].v),
+            Feature::Edge(k) => self.normals[h.slot].edge[k as usize],
+            Feature::Vertex(k) => self.normals[h.slot].vertex[k as usize],
         }
     }
 
@@ -579,23 +613,23 @@ impl MeshBvh {
         }
     }
 
-    pub(crate) fn closest_impl(&self, p: DVec3, max_distance: f64, stack: &mut [Entry]) -> Option<ClosestPoint> {
-        let rest = &mut stack[self.top_stack..];
-        self.seeded_nearest(p, max_distance, rest).map(|h| self.to_closest(&h))
+    pub(crate) fn closest_impl(&self, p: DVec3, max_distance: f64, groups: &mut [Group]) -> Option<ClosestPoint> {
+        self.seeded_nearest(p, max_distance, groups)
+            .map(|h| self.to_closest(&h))
     }
 
-    pub(crate) fn signed_impl(&self, p: DVec3, stack: &mut [Entry]) -> f64 {
-        let g = self.seeded_nearest(p, f64::INFINITY, &mut stack[self.top_stack..]);
-        self.signed_with(p, g.as_ref(), stack)
+    pub(crate) fn signed_impl(&self, p: DVec3, stack: &mut [Entry], groups: &mut [Group]) -> f64 {
+        let g = self.seeded_nearest(p, f64::INFINITY, groups);
+        self.signed_with(p, g.as_ref(), stack, groups)
     }
 
     /// The global nearest hit within `upper`, the search started from the seed grid's
     /// leaf for `p`'s cell where the mesh has one (and `upper` reaches past a cell: a
     /// tighter search gains nothing from a start found for the cell's centre).
-    fn seeded_nearest(&self, p: DVec3, upper: f64, stack: &mut [Entry]) -> Option<Hit> {
+    fn seeded_nearest(&self, p: DVec3, upper: f64, groups: &mut [Group]) -> Option<Hit> {
         let grid = match &self.seeds {
             Some(grid) if upper >= grid.cell.max_element() => grid,
-            _ => return self.nearest(self.root, p, upper, stack),
+            _ => return self.nearest(self.root, p, upper, groups),
         };
         let mut w = Walk::idle();
         if !w.start(self, self.root, p, upper) {
@@ -610,19 +644,19 @@ impl MeshBvh {
         let seed = *grid.leaves[index].get_or_init(|| {
             let cell = DVec3::new(i as f64, j as f64, k as f64);
             let centre = grid.lo + (cell + DVec3::splat(0.5)) * grid.cell;
-            self.nearest(self.root, centre, f64::INFINITY, stack)
+            self.nearest(self.root, centre, f64::INFINITY, groups)
                 .map_or(refs::EMPTY, |h| self.leaf_of(h.slot))
         });
         if seed != refs::EMPTY {
             w.seed(self, seed);
         }
-        w.run(self, stack);
+        w.run(self, groups);
         w.s.finish(self, upper)
     }
 
     /// Signed distance, given the global nearest hit (`None`: an empty mesh or a
     /// non-finite point).
-    pub(crate) fn signed_with(&self, p: DVec3, g: Option<&Hit>, stack: &mut [Entry]) -> f64 {
+    pub(crate) fn signed_with(&self, p: DVec3, g: Option<&Hit>, stack: &mut [Entry], groups: &mut [Group]) -> f64 {
         if !p.is_finite() {
             return f64::NAN;
         }
@@ -635,20 +669,20 @@ impl MeshBvh {
             return f64::from_bits(d.to_bits() | (u64::from(self.behind(p, g)) << 63));
         }
         let (top, rest) = stack.split_at_mut(self.top_stack);
-        let (w, deepest) = self.winding_parts(p, Some(g), top, rest, true);
+        let (w, deepest) = self.winding_parts(p, Some(g), top, rest, groups, true);
         if w < 0.5 {
             return d;
         }
         let mut depth = deepest.unwrap_or(d);
         for &c in &self.cavities {
-            if let Some(h) = self.nearest(self.shells[c as usize].root, p, depth, rest) {
+            if let Some(h) = self.nearest(self.shells[c as usize].root, p, depth, groups) {
                 depth = depth.min(h.d2.sqrt());
             }
         }
         -depth
     }
 
-    pub(crate) fn contains_impl(&self, p: DVec3, stack: &mut [Entry]) -> bool {
+    pub(crate) fn contains_impl(&self, p: DVec3, stack: &mut [Entry], groups: &mut [Group]) -> bool {
         // Outside the triangles' box no winding number reaches 1/2 (a closed shell's is 0
         // beyond its hull, a bounded open surface's under 1/2): no ray needed. The
         // synthesizer's guard asks mostly such points (near the box, far from the surface).
@@ -663,7 +697,7 @@ impl MeshBvh {
         let (top, rest) = stack.split_at_mut(self.top_stack);
         if self.single_solid {
             return self
-                .nearest(self.root, p, f64::INFINITY, rest)
+                .nearest(self.root, p, f64::INFINITY, groups)
                 .is_some_and(|h| self.behind(p, &h));
         }
         if self.cavities.is_empty() && self.open.is_none() {
@@ -671,16 +705,16 @@ impl MeshBvh {
             let mut inside = false;
             self.for_shells_containing(p, top, |s| {
                 inside = self
-                    .nearest(self.shells[s].root, p, f64::INFINITY, rest)
+                    .nearest(self.shells[s].root, p, f64::INFINITY, groups)
                     .is_some_and(|h| self.behind(p, &h));
                 inside
             });
             return inside;
         }
-        self.winding_parts(p, None, top, rest, false).0 >= 0.5
+        self.winding_parts(p, None, top, rest, groups, false).0 >= 0.5
     }
 
-    pub(crate) fn winding_impl(&self, p: DVec3, stack: &mut [Entry]) -> f64 {
+    pub(crate) fn winding_impl(&self, p: DVec3, stack: &mut [Entry], groups: &mut [Group]) -> f64 {
         if !p.is_finite() {
             return f64::NAN;
         }
@@ -688,7 +722,7 @@ impl MeshBvh {
             return 0.0;
         }
         let (top, rest) = stack.split_at_mut(self.top_stack);
-        self.winding_parts(p, None, top, rest, false).0
+        self.winding_parts(p, None, top, rest, groups, false).0
     }
 
     /// The winding number and, with `want_depth`, the largest depth below a solid shell
@@ -699,6 +733,7 @@ impl MeshBvh {
         g: Option<&Hit>,
         top: &mut [Entry],
         rest: &mut [Entry],
+        groups: &mut [Group],
         want_depth: bool,
     ) -> (f64, Option<f64>) {
         let g_shell = g.map(|g| self.slots[g.slot].shell as usize);
@@ -711,7 +746,7 @@ impl MeshBvh {
             }
             let h = match g {
                 Some(g) if g_shell == Some(s) => Some(*g),
-                _ => self.nearest(shell.root, p, f64::INFINITY, rest),
+                _ => self.nearest(shell.root, p, f64::INFINITY, groups),
             };
             let Some(h) = h else { return false };
             let behind = self.behind(p, &h);
@@ -731,7 +766,7 @@ impl MeshBvh {
             w += wo;
             if want_depth
                 && wo >= 0.5
-                && let Some(h) = self.nearest(root, p, f64::INFINITY, rest)
+                && let Some(h) = self.nearest(root, p, f64::INFINITY, groups)
             {
                 deepest = Some(deepest.unwrap_or(0.0).max(h.d2.sqrt()));
             }
@@ -897,7 +932,7 @@ impl MeshBvh {
                 t,
                 point: bary[0] * v[0] + bary[1] * v[1] + bary[2] * v[2],
                 triangle: self.slots[slot].triangle,
-                normal: self.normals[slot].face,
+                normal: face_normal(&v),
             }
         })
     }

@@ -336,3 +336,48 @@ fn slightly_open_meshes_classify_clear_points() {
         }
     }
 }
+
+/// Tetrahedra shrinking and crowding towards a point, each an eighth closer and smaller
+/// than the one before, then a sphere of 2,000 triangles beside them: the trees over
+/// such clusters are deep and lopsided, where a traversal needs most of its stack, and the
+/// sphere's search starts from the seed grid. Every answer as brute force gives it.
+#[test]
+fn deep_lopsided_trees_answer_like_brute_force() {
+    let mut mesh = bumpy_sphere(DVec3::new(0.3, 0.0, 0.0), 0.05, 20, 50, 0.1);
+    let corners = [DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::Z];
+    for k in 0..120 {
+        let scale = 0.05 * 0.875f64.powi(k);
+        let at = DVec3::new(scale, 0.3 * scale, -0.2 * scale);
+        let first = mesh.vertices.len() as u32;
+        mesh.vertices.extend(corners.iter().map(|c| at + scale * *c));
+        mesh.triangles
+            .extend([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]].map(|t| t.map(|i| first + i)));
+    }
+    let shells = components(&mesh);
+    let bvh = MeshBvh::new(&mesh);
+    assert_eq!(bvh.summary().solid_shells, 121);
+    let mut rng = Rng::new(11);
+    let mut points: Vec<DVec3> = query_points(&mesh, &mut rng).into_iter().map(|(p, _)| p).collect();
+    // Points among the smallest tetrahedra, and far from them.
+    points.extend((0..200).map(|i| rng.direction() * 0.05 * 0.875f64.powi(i % 120) * rng.range(0.0, 3.0)));
+    let tol = 1e-12;
+    let mut scratch = QueryScratch::default();
+    let mut batched = vec![0.0; points.len()];
+    bvh.signed_distances(&points, &mut scratch, &mut batched);
+    for (p, sd_batched) in points.iter().zip(&batched) {
+        let b = brute(&mesh, &shells, *p);
+        let c = bvh.closest_point(*p).expect("a surface");
+        assert!(
+            (c.distance - b.distance).abs() <= tol,
+            "{p:?}: {} vs {}",
+            c.distance,
+            b.distance
+        );
+        let sd = bvh.signed_distance(*p);
+        assert_eq!(sd, *sd_batched, "{p:?}");
+        if b.distance > 1e-9 {
+            assert_eq!(sd < 0.0, b.winding >= 0.5, "{p:?}: {sd}, winding {}", b.winding);
+        }
+        assert!((sd.abs() - b.depth.unwrap_or(b.distance)).abs() <= tol, "{p:?}: {sd}");
+    }
+}
