@@ -1,10 +1,11 @@
 //! The synthesizer's speed on one core: a 120-frame, two-stage laptop opening synthesized
 //! from a scripted demonstration's plan, by Levenberg-Marquardt (cams) and by the
 //! reference implementation's Adam schedule over the same residuals, with the final costs
-//! and the paper's metrics of both. cams and the reference take turns (seven cams runs
-//! before and after each of three reference runs); the speed-up is the median, over the
-//! reference runs, of each against the cams runs beside it. Run with
-//! `cargo bench -p cams-optim`.
+//! and the paper's metrics of both. cams and the reference take turns: before and after
+//! each of five reference runs, cams runs for as long as a reference run takes (about two
+//! seconds); each reference run is set against the mean of the cams runs on either side
+//! of it (a run's total against a mean of the same stretch of the machine's time), and
+//! the speed-up is the median over the reference runs. Run with `cargo bench -p cams-optim`.
 
 use std::time::Instant;
 
@@ -22,7 +23,14 @@ use glam::DVec3;
 const FPS: f64 = 30.0;
 
 /// Reference runs, each between two blocks of cams runs.
-const REFERENCE_RUNS: usize = 3;
+const REFERENCE_RUNS: usize = 5;
+/// Seconds of cams runs in a block: about one reference run's, so that each reference run
+/// is set against as long a stretch of this machine's time on either side of it. (Against
+/// seven cams runs, a quarter of a second, the ratios of one bench spread over 70-132x
+/// when the machine's speed swung from second to second.)
+const BLOCK_SECONDS: f64 = 2.0;
+/// Runs in a block without the reference.
+const ALONE_RUNS: usize = 7;
 
 fn main() {
     // `cargo bench` passes `--bench`; `-- --no-reference` skips the slow reference mode.
@@ -77,18 +85,25 @@ fn main() {
         trajectory.stage_end_frames
     );
 
-    // cams and the reference take turns: seven cams runs, a reference run, seven more,
-    // and so on; each reference run is set against the cams runs on either side of it,
-    // so that a slow minute of this machine weighs on both methods alike, and the
-    // speed-up is the median over those pairs.
-    let run_cams = |runs: usize| -> Vec<(f64, Synthesis)> {
-        (0..runs)
-            .map(|_| {
-                let start = Instant::now();
-                let out = synthesize(input, &SynthSettings::default(), &mut Silent).expect("the plan fits");
-                (start.elapsed().as_secs_f64(), out)
-            })
-            .collect()
+    // cams and the reference take turns: a block of cams runs, a reference run, another
+    // block, and so on. The outputs are the same every run (checked); the first is kept
+    // whole, the others' motions are dropped once compared.
+    let mut first: Option<Synthesis> = None;
+    let mut run_cams = |seconds: f64, at_least: usize| -> Vec<(f64, Synthesis)> {
+        let mut runs: Vec<(f64, Synthesis)> = Vec::new();
+        while runs.len() < at_least || runs.iter().map(|r| r.0).sum::<f64>() < seconds {
+            let start = Instant::now();
+            let mut out = synthesize(input, &SynthSettings::default(), &mut Silent).expect("the plan fits");
+            let t = start.elapsed().as_secs_f64();
+            match &first {
+                None => first = Some(out.clone()),
+                Some(f) => assert_eq!(f.hand_params, out.hand_params, "the same input, the same motion"),
+            }
+            out.hand_params = Vec::new();
+            out.stage1_hand_params = Vec::new();
+            runs.push((t, out));
+        }
+        runs
     };
     let run_reference = || -> (f64, Synthesis) {
         let settings = SynthSettings {
@@ -99,35 +114,45 @@ fn main() {
         let out = synthesize(input, &settings, &mut Silent).expect("the plan fits");
         (start.elapsed().as_secs_f64(), out)
     };
-    let (runs, reference_runs) = (7, if skip_reference { 0 } else { REFERENCE_RUNS });
-    let mut blocks = vec![run_cams(runs)];
+    let (block_seconds, at_least, reference_runs) = if skip_reference {
+        (0.0, ALONE_RUNS, 0)
+    } else {
+        (BLOCK_SECONDS, 1, REFERENCE_RUNS)
+    };
+    let mut blocks = vec![run_cams(block_seconds, at_least)];
     let mut references = Vec::new();
     for _ in 0..reference_runs {
         references.push(run_reference());
-        blocks.push(run_cams(runs));
+        blocks.push(run_cams(block_seconds, at_least));
     }
     let median = |mut times: Vec<f64>| -> f64 {
         times.sort_by(f64::total_cmp);
         times[times.len() / 2]
     };
+    let mean = |times: &[f64]| times.iter().sum::<f64>() / times.len() as f64;
     let ratios: Vec<f64> = references
         .iter()
         .enumerate()
-        .map(|(i, (t, _))| t / median(blocks[i].iter().chain(&blocks[i + 1]).map(|r| r.0).collect()))
+        .map(|(i, (t, _))| {
+            let beside: Vec<f64> = blocks[i].iter().chain(&blocks[i + 1]).map(|r| r.0).collect();
+            t / mean(&beside)
+        })
         .collect();
     let mut lm: Vec<(f64, Synthesis)> = blocks.into_iter().flatten().collect();
     lm.sort_by(|a, b| a.0.total_cmp(&b.0));
     let (lm_total, lm_out) = &lm[lm.len() / 2];
+    let lm_mean = mean(&lm.iter().map(|r| r.0).collect::<Vec<_>>());
+    let first = first.expect("cams ran");
     let label = if skip_reference {
-        format!("cams (LM), median of {runs} runs (fastest {:.4} s)", lm[0].0)
+        format!("cams (LM), median of {} runs (fastest {:.4} s)", lm.len(), lm[0].0)
     } else {
         format!(
-            "cams (LM), median of {} runs, taking turns with the reference's (fastest {:.4} s)",
+            "cams (LM), median of {} runs, taking turns with the reference's (fastest {:.4} s, mean {lm_mean:.4} s)",
             lm.len(),
             lm[0].0
         )
     };
-    print_row(&label, *lm_total, lm_out, &report(&lm_out.hand_params));
+    print_row(&label, *lm_total, lm_out, &report(&first.hand_params));
     if references.is_empty() {
         return;
     }
@@ -141,7 +166,7 @@ fn main() {
     );
     let each: Vec<String> = ratios.iter().map(|r| format!("{r:.0}x")).collect();
     println!(
-        "speed-up: {:.0}x (the median of each reference run against the cams runs beside it: {})",
+        "speed-up: {:.0}x (the median over the reference runs, each against the mean of the cams runs beside it: {})",
         median(ratios.clone()),
         each.join(", ")
     );
