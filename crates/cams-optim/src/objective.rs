@@ -110,6 +110,10 @@ pub struct NormalSink {
     derivatives: bool,
     /// The evaluation is settled once the cost reaches this.
     cap: f64,
+    /// A point residual's derivatives by column, zero-padded: all zeros between residuals
+    /// (each sets its columns and clears them after), where a fresh copy per residual
+    /// cleared 1.2 kB every time.
+    padded: [[f64; NUM_VARS]; 3],
 }
 
 impl NormalSink {
@@ -121,6 +125,7 @@ impl NormalSink {
             hess: with_hessian.then(|| BlockBanded::zeros(frames)),
             derivatives: true,
             cap: f64::INFINITY,
+            padded: [[0.0; NUM_VARS]; 3],
         }
     }
 
@@ -183,7 +188,7 @@ impl Sink for NormalSink {
             // no entry's bits: entries start at +0.0, and x + (+-0.0) is x for x != 0 and
             // +0.0 for x = +0.0. Each product is the dot's own `(x x' + y y') + z z'`.
             let (columns, derivatives) = (jac.columns(), jac.derivatives());
-            let mut padded = [[0.0; NUM_VARS]; 3];
+            let padded = &mut self.padded;
             for (&c, d) in columns.iter().zip(derivatives) {
                 let c = usize::from(c);
                 (padded[0][c], padded[1][c], padded[2][c]) = (d.x, d.y, d.z);
@@ -197,6 +202,10 @@ impl Sink for NormalSink {
                 for (((entry, x), y), z) in row.iter_mut().zip(xs).zip(ys).zip(zs) {
                     *entry += ja.x * x + ja.y * y + ja.z * z;
                 }
+            }
+            for &c in columns {
+                let c = usize::from(c);
+                (padded[0][c], padded[1][c], padded[2][c]) = (0.0, 0.0, 0.0);
             }
         }
     }
