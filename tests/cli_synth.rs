@@ -163,11 +163,29 @@ fn synth_refuses_models_that_do_not_fit_and_bad_arguments() {
         &["synth", &laptop(), "-o", "x.glb", "--model", kettle.to_str().unwrap()],
     ));
     assert!(
-        err.contains("1 part(s)") && err.contains("cams train --category laptop"),
+        err.contains("objects of 1 part and 3 stages, but this task has 2 parts and 2 stages")
+            && err.contains("cams train --category laptop"),
         "{err}"
     );
     let err = fails_with_input_error(&cams(d, &["synth", &laptop(), "-o", "x.glb", "--model", "nowhere.bpk"]));
     assert!(err.contains("nowhere.json"), "{err}");
+    // A configuration beside the weights that is not one: its key, line and column, in
+    // cams' words (not the model library's).
+    let weights = std::fs::read(root().join("assets/models/laptop.bpk")).unwrap();
+    std::fs::write(d.join("mine.bpk"), &weights).unwrap();
+    let config = std::fs::read_to_string(root().join("assets/models/laptop.json")).unwrap();
+    std::fs::write(
+        d.join("mine.json"),
+        config.replacen("\"num_parts\": 2", "\"num_parts\": \"two\"", 1),
+    )
+    .unwrap();
+    let err = fails_with_input_error(&cams(d, &["synth", &laptop(), "-o", "x.glb", "--model", "mine.bpk"]));
+    assert!(
+        err.contains("mine.json: line 2 column 20, num_parts: invalid type: string \"two\", expected usize")
+            && err.contains("not a model configuration cams can read")
+            && !err.contains("Config error"),
+        "{err}"
+    );
     for (flag, value) in [
         ("--samples", "0"),
         ("--samples", "1001"),

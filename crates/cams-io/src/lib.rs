@@ -27,6 +27,7 @@ mod error;
 mod example;
 mod glb;
 mod goals;
+mod json;
 mod mano_npz;
 mod mesh_file;
 mod pose;
@@ -41,6 +42,7 @@ pub use goals::{
     DEFAULT_FPS, GenerateSpec, GoalsContext, GoalsErrorKind, GoalsFile, HandSpec, JointSpec, Numbers, ObjectGenerator,
     ObjectSpec, PartGoalSpec, PartSpec, RotationSpec, StageSpec, parse_goals, read_goals,
 };
+pub use json::read_json;
 pub use mano_npz::{read_mano_npz, write_mano_npz};
 pub use mesh_file::{mesh_files, read_mesh, write_obj};
 pub use pose::read_pose_file;

@@ -10,8 +10,7 @@ use crate::goals::MAX_FPS;
 /// axis-angle numbers in radians, joint 0 = global orientation; the wrist position in
 /// metres). Errors name the key, the line and the column.
 pub fn read_pose_file(path: &Path) -> Result<HandParams, Error> {
-    let text = Error::read_text(path)?;
-    let params: HandParams = Error::json(path, "", &text)?;
+    let params: HandParams = crate::read_json(path)?;
     if !params.is_finite() {
         return Err(Error::invalid(path, "pose", "numbers must be finite"));
     }

@@ -13,7 +13,7 @@ use cams_core::object::{ArticulatedObject, Category, ObjectTrajectory};
 use cams_core::plan::CamsPlan;
 use cams_core::sequence::ManipulationSequence;
 use cams_optim::{BuildQuality, PartSurface, Scene, SynthInput, SynthSettings, Synthesis};
-use cams_planner::{Condition, Config, Latent, Planner};
+use cams_planner::{Condition, Latent, Planner};
 use rayon::prelude::*;
 use serde_json::json;
 
@@ -51,10 +51,9 @@ pub(super) fn load_planner(
     let (planner, origin, trained_on) = match model {
         Some(path) => {
             let files = ModelFiles::to_load(path);
-            let config = cams_planner::PlannerConfig::load(&files.config).map_err(|e| {
+            let config: cams_planner::PlannerConfig = cams_io::read_json(&files.config).map_err(|e| {
                 InputError(format!(
-                    "{}: cannot read the model's configuration (`cams train` writes it beside the weights): {e}",
-                    files.config.display()
+                    "{e}; not a model configuration cams can read (`cams train` writes it beside the weights)"
                 ))
             })?;
             if let Some(problem) = config.problem() {
@@ -79,10 +78,13 @@ pub(super) fn load_planner(
     };
     let c = planner.config();
     if c.num_parts != num_parts || c.num_stages != num_stages {
+        let count = |n: usize, what: &str| format!("{n} {what}{}", if n == 1 { "" } else { "s" });
         return Err(InputError(format!(
-            "{origin} was trained for objects of {} part(s) and {} stage(s), but this task has {num_parts} part(s) \
-             and {num_stages} stage(s); {how_to_train}",
-            c.num_parts, c.num_stages
+            "{origin} was trained for objects of {} and {}, but this task has {} and {}; {how_to_train}",
+            count(c.num_parts, "part"),
+            count(c.num_stages, "stage"),
+            count(num_parts, "part"),
+            count(num_stages, "stage"),
         ))
         .into());
     }
