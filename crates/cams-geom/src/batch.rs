@@ -77,7 +77,7 @@ impl MeshBvh {
     /// The global nearest hit within `upper` of every point, in Morton order, each
     /// search starting from the leaf of the previous answer (which usually holds or
     /// neighbours its nearest triangle: a tight bound from the start). `done(i, hit,
-    /// stack)` gets each answer, with a stack for further queries.
+    /// stack, groups)` gets each answer, with the stacks for further queries.
     fn batch_nearest(
         &self,
         points: &[DVec3],

@@ -139,7 +139,8 @@ pub struct MeshBvh {
     /// the whole tree (3 per level and 4).
     top_stack: usize,
     stack: usize,
-    /// Stack groups for a nearest search (one per level, plus its second cursor's room).
+    /// Stack groups for a nearest search: one per level, and `DUAL_GROUPS` and 3 for its
+    /// second cursor (see `query::DUAL_GROUPS`).
     groups: usize,
     triangles: usize,
     ignored: usize,

@@ -179,9 +179,9 @@ const LANE: Vec4 = Vec4::new(0.0, 1.0, 2.0, 3.0);
 /// Pushes an entry (bound, child) for each lane set in `mask`, in lane order, at
 /// `out[*len..]`. Branch-free: four slots from `*len` are written (`out` needs room for
 /// four; those past the new length hold nothing), and the length moves past the lanes in
-/// the mask. A loop over the mask's bits mispredicted
-/// its exit at two nodes in five (cachegrind's model), the most of any branch in a
-/// nearest search; without it single searches ran 5 % faster.
+/// the mask (a ray's children, sorted before they go on the stack). A loop over the mask's
+/// bits mispredicted its exit at two nodes in five (cachegrind's model) in the nearest
+/// searches that used this before their groups.
 #[inline(always)]
 fn push_lanes(mask: u32, bounds: [f32; 4], child: &[u32; 4], out: &mut [Entry], len: &mut usize) {
     let out: &mut [Entry; 4] = (&mut out[*len..*len + 4]).try_into().expect("four entries");
@@ -493,12 +493,11 @@ impl Walk {
         }
         // The second cursor runs only while the stack is low enough that both can push
         // their way down and the first can still finish alone (see `DUAL_GROUPS`).
-        let dual_until = DUAL_GROUPS;
         loop {
             if a == refs::EMPTY {
                 a = pop!();
             }
-            if b == refs::EMPTY && sp <= dual_until {
+            if b == refs::EMPTY && sp <= DUAL_GROUPS {
                 b = pop!();
             }
             if a == refs::EMPTY && b == refs::EMPTY {
@@ -507,7 +506,7 @@ impl Walk {
             }
             a = step!(a);
             b = step!(b);
-            if b != refs::EMPTY && sp > dual_until {
+            if b != refs::EMPTY && sp > DUAL_GROUPS {
                 stack[sp] = Group {
                     bound: [f32::NEG_INFINITY; 4],
                     child: [b; 4],
