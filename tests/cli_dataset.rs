@@ -300,18 +300,13 @@ fn an_imported_recording_of_a_generated_demonstration_gives_the_same_training_da
         }
     }
     // --name takes a file name with its extension in any case.
-    ok(&cams(
-        d,
-        &[
-            "dataset",
-            "import",
-            "recording",
-            "--out",
-            "imported",
-            "--name",
-            "Take-1.NPZ",
-        ],
-    ));
+    let import_as = |name: &str| {
+        cams(
+            d,
+            &["dataset", "import", "recording", "--out", "imported", "--name", name],
+        )
+    };
+    ok(&import_as("Take-1.NPZ"));
     assert!(d.join("imported/Take-1.npz").is_file());
     // A second import does not overwrite without --force; --reject refuses a bad one.
     let again = cams(d, &["dataset", "import", "recording", "--out", "imported"]);
@@ -387,18 +382,7 @@ fn an_imported_recording_of_a_generated_demonstration_gives_the_same_training_da
         );
     }
     // The output stays in --out; a file where the folder belongs is the user's mistake.
-    let out = cams(
-        d,
-        &[
-            "dataset",
-            "import",
-            "recording",
-            "--out",
-            "imported",
-            "--name",
-            "../escaped",
-        ],
-    );
+    let out = import_as("../escaped");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--name"));
     assert!(!d.join("escaped.npz").exists());
