@@ -75,25 +75,17 @@ pub(super) fn read_folder(dir: &Path, category: Option<Category>, limit: Option<
     let demos = in_order(demos)?;
     // The manifest is a record of provenance only; a folder of imported files has none.
     let path = dir.join("manifest.json");
-    let unreadable = |why: String| {
-        InputError(format!(
-            "{}: {why}; not a manifest cams can read (remove it or make the dataset again)",
-            path.display()
-        ))
-    };
-    let manifest = match std::fs::read_to_string(&path) {
-        Ok(text) => serde_json::from_str(&text).map_err(|e| {
-            let message = e.to_string();
-            let at = format!(" at line {} column {}", e.line(), e.column());
-            unreadable(format!(
-                "line {} column {}: {}",
-                e.line(),
-                e.column(),
-                message.strip_suffix(&at).unwrap_or(&message)
+    let manifest = match cams_io::read_json(&path) {
+        Ok(value) => value,
+        Err(cams_io::Error::Io { error, .. }) if error.kind() == std::io::ErrorKind::NotFound => {
+            serde_json::Value::Null
+        }
+        Err(e) => {
+            return Err(InputError(format!(
+                "{e}; not a manifest cams can read (remove it or make the dataset again)"
             ))
-        })?,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => serde_json::Value::Null,
-        Err(e) => return Err(unreadable(e.to_string()).into()),
+            .into());
+        }
     };
     Ok(Folder {
         dir: dir.to_path_buf(),
