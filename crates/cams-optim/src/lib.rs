@@ -39,8 +39,8 @@ pub use solver::{
     AdamSettings, LmSettings, LmWorkspace, SolveStats, adam, levenberg_marquardt, levenberg_marquardt_in,
 };
 pub use synth::{
-    MatchedContacts, Method, Reporter, Scene, Silent, StageReport, SynthError, SynthInput, SynthSettings, Synthesis,
-    contact_stage, fit_plan, synthesize, synthesize_in,
+    KEPT_WORKSPACE_FRAMES, MatchedContacts, Method, Reporter, Scene, Silent, StageReport, SynthError, SynthInput,
+    SynthSettings, Synthesis, contact_stage, fit_plan, synthesize, synthesize_in,
 };
 pub use terms::{FingerTarget, PlaneKind, PlaneTarget, Stage1, Stage1Weights, Stage2, Stage2Weights};
 pub use vars::{

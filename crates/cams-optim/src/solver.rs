@@ -110,7 +110,8 @@ impl LmWorkspace {
         }
     }
 
-    fn frames(&self) -> usize {
+    /// The frame count this workspace is for.
+    pub fn frames(&self) -> usize {
         self.step.len()
     }
 }

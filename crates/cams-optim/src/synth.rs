@@ -1,6 +1,7 @@
 //! The two-stage synthesizer: contact matching, stage 1 (fit the plan's finger
 //! embeddings), stage 2 (contact and penetration, in rounds of rising smoothing).
 
+use std::cell::Cell;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -1085,7 +1086,9 @@ fn box_may_reach(part_from_world: &DAffine3, (lo, hi): (DVec3, DVec3), bounds: (
     gap.length_squared() <= 0.25 * (hi - lo).length_squared()
 }
 
-/// Synthesizes the motion a plan describes: stage 1, then (when enabled) stage 2.
+/// Synthesizes the motion a plan describes: stage 1, then (when enabled) stage 2. The
+/// solver's buffers (about 18 kB a frame) stay with the thread for its next synthesis of
+/// as many frames (see [`KEPT_WORKSPACE_FRAMES`]).
 pub fn synthesize(
     input: SynthInput<'_>,
     settings: &SynthSettings,
@@ -1102,7 +1105,7 @@ pub fn synthesize_in(
     reporter: &mut dyn Reporter,
 ) -> Result<Synthesis, SynthError> {
     let matched = MatchedContacts::new(scene.input.plan, &scene.surfaces, settings.patch_angle_rad, reporter);
-    let mut workspace = None;
+    let mut workspace = kept_workspace(scene.num_frames());
     let (stage1_params, stage1) = fit_plan_in(scene, &matched, settings, &mut workspace);
     if !stage1.converged {
         reporter.warn("stage 1 stopped at its iteration cap before converging");
@@ -1118,6 +1121,7 @@ pub fn synthesize_in(
         })
         .collect();
     if !settings.contact_stage {
+        keep_workspace(workspace);
         return Ok(Synthesis {
             hand_params: stage1_params.clone(),
             stage1_hand_params: stage1_params,
@@ -1128,6 +1132,7 @@ pub fn synthesize_in(
     }
     // Stage 2 reaching its round caps is its schedule (see `StageReport::converged`).
     let (hand_params, stage2) = contact_stage_in(scene, &schedule, &stage1_params, settings, &mut workspace);
+    keep_workspace(workspace);
     Ok(Synthesis {
         hand_params,
         stage1_hand_params: stage1_params,
@@ -1135,6 +1140,31 @@ pub fn synthesize_in(
         stage1,
         stage2: Some(stage2),
     })
+}
+
+/// Syntheses of up to this many frames leave their solver buffers (about 18 kB a frame) to
+/// the thread's next synthesis ([`synthesize`], [`synthesize_in`]); longer ones free them.
+pub const KEPT_WORKSPACE_FRAMES: usize = 1024;
+
+thread_local! {
+    /// The last synthesis's solver workspace on this thread, for the next one of as many
+    /// frames. Made anew for each, its 2 MB (at the bench's 120 frames) came back from
+    /// the allocator as fresh pages to fault in: the bench took 735 page faults a
+    /// synthesis instead of 347, and 1.0 ms of system time instead of 0.57. A reused
+    /// workspace gives the same bits, as stage 2 already reuses stage 1's.
+    static WORKSPACE: Cell<Option<LmWorkspace>> = const { Cell::new(None) };
+}
+
+/// This thread's kept workspace, if it is for `frames` frames.
+fn kept_workspace(frames: usize) -> Option<LmWorkspace> {
+    WORKSPACE.take().filter(|w| w.frames() == frames)
+}
+
+/// Keeps a synthesis's workspace for the thread's next one (see [`KEPT_WORKSPACE_FRAMES`]).
+fn keep_workspace(workspace: Option<LmWorkspace>) {
+    if let Some(w) = workspace.filter(|w| w.frames() <= KEPT_WORKSPACE_FRAMES) {
+        WORKSPACE.set(Some(w));
+    }
 }
 
 /// Stage 1 alone: fits the plan's finger embeddings from the initial hand.

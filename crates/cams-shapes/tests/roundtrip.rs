@@ -312,9 +312,17 @@ fn the_aligned_start_reaches_as_low_a_stage_1_minimum_in_fewer_steps() {
 #[test]
 fn synthesis_is_deterministic() {
     let case = Case::new(Category::Laptop, 2);
+    // On this thread the solver's workspace is the one the demonstration's synthesis
+    // left (another plan, other settings); on a new thread it is made afresh.
     let a = synthesize(case.input(), &SynthSettings::default(), &mut Silent).unwrap();
     let b = synthesize(case.input(), &SynthSettings::default(), &mut Silent).unwrap();
+    let fresh = std::thread::scope(|s| {
+        s.spawn(|| synthesize(case.input(), &SynthSettings::default(), &mut Silent).unwrap())
+            .join()
+            .unwrap()
+    });
     assert_eq!(a.hand_params, b.hand_params);
+    assert_eq!(a.hand_params, fresh.hand_params);
 }
 
 #[test]
