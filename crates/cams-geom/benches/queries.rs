@@ -236,10 +236,16 @@ fn paired(
     points: &[DVec3],
     parry_points: &[parry3d::math::Vector],
 ) {
+    let (mut scratch, mut closest) = (QueryScratch::default(), vec![None; points.len()]);
     let kinds: Vec<(&str, Pass, Pass)> = vec![
         (
             "closest_point vs project_local_point(solid false)",
             each(points, |p| bvh.closest_point(p)),
+            each(parry_points, |p| parry_mesh.project_local_point(p, false)),
+        ),
+        (
+            "closest_points (batched) vs project_local_point(solid false)",
+            Box::new(move || bvh.closest_points(points, f64::INFINITY, &mut scratch, &mut closest)),
             each(parry_points, |p| parry_mesh.project_local_point(p, false)),
         ),
         (
