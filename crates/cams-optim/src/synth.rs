@@ -1149,8 +1149,8 @@ pub const KEPT_WORKSPACE_FRAMES: usize = 1024;
 thread_local! {
     /// The last synthesis's solver workspace on this thread, for the next one of as many
     /// frames. Made anew for each, its 2 MB (at the bench's 120 frames) came back from
-    /// the allocator as fresh pages to fault in: the bench took 735 page faults a
-    /// synthesis instead of 347, and 1.0 ms of system time instead of 0.57. A reused
+    /// the allocator as fresh pages to fault in: the bench took 735 page faults and 1.0
+    /// ms of system time a synthesis, and takes 347 and 0.57 ms with it kept. A reused
     /// workspace gives the same bits, as stage 2 already reuses stage 1's.
     static WORKSPACE: Cell<Option<LmWorkspace>> = const { Cell::new(None) };
 }
