@@ -6,6 +6,13 @@
 //! seconds); each reference run is set against the mean of the cams runs on either side
 //! of it (a run's total against a mean of the same stretch of the machine's time), and
 //! the speed-up is the median over the reference runs. Run with `cargo bench -p cams-optim`.
+//!
+//! Each run, of either method, first prepares the object ([`Scene::new`]: the parts'
+//! surfaces and BVHs, which depend on the object alone) and then synthesizes on it
+//! ([`synthesize_in`]: the plan's contact patches, stage 1 and stage 2). Both are timed,
+//! and the speed-up is printed both ways: per synthesis on a prepared object (how `cams
+//! synth` runs its samples, and an engine its motions of one object), and with each run's
+//! preparation counted too.
 
 use std::time::Instant;
 
@@ -14,7 +21,7 @@ use cams_core::object::{Category, GoalSequence, ObjectTrajectory, Rigid};
 use cams_core::request::default_initial_hand;
 use cams_eval::{EvalConfig, Report, evaluate_vertices};
 use cams_optim::{
-    ExtractSettings, Method, Silent, SynthInput, SynthSettings, Synthesis, Term, extract_plan, synthesize,
+    ExtractSettings, Method, Scene, Silent, SynthInput, SynthSettings, Synthesis, Term, extract_plan, synthesize_in,
 };
 use cams_shapes::demo::{demonstrate, grasp_styles};
 use cams_shapes::{Overrides, generate};
@@ -88,31 +95,36 @@ fn main() {
     // cams and the reference take turns: a block of cams runs, a reference run, another
     // block, and so on. The outputs are the same every run (checked); the first is kept
     // whole, the others' motions are dropped once compared.
+    let run = |settings: &SynthSettings| -> Run {
+        let start = Instant::now();
+        let scene = Scene::new(input).expect("a valid object");
+        let prepared = Instant::now();
+        let out = synthesize_in(&scene, settings, &mut Silent).expect("the plan fits");
+        let end = Instant::now();
+        Run {
+            whole: (end - start).as_secs_f64(),
+            synthesis: (end - prepared).as_secs_f64(),
+            out,
+        }
+    };
     let mut first: Option<Synthesis> = None;
-    let mut run_cams = |seconds: f64, at_least: usize| -> Vec<(f64, Synthesis)> {
-        let mut runs: Vec<(f64, Synthesis)> = Vec::new();
-        while runs.len() < at_least || runs.iter().map(|r| r.0).sum::<f64>() < seconds {
-            let start = Instant::now();
-            let mut out = synthesize(input, &SynthSettings::default(), &mut Silent).expect("the plan fits");
-            let t = start.elapsed().as_secs_f64();
+    let mut run_cams = |seconds: f64, at_least: usize| -> Vec<Run> {
+        let mut runs: Vec<Run> = Vec::new();
+        while runs.len() < at_least || runs.iter().map(|r| r.whole).sum::<f64>() < seconds {
+            let mut r = run(&SynthSettings::default());
             match &first {
-                None => first = Some(out.clone()),
-                Some(f) => assert_eq!(f.hand_params, out.hand_params, "the same input, the same motion"),
+                None => first = Some(r.out.clone()),
+                Some(f) => assert_eq!(f.hand_params, r.out.hand_params, "the same input, the same motion"),
             }
-            out.hand_params = Vec::new();
-            out.stage1_hand_params = Vec::new();
-            runs.push((t, out));
+            r.out.hand_params = Vec::new();
+            r.out.stage1_hand_params = Vec::new();
+            runs.push(r);
         }
         runs
     };
-    let run_reference = || -> (f64, Synthesis) {
-        let settings = SynthSettings {
-            method: Method::ReferenceAdam,
-            ..SynthSettings::default()
-        };
-        let start = Instant::now();
-        let out = synthesize(input, &settings, &mut Silent).expect("the plan fits");
-        (start.elapsed().as_secs_f64(), out)
+    let reference_settings = SynthSettings {
+        method: Method::ReferenceAdam,
+        ..SynthSettings::default()
     };
     let (block_seconds, at_least, reference_runs) = if skip_reference {
         (0.0, ALONE_RUNS, 0)
@@ -122,7 +134,7 @@ fn main() {
     let mut blocks = vec![run_cams(block_seconds, at_least)];
     let mut references = Vec::new();
     for _ in 0..reference_runs {
-        references.push(run_reference());
+        references.push(run(&reference_settings));
         blocks.push(run_cams(block_seconds, at_least));
     }
     let median = |mut times: Vec<f64>| -> f64 {
@@ -130,53 +142,74 @@ fn main() {
         times[times.len() / 2]
     };
     let mean = |times: &[f64]| times.iter().sum::<f64>() / times.len() as f64;
-    let ratios: Vec<f64> = references
-        .iter()
-        .enumerate()
-        .map(|(i, (t, _))| {
-            let beside: Vec<f64> = blocks[i].iter().chain(&blocks[i + 1]).map(|r| r.0).collect();
-            t / mean(&beside)
-        })
-        .collect();
-    let mut lm: Vec<(f64, Synthesis)> = blocks.into_iter().flatten().collect();
-    lm.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let (lm_total, lm_out) = &lm[lm.len() / 2];
-    let lm_mean = mean(&lm.iter().map(|r| r.0).collect::<Vec<_>>());
+    // Per reference run, its time against the mean of the cams runs beside it, by `time`.
+    let ratios = |time: fn(&Run) -> f64| -> Vec<f64> {
+        references
+            .iter()
+            .enumerate()
+            .map(|(i, r)| {
+                let beside: Vec<f64> = blocks[i].iter().chain(&blocks[i + 1]).map(time).collect();
+                time(r) / mean(&beside)
+            })
+            .collect()
+    };
+    let (per_synthesis, with_preparation) = (ratios(|r| r.synthesis), ratios(|r| r.whole));
+    let mut lm: Vec<Run> = blocks.into_iter().flatten().collect();
+    let lm_synthesis = median(lm.iter().map(|r| r.synthesis).collect());
+    lm.sort_by(|a, b| a.whole.total_cmp(&b.whole));
+    let lm_mean = mean(&lm.iter().map(|r| r.whole).collect::<Vec<_>>());
     let first = first.expect("cams ran");
     let label = if skip_reference {
-        format!("cams (LM), median of {} runs (fastest {:.4} s)", lm.len(), lm[0].0)
+        format!("cams (LM), median of {} runs (fastest {:.4} s)", lm.len(), lm[0].whole)
     } else {
         format!(
             "cams (LM), median of {} runs, taking turns with the reference's (fastest {:.4} s, mean {lm_mean:.4} s)",
             lm.len(),
-            lm[0].0
+            lm[0].whole
         )
     };
-    print_row(&label, *lm_total, lm_out, &report(&first.hand_params));
+    print_row(&label, &lm[lm.len() / 2], lm_synthesis, &report(&first.hand_params));
     if references.is_empty() {
         return;
     }
-    references.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let (adam_total, adam_out) = &references[references.len() / 2];
+    let adam_synthesis = median(references.iter().map(|r| r.synthesis).collect());
+    references.sort_by(|a, b| a.whole.total_cmp(&b.whole));
+    let adam = &references[references.len() / 2];
     print_row(
         &format!("reference mode (Adam), median of {} runs", references.len()),
-        *adam_total,
-        adam_out,
-        &report(&adam_out.hand_params),
+        adam,
+        adam_synthesis,
+        &report(&adam.out.hand_params),
     );
-    let each: Vec<String> = ratios.iter().map(|r| format!("{r:.0}x")).collect();
+    let each = |ratios: &[f64]| ratios.iter().map(|r| format!("{r:.0}x")).collect::<Vec<_>>().join(", ");
     println!(
-        "speed-up: {:.0}x (the median over the reference runs, each against the mean of the cams runs beside it: {})",
-        median(ratios.clone()),
-        each.join(", ")
+        "speed-up per synthesis on a prepared object: {:.0}x (the median over the reference runs, each against \
+         the mean of the cams runs beside it: {})",
+        median(per_synthesis.clone()),
+        each(&per_synthesis)
+    );
+    println!(
+        "speed-up with each run preparing the object: {:.0}x ({})",
+        median(with_preparation.clone()),
+        each(&with_preparation)
     );
 }
 
-fn print_row(label: &str, total: f64, out: &Synthesis, report: &Report) {
+/// One timed run: the object's preparation and the synthesis, and the synthesis alone.
+struct Run {
+    whole: f64,
+    synthesis: f64,
+    out: Synthesis,
+}
+
+/// A method's row: the times of its median run (`synthesis`: the median of the runs'
+/// synthesis times), its final costs and `report`'s metrics.
+fn print_row(label: &str, run: &Run, synthesis: f64, report: &Report) {
+    let out = &run.out;
     let stage2 = out.stage2.as_ref().expect("stage 2 runs by default");
     println!("{label}:");
     println!(
-        "  stage 1 {:8.4} s ({} iterations, linear solves {:.4} s)  stage 2 {:8.4} s ({} iterations, {} rounds, targets {:.4} s, linear solves {:.4} s)  set-up {:.4} s  total {:8.4} s",
+        "  stage 1 {:8.4} s ({} iterations, linear solves {:.4} s)  stage 2 {:8.4} s ({} iterations, {} rounds, targets {:.4} s, linear solves {:.4} s)  set-up {:.4} s",
         out.stage1.seconds,
         out.stage1.iterations,
         out.stage1.linear_seconds,
@@ -185,8 +218,13 @@ fn print_row(label: &str, total: f64, out: &Synthesis, report: &Report) {
         stage2.rounds,
         stage2.target_seconds,
         stage2.linear_seconds,
-        total - out.stage1.seconds - stage2.seconds,
-        total
+        run.synthesis - out.stage1.seconds - stage2.seconds,
+    );
+    println!(
+        "  synthesis {:8.4} s (median {synthesis:.4} s)  object's preparation {:.4} s  total {:8.4} s",
+        run.synthesis,
+        run.whole - run.synthesis,
+        run.whole
     );
     let costs = |c: &[f64; Term::COUNT]| -> String {
         Term::ALL
