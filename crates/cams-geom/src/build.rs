@@ -12,6 +12,7 @@ use obvhs::aabb::Aabb;
 use obvhs::bvh2::Bvh2;
 use obvhs::triangle::Triangle;
 
+use crate::cert::{Certs, SlotTopology};
 use crate::exact::face_normal;
 use crate::query::{DUAL_GROUPS, SeedGrid};
 use crate::{BuildQuality, Dipole, MeshBvh, Node4, OrientedNode, Pack, Shell, ShellKind, Slot, SlotNormals, refs};
@@ -136,7 +137,6 @@ pub(crate) fn build(mesh: &TriMesh, quality: BuildQuality) -> MeshBvh {
         .fold(0.0, f64::max);
 
     let (components, kinds) = shells_of(mesh.vertices.len(), &edges, &tris);
-    drop(edges);
     // Leaves hold up to four triangles, padded to four slots: twice the triangles is
     // room for the usual fill without regrowing.
     let slots = 2 * tris.len();
@@ -185,7 +185,8 @@ pub(crate) fn build(mesh: &TriMesh, quality: BuildQuality) -> MeshBvh {
     };
     let shell_depth = shells.iter().map(|s| depth(&nodes, s.root)).max().unwrap_or(0);
     let top_depth = if top_nodes.is_empty() { 0 } else { depth(&nodes, root) };
-    MeshBvh {
+    let seeded = quality == BuildQuality::Best && tris.len() >= SEED_GRID_MIN;
+    let mut bvh = MeshBvh {
         origin,
         radius,
         lo: if tris.is_empty() { DVec3::ZERO } else { lo },
@@ -203,13 +204,59 @@ pub(crate) fn build(mesh: &TriMesh, quality: BuildQuality) -> MeshBvh {
         shells,
         root,
         dipoles,
-        seeds: (quality == BuildQuality::Best && tris.len() >= SEED_GRID_MIN).then(|| SeedGrid::new(lo, hi)),
+        seeds: None,
         top_stack: 3 * top_depth + 4,
         stack: 3 * (shell_depth + top_depth) + 4,
         groups: shell_depth + top_depth + 3 + DUAL_GROUPS,
         triangles: tris.len(),
         ignored,
+    };
+    if seeded {
+        let topology = slot_topology(&bvh, &tris, &edges, mesh.triangles.len());
+        bvh.seeds = Some(SeedGrid::new(
+            lo,
+            hi,
+            Certs::build(&bvh, mesh.vertices.len(), &topology),
+        ));
     }
+    bvh
+}
+
+/// Per slot (`None` for unused lanes): its welded corners, the slots across its edges and
+/// its leaf, for the walks of single searches.
+fn slot_topology(bvh: &MeshBvh, tris: &[Tri], edges: &EdgeRuns, num_triangles: usize) -> Vec<Option<SlotTopology>> {
+    let mut k_of_id = vec![u32::MAX; num_triangles];
+    for (k, t) in tris.iter().enumerate() {
+        k_of_id[t.id as usize] = k as u32;
+    }
+    let mut slot_of_k = vec![u32::MAX; tris.len()];
+    for (slot, s) in bvh.slots.iter().enumerate() {
+        if s.triangle != u32::MAX {
+            slot_of_k[k_of_id[s.triangle as usize] as usize] = slot as u32;
+        }
+    }
+    bvh.slots
+        .iter()
+        .enumerate()
+        .map(|(slot, s)| {
+            (s.triangle != u32::MAX).then(|| {
+                let k = k_of_id[s.triangle as usize] as usize;
+                let next = [0, 1, 2].map(|c| {
+                    let h = (3 * k + c) as u32;
+                    let r = edges.run_of[h as usize] as usize;
+                    edges.half_edges[edges.starts[r]..edges.starts[r + 1]]
+                        .iter()
+                        .find(|&&g| g != h)
+                        .map_or(u32::MAX, |&g| slot_of_k[g as usize / 3])
+                });
+                SlotTopology {
+                    corners: edges.triangles[k],
+                    next,
+                    leaf: bvh.leaf_of(slot),
+                }
+            })
+        })
+        .collect()
 }
 
 /// The valid triangles' edges over welded vertices: every half-edge (triangle `k`'s edge

@@ -69,12 +69,28 @@
 //! barycentric coordinates are therefore those of an f64 brute force; among exact ties
 //! the lowest triangle index wins, so single and batched queries agree bit for bit.
 //!
+//! # Certified single searches
+//!
+//! On a [`BuildQuality::Best`] tree, a single closest-point or signed-distance search in
+//! a part of space asked about often first walks across edges, from the seed grid's
+//! triangle to the one whose plane the point's foot falls in. Where the foot lies well
+//! inside that triangle and the point's height above it is below the triangle's
+//! certificate, that triangle is the strict nearest and the tree is not searched. The
+//! certificate holds lower bounds, per side of the triangle, on the height at which any
+//! other triangle could be as near: from each edge's neighbours by their fold angle, from
+//! each vertex's other triangles by how far they rise and turn away, and from every other
+//! triangle within reach by its distance and height over the plane. They hold on any mesh
+//! (open, non-manifold, self-touching), are rounded toward the safe side with a relative
+//! slack of 1e-4, and a triangle exactly repeated never certifies, so the answer is the
+//! search's, bit for bit.
+//!
 //! Triangles that refer to missing vertices, have non-finite vertices, repeat a vertex or
 //! are (nearly) collinear are ignored; an empty mesh gives no closest point, an infinite
 //! signed distance and no hits.
 
 mod batch;
 mod build;
+mod cert;
 mod exact;
 mod query;
 
@@ -195,9 +211,13 @@ pub struct MeshSummary {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum BuildQuality {
     /// The tree that answers fastest (obvhs' very slow preset: many reinsertion passes),
-    /// for meshes queried millions of times; from 1,024 triangles also a grid of 32^3
+    /// for meshes queried millions of times. From 1,024 triangles also a grid of 32^3
     /// cells (256 KB) where single closest-point and signed-distance searches start, each
-    /// cell's starting leaf found on its first use.
+    /// cell's starting triangle found on its first use, and per triangle 128 bytes for
+    /// walking across edges to the triangle under a point and certifying it the nearest
+    /// without a tree search (see the crate docs): a cell's searches walk once it has been
+    /// asked 8 times, and a triangle's certificate is found (tens of microseconds) once
+    /// 32 walks have ended on it.
     #[default]
     Best,
     /// A tree built with under a third of the work whose single queries take about 11 %

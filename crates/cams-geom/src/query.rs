@@ -1,8 +1,11 @@
 //! Traversals: nearest triangle (f32 SIMD estimates, exact f64 finish), shells holding a
 //! point, hierarchical winding number, rays.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use glam::{DVec3, Vec4};
 
+use crate::cert::Certs;
 use crate::exact::{
     Feature, TriPoint, closest_on_triangle, face_normal, ray_crossing, ray_triangle, winding_of_triangle,
 };
@@ -115,7 +118,7 @@ fn threshold2(u: f64, e: f64) -> f32 {
 
 /// Squared distances from the point to the four child boxes (infinite for unused slots).
 #[inline(always)]
-fn box_dist2(n: &Node4, px: Vec4, py: Vec4, pz: Vec4) -> Vec4 {
+pub(crate) fn box_dist2(n: &Node4, px: Vec4, py: Vec4, pz: Vec4) -> Vec4 {
     let dx = (n.lo[0] - px).max(px - n.hi[0]).max(Vec4::ZERO);
     let dy = (n.lo[1] - py).max(py - n.hi[1]).max(Vec4::ZERO);
     let dz = (n.lo[2] - pz).max(pz - n.hi[2]).max(Vec4::ZERO);
@@ -253,27 +256,52 @@ impl RaySlabs {
 /// Cells per axis of a [`SeedGrid`].
 const SEED_CELLS: usize = 32;
 
-/// Per cell of a coarse grid over the mesh's box, the leaf that holds the triangle nearest
-/// the cell's centre, found on the cell's first use: a single search starts there (as a
+/// Per cell of a coarse grid over the mesh's box, the triangle nearest the cell's centre,
+/// found on the cell's first use: a single search starts at that triangle's leaf (as a
 /// batch starts from its previous answer), with a bound that is usually tight at once.
-/// Which leaf a search starts from changes only its speed, never its answer.
-#[derive(Clone, Debug)]
+/// Once a cell has been asked [`WALK_AFTER`] times, its searches first walk from that
+/// triangle across edges to the one under the point, which its certificate often proves
+/// the nearest (see [`crate::cert`]), else start at the leaf where the walk ended. Where a
+/// search starts changes only its speed, never its answer.
+#[derive(Debug)]
 pub(crate) struct SeedGrid {
     lo: DVec3,
     cell: DVec3,
     /// `1 / cell`: a cell index costs multiplications, not divisions.
     per_cell: DVec3,
-    leaves: Vec<std::sync::OnceLock<u32>>,
+    /// Per cell: its triangle's slot plus one in the low half (0: not found yet), how
+    /// often it was asked in the high half (counted up to [`WALK_AFTER`]).
+    cells: Vec<AtomicU64>,
+    pub(crate) certs: Certs,
+}
+
+/// Searches from a cell before its searches walk: a walk costs a few cache misses, which
+/// only pay where certificates get found (they are built where walks keep ending).
+const WALK_AFTER: u64 = 8;
+
+impl Clone for SeedGrid {
+    fn clone(&self) -> Self {
+        Self {
+            cells: self
+                .cells
+                .iter()
+                .map(|c| AtomicU64::new(c.load(Ordering::Relaxed)))
+                .collect(),
+            certs: self.certs.clone(),
+            ..*self
+        }
+    }
 }
 
 impl SeedGrid {
-    pub(crate) fn new(lo: DVec3, hi: DVec3) -> Self {
+    pub(crate) fn new(lo: DVec3, hi: DVec3, certs: Certs) -> Self {
         let cell = ((hi - lo) / SEED_CELLS as f64).max(DVec3::splat(1e-12));
         Self {
             lo,
             cell,
             per_cell: cell.recip(),
-            leaves: (0..SEED_CELLS.pow(3)).map(|_| std::sync::OnceLock::new()).collect(),
+            cells: (0..SEED_CELLS.pow(3)).map(|_| AtomicU64::new(0)).collect(),
+            certs,
         }
     }
 }
@@ -640,14 +668,26 @@ impl MeshBvh {
         let c = ((p - grid.lo) * grid.per_cell).clamp(DVec3::ZERO, DVec3::splat(max));
         let (i, j, k) = (c.x as i32 as usize, c.y as i32 as usize, c.z as i32 as usize);
         let index = (i * SEED_CELLS + j) * SEED_CELLS + k;
-        let seed = *grid.leaves[index].get_or_init(|| {
-            let cell = DVec3::new(i as f64, j as f64, k as f64);
-            let centre = grid.lo + (cell + DVec3::splat(0.5)) * grid.cell;
-            self.nearest(self.root, centre, f64::INFINITY, groups)
-                .map_or(refs::EMPTY, |h| self.leaf_of(h.slot))
-        });
-        if seed != refs::EMPTY {
-            w.seed(self, seed);
+        let cell = &grid.cells[index];
+        let mut state = cell.load(Ordering::Relaxed);
+        if state as u32 == 0 {
+            let centre = grid.lo + (DVec3::new(i as f64, j as f64, k as f64) + DVec3::splat(0.5)) * grid.cell;
+            if let Some(h) = self.nearest(self.root, centre, f64::INFINITY, groups) {
+                // Threads that race here find the same triangle; the count is kept.
+                state = cell.fetch_or(h.slot as u64 + 1, Ordering::Relaxed) | (h.slot as u64 + 1);
+            }
+        }
+        if state as u32 != 0 {
+            let start = (state as u32 - 1) as usize;
+            if state >> 32 < WALK_AFTER {
+                cell.fetch_add(1 << 32, Ordering::Relaxed);
+                w.seed(self, grid.certs.leaf(start));
+            } else {
+                match self.certified(&grid.certs, p, start) {
+                    Ok(h) => return (h.d2 <= upper * upper).then_some(h),
+                    Err(leaf) => w.seed(self, leaf),
+                }
+            }
         }
         w.run(self, groups);
         w.s.finish(self, upper)

@@ -183,6 +183,49 @@ fn rays_match_brute_force() {
 }
 
 #[test]
+fn single_queries_asked_again_and_again_equal_batched_ones() {
+    // Asked often enough about the same spots, single searches end at triangles whose
+    // certificates prove them nearest (no tree search); batched ones always search the
+    // tree. Both must give the same answers, to the bit, and brute force's distances.
+    let mut meshes = vec![bumpy_sphere(DVec3::new(0.02, 0.15, -0.01), 0.15, 50, 100, 0.1)];
+    let kettle = cams_shapes::generate(Category::Kettle, 4, &cams_shapes::Overrides::default());
+    meshes.extend(kettle.parts.into_iter().map(|part| part.mesh));
+    let mut scratch = QueryScratch::default();
+    for (m, mesh) in meshes.iter().enumerate() {
+        let bvh = MeshBvh::new(mesh);
+        let mut rng = Rng::new(40 + m as u64);
+        // Three spots, 2 cm around each, either side of the surface.
+        let spots: Vec<DVec3> = (0..3).map(|_| surface_point(mesh, &mut rng).0).collect();
+        let mut points = Vec::new();
+        while points.len() < 600 {
+            let (s, n) = surface_point(mesh, &mut rng);
+            if spots.iter().any(|c| c.distance(s) < 0.02) {
+                points.push(s + n * rng.range(-0.02, 0.02));
+            }
+        }
+        for _ in 0..40 {
+            for p in &points {
+                std::hint::black_box(bvh.closest_point(*p));
+            }
+        }
+        let mut batched = vec![None; points.len()];
+        bvh.closest_points(&points, f64::INFINITY, &mut scratch, &mut batched);
+        let mut signed = vec![0.0; points.len()];
+        bvh.signed_distances(&points, &mut scratch, &mut signed);
+        let shells = components(mesh);
+        for ((p, c), sd) in points.iter().zip(&batched).zip(&signed) {
+            assert_eq!(bvh.closest_point(*p), *c, "mesh {m}: {p:?}");
+            assert_eq!(bvh.signed_distance(*p), *sd, "mesh {m}: {p:?}");
+            let d = shells
+                .iter()
+                .map(|s| brute_distance(mesh, s.iter().copied(), *p))
+                .fold(f64::INFINITY, f64::min);
+            assert!((c.unwrap().distance - d).abs() < 1e-12, "mesh {m}: {p:?}");
+        }
+    }
+}
+
+#[test]
 fn batched_queries_equal_single_ones() {
     let mut scratch = QueryScratch::default();
     let mut meshes = vec![(bumpy_sphere(DVec3::new(0.02, 0.15, -0.01), 0.15, 30, 60, 0.1), 3)];
