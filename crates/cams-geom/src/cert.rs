@@ -219,6 +219,7 @@ pub(crate) struct SlotTopology {
     pub corners: [u32; 3],
     /// The slot across each edge, if any.
     pub next: [u32; 3],
+    /// The leaf holding the slot.
     pub leaf: u32,
 }
 

@@ -118,7 +118,7 @@ fn threshold2(u: f64, e: f64) -> f32 {
 
 /// Squared distances from the point to the four child boxes (infinite for unused slots).
 #[inline(always)]
-pub(crate) fn box_dist2(n: &Node4, px: Vec4, py: Vec4, pz: Vec4) -> Vec4 {
+fn box_dist2(n: &Node4, px: Vec4, py: Vec4, pz: Vec4) -> Vec4 {
     let dx = (n.lo[0] - px).max(px - n.hi[0]).max(Vec4::ZERO);
     let dy = (n.lo[1] - py).max(py - n.hi[1]).max(Vec4::ZERO);
     let dz = (n.lo[2] - pz).max(pz - n.hi[2]).max(Vec4::ZERO);
