@@ -474,10 +474,10 @@ fn vertex_coefficient(v: &[DVec3; 3], n: DVec3, c: usize, rest: [DVec3; 2], side
         }
     }
     let sin_phi = rise.clamp(-1.0, 1.0);
-    let gamma = corner_gap(v, n, c, rest);
     if sin_phi < 0.0 {
         return f64::INFINITY;
     }
+    let gamma = corner_gap(v, n, c, rest);
     if sin_phi < 1e-12 {
         return if gamma > 1e-9 { f64::INFINITY } else { 0.0 };
     }
@@ -547,12 +547,12 @@ fn distance_2d(a: [DVec2; 3], b: [DVec2; 3]) -> f64 {
                 continue;
             }
             let axis = edge.perp() / len;
-            let (plo, phi) = p.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
-                (lo.min(axis.dot(*x)), hi.max(axis.dot(*x)))
-            });
-            let (qlo, qhi) = q.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
-                (lo.min(axis.dot(*x)), hi.max(axis.dot(*x)))
-            });
+            let span = |t: &[DVec2; 3]| {
+                t.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), x| {
+                    (lo.min(axis.dot(*x)), hi.max(axis.dot(*x)))
+                })
+            };
+            let ((plo, phi), (qlo, qhi)) = (span(p), span(q));
             gap = gap.max(qlo - phi).max(plo - qhi);
         }
     }
