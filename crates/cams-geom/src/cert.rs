@@ -14,13 +14,27 @@
 //! - a *vertex neighbour* (sharing only vertex `v`), whose directions from `v` rise at most
 //!   `φ` toward `σ` and whose projection keeps an angle `γ` from `t`'s corner:
 //!   `b_v sin γ` when `φ ≥ γ` (`γ < 90°`), else `b_v (1 - cos φ cos γ) / sin φ`, with
-//!   `b_v = |f - v|`;
-//! - any other triangle whose projection is `r` from `t`'s and whose heights toward `σ`
-//!   span `[z_lo, z_hi]`: the least of `(r² + z²) / 2z` over that span, or half its
-//!   distance from `t` (capped: only triangles within twice the cap are examined).
+//!   `b_v = |f - v|` (the least over eight pieces of the neighbour, each with its own `φ`
+//!   and `γ`, which a whole triangle's pair of extremes underestimates);
+//! - any other triangle `u`: the largest `H` at which `u` stays more than `H` from `t`
+//!   moved by `H` toward `σ`. A point at height `h ≤ H` over a foot in `t` is the centre
+//!   of a ball of radius `h` tangent to `t` at the foot, inside the ball of radius `H`
+//!   tangent there, whose points all lie within `H` of the moved triangle; so `u` misses
+//!   it. Distances there are separating-axis gaps, lower bounds that are exact on the
+//!   axis of the nearest pair (the triangles' normals and edge crosses, and the directions
+//!   of their nearest vertex-to-triangle pairs); cheaper bounds first: the least of
+//!   `(r² + z²) / 2z` over `u`'s heights `z` toward `σ`, `r` its projection's distance
+//!   from `t`'s, and half its distance from `t` (all capped: only triangles within twice
+//!   the cap are examined).
 //!
-//! The bounds of a triangle are found on its first certificate (a range search over its
-//! surroundings, tens of microseconds), so they cost only where queries land; the walk's
+//! A walk steps across the edge its foot lies farthest beyond; it gives up where it would
+//! step back across the edge it just crossed (a convex edge's outside, nearest the edge,
+//! which no triangle's certificate covers). Where a certificate fails on one edge
+//! neighbour's bound alone, that neighbour (usually the nearest: the point is past the
+//! fold's bisector) is tried once.
+//!
+//! The bounds of a triangle are found once walks keep ending on it (a range search over
+//! its surroundings, about a tenth of a millisecond), so they cost only where queries land; the walk's
 //! data (planes, edges, neighbours) is built with the tree. Everything is rounded toward
 //! the safe side (f32 and 16-bit floats rounded down, the query's f32 error margin added),
 //! with a relative slack of 1e-4 on each bound, so a certified triangle is nearer than any
@@ -50,9 +64,13 @@ const FAR_CAP: f64 = 0.2;
 /// The far bound's cap, as a multiple of the triangle's longest edge: the range search
 /// then meets about as many triangles on any mesh (a few hundred at most).
 const FAR_PER_EDGE: f64 = 4.0;
-/// Walks that end on a triangle before its bounds are found: the range search costs about
-/// as much as this many searches of the tree save.
+/// Walks that end on a triangle before its bounds are found: a triangle asked about this
+/// often is likely asked about again and again (the range search costs about a hundred
+/// searches of the tree).
 const BOUNDS_AFTER: u8 = 32;
+/// Pieces a vertex neighbour is cut into for its coefficient: each piece pairs its own
+/// steepest rise with its own nearest direction, rather than the whole triangle's.
+const VERTEX_PIECES: usize = 8;
 /// No slot (a boundary edge's other side).
 const NONE: u32 = u32::MAX;
 /// Bounds per side of a triangle: three edge coefficients, three squared vertex
@@ -307,7 +325,15 @@ impl Certs {
                     1 => {
                         let rest: Vec<DVec3> = (0..3).filter(|&k| theirs[k] != id).map(|k| w[k] - v[c]).collect();
                         for (side, k) in k_vertex.iter_mut().enumerate() {
-                            k[c] = k[c].min(vertex_coefficient(&v, n, c, [rest[0], rest[1]], side));
+                            // The whole triangle's coefficient is at most its pieces' least:
+                            // where it does not lower the bound, neither do they.
+                            if vertex_coefficient(&v, n, c, [rest[0], rest[1]], side) >= k[c] {
+                                continue;
+                            }
+                            for i in 0..VERTEX_PIECES {
+                                let at = |i: usize| rest[0] + (rest[1] - rest[0]) * (i as f64 / VERTEX_PIECES as f64);
+                                k[c] = k[c].min(vertex_coefficient(&v, n, c, [at(i), at(i + 1)], side));
+                            }
                         }
                     }
                     // The same three vertices: an exact tie, never certified.
@@ -389,11 +415,26 @@ impl Certs {
                 let offset = centre_w - centre;
                 let r_lo = ((offset - offset.dot(n) * n).length() - reach_t - reach_w).max(0.0);
                 let apart = centre.distance(centre_w) - reach_w;
-                if lowers(lowest(apart, r_lo, z_lo, z_hi)) {
-                    let b = lowest(apart, distance_2d(mine, w.map(flat)), z_lo, z_hi);
-                    let f = far.get();
-                    far.set([f[0].min(b[0]), f[1].min(b[1])]);
+                if !lowers(lowest(apart, r_lo, z_lo, z_hi)) {
+                    return;
                 }
+                let b = lowest(apart, distance_2d(mine, w.map(flat)), z_lo, z_hi);
+                let f = far.get();
+                if b[0] >= f[0] && b[1] >= f[1] {
+                    return;
+                }
+                // The planar bound pairs the nearest footprint with the highest corner; the
+                // swept one finds where the two actually meet.
+                let pad = 1e-9 * (centre.abs().max_element() + reach_t + f[0].max(f[1]));
+                let swept = |side: usize| {
+                    let sign = if side == 0 { 1.0 } else { -1.0 };
+                    if b[side] >= f[side] {
+                        f[side]
+                    } else {
+                        b[side].max(swept_bound(&v, n, &w, sign, f[side], pad))
+                    }
+                };
+                far.set([swept(0), swept(1)]);
             },
         );
         far.get()
@@ -534,6 +575,101 @@ fn height_bound(r: f64, lo: f64, hi: f64) -> f64 {
     (r * r + z * z) / (2.0 * z)
 }
 
+/// Per axis that can separate triangles `t` and `u` (their normals and the nine cross
+/// products of their edges): both triangles' ranges along the unit axis, `t`'s then
+/// `u`'s, and the axis's component along `t`'s normal `n` (`None` for a degenerate axis).
+fn separating_axes(t: &[DVec3; 3], n: DVec3, u: &[DVec3; 3]) -> [Option<[f64; 5]>; 11] {
+    let normal_u = (u[1] - u[0]).cross(u[2] - u[0]);
+    let mut axes = [None; 11];
+    axes[0] = axis_ranges(t, n, u, n);
+    axes[1] = axis_ranges(t, n, u, normal_u);
+    for i in 0..3 {
+        for j in 0..3 {
+            let w = (t[(i + 1) % 3] - t[i]).cross(u[(j + 1) % 3] - u[j]);
+            axes[2 + 3 * i + j] = axis_ranges(t, n, u, w);
+        }
+    }
+    axes
+}
+
+/// `t`'s and `u`'s ranges along `w / |w|`, and `n . w / |w|`.
+fn axis_ranges(t: &[DVec3; 3], n: DVec3, u: &[DVec3; 3], w: DVec3) -> Option<[f64; 5]> {
+    let len = w.length();
+    if !len.is_finite() || len <= 1e-150 {
+        return None;
+    }
+    let w = w / len;
+    let range = |x: &[DVec3; 3]| {
+        let d = x.map(|p| p.dot(w));
+        (d[0].min(d[1]).min(d[2]), d[0].max(d[1]).max(d[2]))
+    };
+    let ((t_lo, t_hi), (u_lo, u_hi)) = (range(t), range(u));
+    Some([t_lo, t_hi, u_lo, u_hi, n.dot(w)])
+}
+
+/// The largest height `H <= upto` at which one axis's ranges (see [`axis_ranges`]) keep
+/// `u` more than `H + pad` from `t` moved by `H` along `sign n`, else 0: along a unit axis
+/// `w`, `t` moves by `sign H (n . w)`, so each side's gap is linear in `H`.
+fn axis_height([t_lo, t_hi, u_lo, u_hi, wn]: [f64; 5], sign: f64, upto: f64, pad: f64) -> f64 {
+    // `u` beyond `t` along `w`, then before it.
+    [
+        (u_lo - t_hi - pad, 1.0 + sign * wn),
+        (t_lo - u_hi - pad, 1.0 - sign * wn),
+    ]
+    .into_iter()
+    .map(|(gap, slope)| match gap >= 0.0 {
+        false => 0.0,
+        true if slope <= 0.0 => upto,
+        true => (gap / slope).min(upto),
+    })
+    .fold(0.0, f64::max)
+}
+
+/// A lower bound on the height (toward `sign n`, at most `upto`) at which triangle `u` can
+/// be as near as `t` to a point whose foot falls in `t`: the largest `H` at which `u` stays
+/// more than `H` from `t` moved by `H` along `sign n`. The points of all such tangent balls
+/// of radius up to `H` lie within `H` of that moved triangle, so `u` misses them all.
+/// Distances are separating-axis gaps (lower bounds, and exact on the axis of the nearest
+/// pair): the triangles' own axes, then the directions of their nearest vertex-to-triangle
+/// pairs, found where `t` is moved by `upto` (to confirm `upto` at once) and by the best
+/// height so far.
+fn swept_bound(t: &[DVec3; 3], n: DVec3, u: &[DVec3; 3], sign: f64, upto: f64, pad: f64) -> f64 {
+    // Where `u` does not lower the bound, the nearest pair's direction at `upto` shows it.
+    let mut best = pair_heights(t, n, u, sign, upto, upto, pad);
+    if best >= upto {
+        return upto;
+    }
+    best = separating_axes(t, n, u)
+        .into_iter()
+        .flatten()
+        .map(|a| axis_height(a, sign, upto, pad))
+        .fold(best, f64::max);
+    for _ in 0..2 {
+        if best <= 0.0 || best >= upto {
+            break;
+        }
+        let before = best;
+        best = best.max(pair_heights(t, n, u, sign, best, upto, pad));
+        if best <= before {
+            break;
+        }
+    }
+    best.min(upto)
+}
+
+/// The best [`axis_height`] over the directions of the nearest vertex-to-triangle pairs
+/// between `u` and `t` moved by `at` along `sign n`.
+fn pair_heights(t: &[DVec3; 3], n: DVec3, u: &[DVec3; 3], sign: f64, at: f64, upto: f64, pad: f64) -> f64 {
+    let moved = t.map(|p| p + sign * at * n);
+    moved
+        .map(|p| p - closest_on_triangle(p, u[0], u[1], u[2]).point)
+        .into_iter()
+        .chain(u.map(|q| closest_on_triangle(q, moved[0], moved[1], moved[2]).point - q))
+        .filter_map(|w| axis_ranges(t, n, u, w))
+        .map(|a| axis_height(a, sign, upto, pad))
+        .fold(0.0, f64::max)
+}
+
 /// A lower bound on the distance between two triangles in the plane: the widest gap
 /// between their projections on one of their edges' normals (the distance itself where
 /// the nearest points are a vertex and an edge; zero where they overlap).
@@ -570,6 +706,8 @@ impl MeshBvh {
         let qf = q.as_vec3();
         let (qx, qy, qz) = (Vec4::splat(qf.x), Vec4::splat(qf.y), Vec4::splat(qf.z));
         let mut slot = start;
+        let mut crossed = false;
+        let mut last = usize::MAX;
         for _ in 0..WALK_STEPS {
             let f = &certs.facets[slot];
             // The exact vertices, first and last word, read now and dropped: where the
@@ -587,22 +725,38 @@ impl MeshBvh {
                 (2, a2)
             };
             if least > e {
-                return self.check(certs, slot, p, h, [a0 - e, a1 - e, a2 - e], e).ok_or(f.leaf);
+                match self.check(certs, slot, p, h, [a0 - e, a1 - e, a2 - e], e) {
+                    Ok(hit) => return Ok(hit),
+                    // Too near an edge whose neighbour folds toward the point: that
+                    // neighbour is usually the nearest (the foot often falls inside it
+                    // too), so its certificate is tried once.
+                    Err(Some(k)) if !crossed && f.next[k] != NONE => {
+                        crossed = true;
+                        last = slot;
+                        slot = f.next[k] as usize;
+                        continue;
+                    }
+                    Err(_) => return Err(f.leaf),
+                }
             }
-            // On an edge (within the margin) or past a boundary: the search decides.
-            if least >= -e || f.next[c] == NONE {
+            // On an edge (within the margin), past a boundary, or past an edge seen from
+            // both its triangles (a convex edge's outside, which no triangle's certificate
+            // covers): the search decides.
+            if least >= -e || f.next[c] == NONE || f.next[c] as usize == last {
                 return Err(f.leaf);
             }
+            last = slot;
             slot = f.next[c] as usize;
         }
         Err(certs.facets[slot].leaf)
     }
 
     /// The certificate of `slot` for a point at height `h` above it whose foot lies at
-    /// least `a` inside its edges (f32 values within `e`).
-    fn check(&self, certs: &Certs, slot: usize, p: DVec3, h: f32, a: [f32; 3], e: f32) -> Option<Hit> {
+    /// least `a` inside its edges (f32 values within `e`); where it fails on an edge
+    /// neighbour's bound alone, that edge.
+    fn check(&self, certs: &Certs, slot: usize, p: DVec3, h: f32, a: [f32; 3], e: f32) -> Result<Hit, Option<usize>> {
         if h.abs() <= e {
-            return None;
+            return Err(None);
         }
         let f = &certs.facets[slot];
         let bounds = match f.bounds.get() {
@@ -612,7 +766,7 @@ impl MeshBvh {
             None if f.landings.fetch_add(1, Ordering::Relaxed) >= BOUNDS_AFTER => {
                 f.bounds.get_or_init(|| certs.bounds_of(self, slot))
             }
-            None => return None,
+            None => return Err(None),
         };
         let side = usize::from(h < 0.0) * PER_SIDE;
         let b = &bounds[side..side + PER_SIDE];
@@ -620,18 +774,24 @@ impl MeshBvh {
         let top = (h.abs() + e) * (1.0 + 1e-5);
         let top2 = top * top;
         let mut ok = top < up32(b[6]);
+        let mut edges = [true; 3];
         for k in 0..3 {
             let (a1, a2) = (a[(k + 2) % 3], a[k]);
             let q = (a1 * a1 + a2 * a2) * up32(f.corner[2 * k]) + a1 * a2 * up32(f.corner[2 * k + 1]);
-            ok &= top < a[k] * up32(b[k]);
+            edges[k] = top < a[k] * up32(b[k]);
             ok &= top2 < up32(b[3 + k]) * q;
         }
-        if !ok {
-            return None;
+        if !(ok && edges[0] && edges[1] && edges[2]) {
+            return Err(match edges {
+                [false, true, true] if ok => Some(0),
+                [true, false, true] if ok => Some(1),
+                [true, true, false] if ok => Some(2),
+                _ => None,
+            });
         }
         let [v0, v1, v2] = self.slots[slot].v;
         let tp = closest_on_triangle(p, v0, v1, v2);
-        Some(Hit {
+        Ok(Hit {
             slot,
             d2: p.distance_squared(tp.point),
             tp,
@@ -741,7 +901,7 @@ mod tests {
             s + 0.1 * n
         }));
         let share = certified_share(&mesh, &points, 5);
-        assert!(share > 0.4, "{share}");
+        assert!(share > 0.5, "{share}");
     }
 
     #[test]
@@ -832,6 +992,30 @@ mod tests {
         // Below the plane: no bound; touching the region: none left.
         assert_eq!(height_bound(0.0, -0.02, -0.01), f64::INFINITY);
         assert_eq!(height_bound(0.0, -0.02, 0.0), 0.0);
+    }
+
+    #[test]
+    fn swept_bounds_meet_where_the_balls_first_touch() {
+        let t = [DVec3::ZERO, DVec3::X, DVec3::Y];
+        let n = DVec3::Z;
+        // A copy 0.2 above: points over `t` are nearer it up to halfway.
+        let above = t.map(|p| p + 0.2 * n);
+        let h = swept_bound(&t, n, &above, 1.0, 1.0, 1e-12);
+        assert!(h <= 0.1 && h > 0.1 - 1e-9, "{h}");
+        // Seen from the other side it never comes as near.
+        assert_eq!(swept_bound(&t, n, &above, -1.0, 1.0, 1e-12), 1.0);
+        // In the plane, 0.3 off to the side: never as near as the foot's own triangle.
+        let beside = t.map(|p| p + DVec3::new(1.3, 0.0, 0.0));
+        assert_eq!(swept_bound(&t, n, &beside, 1.0, 1.0, 1e-12), 1.0);
+        // Tilted up from 0.3 off: the ball over the nearest foot first touches its corner
+        // (0.3 off, 0.3 up) at height (0.3² + 0.3²) / (2 * 0.3) = 0.3.
+        let tilted = [
+            DVec3::new(1.3, 0.0, 0.3),
+            DVec3::new(2.0, 0.0, 1.0),
+            DVec3::new(1.3, 1.0, 0.3),
+        ];
+        let h = swept_bound(&t, n, &tilted, 1.0, 1.0, 1e-12);
+        assert!(h <= 0.3 && h > 0.3 - 1e-6, "{h}");
     }
 
     #[test]

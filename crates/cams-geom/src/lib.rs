@@ -79,10 +79,12 @@
 //! certificate holds lower bounds, per side of the triangle, on the height at which any
 //! other triangle could be as near: from each edge's neighbours by their fold angle, from
 //! each vertex's other triangles by how far they rise and turn away, and from every other
-//! triangle within reach by its distance and height over the plane. They hold on any mesh
-//! (open, non-manifold, self-touching), are rounded toward the safe side with a relative
-//! slack of 1e-4, and a triangle exactly repeated never certifies, so the answer is the
-//! search's, bit for bit.
+//! triangle within reach by how near it comes to the triangle moved along its normal.
+//! They hold on any mesh (open, non-manifold, self-touching), are rounded toward the safe
+//! side with a relative slack of 1e-4, and a triangle exactly repeated never certifies, so
+//! the answer is the search's, bit for bit. A walk that would step back across the edge it
+//! just crossed (outside a convex edge) gives up at once; one whose certificate fails only
+//! on an edge neighbour's bound tries that neighbour's.
 //!
 //! Triangles that refer to missing vertices, have non-finite vertices, repeat a vertex or
 //! are (nearly) collinear are ignored; an empty mesh gives no closest point, an infinite
@@ -216,7 +218,7 @@ pub enum BuildQuality {
     /// cell's starting triangle found on its first use, and per triangle 128 bytes for
     /// walking across edges to the triangle under a point and certifying it the nearest
     /// without a tree search (see the crate docs): a cell's searches walk once it has been
-    /// asked 8 times, and a triangle's certificate is found (tens of microseconds) once
+    /// asked 8 times, and a triangle's certificate is found (about a tenth of a millisecond) once
     /// 32 walks have ended on it.
     #[default]
     Best,
