@@ -218,8 +218,8 @@ pub enum BuildQuality {
     /// cell's starting triangle found on its first use, and per triangle 128 bytes for
     /// walking across edges to the triangle under a point and certifying it the nearest
     /// without a tree search (see the crate docs): a cell's searches walk once it has been
-    /// asked 8 times, and a triangle's certificate is found (about a tenth of a millisecond) once
-    /// 32 walks have ended on it.
+    /// asked 8 times, and a triangle's certificate is found (about a tenth of a
+    /// millisecond) once 32 walks have ended on it.
     #[default]
     Best,
     /// A tree built with under a third of the work whose single queries take about 11 %
