@@ -305,6 +305,7 @@ impl Certs {
         let mut k_edge = [[f64::INFINITY; 3]; 2];
         let mut k_vertex = [[f64::INFINITY; 3]; 2];
         for (c, &id) in ids.iter().enumerate() {
+            let frame = Corner::new(&v, n, c);
             for &other in self.fan(id) {
                 if other as usize == slot {
                     continue;
@@ -324,15 +325,21 @@ impl Certs {
                     }
                     1 => {
                         let rest: Vec<DVec3> = (0..3).filter(|&k| theirs[k] != id).map(|k| w[k] - v[c]).collect();
+                        let at = |i: usize| rest[0] + (rest[1] - rest[0]) * (i as f64 / VERTEX_PIECES as f64);
+                        let ends = [frame.angle(rest[0]), frame.angle(rest[1])];
+                        // The pieces' directions, found once for both sides.
+                        let mut angles: Option<Vec<Option<f64>>> = None;
                         for (side, k) in k_vertex.iter_mut().enumerate() {
                             // The whole triangle's coefficient is at most its pieces' least:
                             // where it does not lower the bound, neither do they.
-                            if vertex_coefficient(&v, n, c, [rest[0], rest[1]], side) >= k[c] {
+                            if vertex_coefficient(n, [rest[0], rest[1]], side, || frame.gap(ends)) >= k[c] {
                                 continue;
                             }
+                            let angles =
+                                angles.get_or_insert_with(|| (0..=VERTEX_PIECES).map(|i| frame.angle(at(i))).collect());
                             for i in 0..VERTEX_PIECES {
-                                let at = |i: usize| rest[0] + (rest[1] - rest[0]) * (i as f64 / VERTEX_PIECES as f64);
-                                k[c] = k[c].min(vertex_coefficient(&v, n, c, [at(i), at(i + 1)], side));
+                                let gap = || frame.gap([angles[i], angles[i + 1]]);
+                                k[c] = k[c].min(vertex_coefficient(n, [at(i), at(i + 1)], side, gap));
                             }
                         }
                     }
@@ -493,9 +500,10 @@ fn edge_coefficient(v: &[DVec3; 3], n: DVec3, e: usize, apex: DVec3, side: usize
     (0.5 * theta).cos() / (0.5 * theta).sin()
 }
 
-/// The vertex coefficient of a triangle sharing only corner `c` of `v`, its other vertices
-/// at `rest` from that corner, toward side `side`.
-fn vertex_coefficient(v: &[DVec3; 3], n: DVec3, c: usize, rest: [DVec3; 2], side: usize) -> f64 {
+/// The vertex coefficient of a triangle sharing only one corner of a triangle with normal
+/// `n`, its other vertices at `rest` from that corner, toward side `side`; `gamma` finds
+/// the angle between the corner's sector and theirs (see [`Corner::gap`]) where needed.
+fn vertex_coefficient(n: DVec3, rest: [DVec3; 2], side: usize, gamma: impl FnOnce() -> f64) -> f64 {
     let sign = if side == 0 { 1.0 } else { -1.0 };
     let up = sign * n;
     let [u1, u2] = rest.map(DVec3::normalize);
@@ -518,7 +526,7 @@ fn vertex_coefficient(v: &[DVec3; 3], n: DVec3, c: usize, rest: [DVec3; 2], side
     if sin_phi < 0.0 {
         return f64::INFINITY;
     }
-    let gamma = corner_gap(v, n, c, rest);
+    let gamma = gamma();
     if sin_phi < 1e-12 {
         return if gamma > 1e-9 { f64::INFINITY } else { 0.0 };
     }
@@ -530,36 +538,57 @@ fn vertex_coefficient(v: &[DVec3; 3], n: DVec3, c: usize, rest: [DVec3; 2], side
     }
 }
 
-/// The angle between corner `c`'s sector of `v` and the projection on its plane of the
-/// sector spanned by `rest` (directions from that corner); zero where they overlap or a
-/// projection degenerates.
-fn corner_gap(v: &[DVec3; 3], n: DVec3, c: usize, rest: [DVec3; 2]) -> f64 {
-    let u = (v[(c + 1) % 3] - v[c]).normalize();
-    let w = n.cross(u);
-    let angle = |d: DVec3| (d.dot(w)).atan2(d.dot(u));
-    let mine = [0.0, angle(v[(c + 2) % 3] - v[c])];
-    let flat = rest.map(|d| d - d.dot(n) * n);
-    if flat.iter().zip(&rest).any(|(f, d)| f.length() < 1e-6 * d.length()) {
-        return 0.0;
+/// Corner `c` of a triangle, for the angles of other sectors from it: a frame in its
+/// plane (along its first edge, then across) and its own sector's angles.
+struct Corner {
+    n: DVec3,
+    u: DVec3,
+    w: DVec3,
+    mine: [f64; 2],
+}
+
+impl Corner {
+    fn new(v: &[DVec3; 3], n: DVec3, c: usize) -> Corner {
+        let u = (v[(c + 1) % 3] - v[c]).normalize();
+        let w = n.cross(u);
+        let d = v[(c + 2) % 3] - v[c];
+        Corner {
+            n,
+            u,
+            w,
+            mine: [0.0, d.dot(w).atan2(d.dot(u))],
+        }
     }
-    let mut theirs = [angle(flat[0]), angle(flat[1])];
-    // Ordered counter-clockwise, each sector shorter than half a turn.
-    let tau = std::f64::consts::TAU;
-    let span = |a: [f64; 2]| (a[1] - a[0]).rem_euclid(tau);
-    if span(theirs) > std::f64::consts::PI {
-        theirs.swap(0, 1);
+
+    /// The angle of direction `d`'s projection on the plane (`None` where it degenerates).
+    fn angle(&self, d: DVec3) -> Option<f64> {
+        let flat = d - d.dot(self.n) * self.n;
+        (flat.length() >= 1e-6 * d.length()).then(|| flat.dot(self.w).atan2(flat.dot(self.u)))
     }
-    let within = |x: f64, s: [f64; 2]| (x - s[0]).rem_euclid(tau) <= span(s);
-    if within(mine[0], theirs) || within(mine[1], theirs) || within(theirs[0], mine) || within(theirs[1], mine) {
-        return 0.0;
+
+    /// The angle between the corner's sector and the one between directions at `theirs`
+    /// (see [`Self::angle`]); zero where they overlap or a projection degenerates.
+    fn gap(&self, theirs: [Option<f64>; 2]) -> f64 {
+        let [Some(t0), Some(t1)] = theirs else { return 0.0 };
+        let (mine, mut theirs) = (self.mine, [t0, t1]);
+        // Ordered counter-clockwise, each sector shorter than half a turn.
+        let tau = std::f64::consts::TAU;
+        let span = |a: [f64; 2]| (a[1] - a[0]).rem_euclid(tau);
+        if span(theirs) > std::f64::consts::PI {
+            theirs.swap(0, 1);
+        }
+        let within = |x: f64, s: [f64; 2]| (x - s[0]).rem_euclid(tau) <= span(s);
+        if within(mine[0], theirs) || within(mine[1], theirs) || within(theirs[0], mine) || within(theirs[1], mine) {
+            return 0.0;
+        }
+        let gap = |a: f64, b: f64| {
+            let d = (a - b).rem_euclid(tau);
+            d.min(tau - d)
+        };
+        mine.iter()
+            .flat_map(|&a| theirs.iter().map(move |&b| gap(a, b)))
+            .fold(f64::INFINITY, f64::min)
     }
-    let gap = |a: f64, b: f64| {
-        let d = (a - b).rem_euclid(tau);
-        d.min(tau - d)
-    };
-    mine.iter()
-        .flat_map(|&a| theirs.iter().map(move |&b| gap(a, b)))
-        .fold(f64::INFINITY, f64::min)
 }
 
 /// The least of `(r² + z²) / 2z` over heights `z` in `[lo, hi]` above the plane (no bound
