@@ -328,15 +328,14 @@ impl Certs {
                         let at = |i: usize| rest[0] + (rest[1] - rest[0]) * (i as f64 / VERTEX_PIECES as f64);
                         let ends = [frame.angle(rest[0]), frame.angle(rest[1])];
                         // The pieces' directions, found once for both sides.
-                        let mut angles: Option<Vec<Option<f64>>> = None;
+                        let mut angles: Option<[Option<f64>; VERTEX_PIECES + 1]> = None;
                         for (side, k) in k_vertex.iter_mut().enumerate() {
                             // The whole triangle's coefficient is at most its pieces' least:
                             // where it does not lower the bound, neither do they.
                             if vertex_coefficient(n, [rest[0], rest[1]], side, || frame.gap(ends)) >= k[c] {
                                 continue;
                             }
-                            let angles =
-                                angles.get_or_insert_with(|| (0..=VERTEX_PIECES).map(|i| frame.angle(at(i))).collect());
+                            let angles = angles.get_or_insert_with(|| std::array::from_fn(|i| frame.angle(at(i))));
                             for i in 0..VERTEX_PIECES {
                                 let gap = || frame.gap([angles[i], angles[i + 1]]);
                                 k[c] = k[c].min(vertex_coefficient(n, [at(i), at(i + 1)], side, gap));
